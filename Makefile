@@ -1,0 +1,33 @@
+# kbrec: two commands on a fresh machine.
+#   make demo   set everything up (virtual environment, packages, Debian's libusb for open3d) and run the main job
+#   make test   set everything up and run the whole test suite
+# Other targets: make setup, make bench, make clean.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.kbrec-installed
+
+.PHONY: setup demo test bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml scripts/setup-system.sh
+	bash scripts/setup-system.sh
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+demo: $(STAMP)
+	$(BIN)/kbrec demo
+
+test: $(STAMP)
+	mkdir -p .reports
+	$(BIN)/python -m pytest --junitxml=.reports/junit.xml
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_domain_load.py
+
+clean:
+	rm -rf $(VENV) .reports .pytest_cache

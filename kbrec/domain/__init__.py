@@ -1,0 +1,32 @@
+"""The typed, immutable domain model derived from an ontology: classes, typical values, relations, features."""
+
+from kbrec.domain._build import build_domain_model, load_domain
+from kbrec.domain._describe import describe
+from kbrec.domain._model import (
+    DomainModel,
+    Feature,
+    FeatureSet,
+    ObjectClass,
+    QualitativeValue,
+    Relation,
+    RelationProperty,
+    TypicalProperty,
+    TypicalValue,
+    local_name,
+)
+
+__all__ = [
+    "DomainModel",
+    "Feature",
+    "FeatureSet",
+    "ObjectClass",
+    "QualitativeValue",
+    "Relation",
+    "RelationProperty",
+    "TypicalProperty",
+    "TypicalValue",
+    "build_domain_model",
+    "describe",
+    "load_domain",
+    "local_name",
+]

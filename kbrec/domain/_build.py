@@ -1,0 +1,322 @@
+"""Derive the DomainModel from a knowledge base, only through the shipped SPARQL queries.
+
+Every breach of the ontology pattern is collected and reported at once, each with the class or individual, the
+property, what is wrong and how to fix it in Protégé.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+from kbrec._errors import OntologyLoadError
+from kbrec.domain._model import (
+    DomainModel,
+    Feature,
+    FeatureSet,
+    ObjectClass,
+    QualitativeValue,
+    Relation,
+    RelationProperty,
+    TypicalProperty,
+    TypicalValue,
+    local_name,
+)
+from kbrec.kb import KBREC_NS, KnowledgeBase, load_ontology
+
+__all__ = ["build_domain_model", "load_domain"]
+
+_PRIMITIVES = {KBREC_NS + "planarPatch": "planarPatch", KBREC_NS + "orientedBox": "orientedBox"}
+_HOWTO = "see README 'The ontology pattern'"
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class _Builder:
+    def __init__(self, kb: KnowledgeBase) -> None:
+        self.kb = kb
+        self.problems: list[str] = []
+
+    def where(self, iri: str) -> str:
+        doc = self.kb.document_of(iri)
+        return f"{local_name(iri)} ({doc.path.name})" if doc else f"<{iri}>"
+
+    def problem(self, text: str) -> None:
+        self.problems.append(text)
+
+    # ------------------------------------------------------------------ pieces
+    def qualitative_values(self) -> dict[str, QualitativeValue]:
+        table: dict[str, QualitativeValue] = {}
+        for row in self.kb.query("qualitative_values"):
+            iri = str(row["value"])
+            numbers = {k: row[k] for k in ("occurrence", "relation", "deviation")}
+            bad = [k for k, v in numbers.items() if not _is_number(v)]
+            if bad:
+                self.problem(f"qualitative value {self.where(iri)} lacks a numeric "
+                             + ", ".join(f"kbrec:{_QV_PROPS[k]}" for k in bad) + "; give it a decimal value")
+                continue
+            if not all(0.0 <= float(numbers[k]) <= 1.0 for k in ("occurrence", "relation")) or float(numbers["deviation"]) < 0:
+                self.problem(f"qualitative value {self.where(iri)}: probabilities must lie in [0, 1] and the deviation factor be >= 0")
+                continue
+            table[iri] = QualitativeValue(iri, str(row["label"] or local_name(iri)), int(row["rank"]) if _is_number(row["rank"]) else 0,
+                                          float(numbers["occurrence"]), float(numbers["relation"]), float(numbers["deviation"]))
+        if not table:
+            self.problem("no kbrec:QualitativeValue individuals found; does the ontology import the kbrec core ontology?")
+        return table
+
+    def check_value(self, table: dict[str, QualitativeValue], value: object, what: str, annotation: str) -> QualitativeValue | None:
+        known = ", ".join(q.name for q in sorted(table.values(), key=lambda q: q.rank))
+        if value is None:
+            self.problem(f"{what} has no kbrec:{annotation}; annotate it with one of {known} ({_HOWTO})")
+            return None
+        if str(value) not in table:
+            self.problem(f"{what} has kbrec:{annotation} {local_name(str(value))!r}, which is not a qualitative value; use one of {known}")
+            return None
+        return table[str(value)]
+
+    def domain_row(self) -> dict[str, object] | None:
+        rows = self.kb.query("domains")
+        if not rows:
+            self.problem("no kbrec:Domain individual; add one with kbrec:primitiveKind, kbrec:contextRange, "
+                         f"kbrec:defaultFeatureSet and kbrec:rootClass ({_HOWTO})")
+            return None
+        if len(rows) > 1:
+            own = [r for r in rows if self.kb.document_of(str(r["domain"])) is self.kb.root]
+            if len(own) != 1:
+                names = ", ".join(self.where(str(r["domain"])) for r in rows)
+                self.problem(f"{len(rows)} kbrec:Domain individuals ({names}); describe exactly one domain per ontology")
+                return None
+            rows = own
+        row = rows[0]
+        where = f"domain {self.where(str(row['domain']))}"
+        if row["primitive"] not in _PRIMITIVES:
+            self.problem(f"{where}: kbrec:primitiveKind must be kbrec:planarPatch or kbrec:orientedBox, got {row['primitive']!r}")
+        if not _is_number(row["contextRange"]) or float(row["contextRange"]) <= 0:
+            self.problem(f"{where}: kbrec:contextRange must be a positive number of metres, got {row['contextRange']!r}")
+        for key in ("rootClass", "defaultFeatureSet"):
+            if row[key] is None:
+                self.problem(f"{where}: missing kbrec:{key}")
+        return row
+
+    def properties(self) -> dict[str, TypicalProperty]:
+        result = {}
+        for row in self.kb.query("properties"):
+            iri = str(row["property"])
+            bounds = {}
+            for key in ("deviationScale", "minimum", "maximum"):
+                value = row[key]
+                if value is not None and not _is_number(value):
+                    self.problem(f"property {self.where(iri)}: annotation {key} must be a number, got {value!r}")
+                    value = None
+                bounds[key] = float(value) if value is not None else None
+            result[iri] = TypicalProperty(iri, local_name(iri), str(row["label"] or local_name(iri)), str(row["unit"] or ""),
+                                          bounds["deviationScale"], bounds["minimum"], bounds["maximum"])
+        return result
+
+    def relation_properties(self) -> tuple[RelationProperty, ...]:
+        rows = self.kb.query("relation_properties")
+        out: dict[str, RelationProperty] = {}
+        for row in rows:
+            iri = str(row["property"])
+            inverse = str(row["inverse"]) if row["inverse"] else None
+            if iri not in out or (inverse and not out[iri].inverse):
+                out[iri] = RelationProperty(iri, local_name(iri), str(row["label"] or local_name(iri)), inverse, bool(row["symmetric"]))
+        return tuple(out.values())
+
+    def classes(self, root: str, table: dict[str, QualitativeValue], recognise: bool) -> list[ObjectClass]:
+        grouped: dict[str, dict[str, object]] = {}
+        parents: dict[str, list[str]] = defaultdict(list)
+        for row in self.kb.query("classes", root=root):
+            iri = str(row["class"])
+            grouped.setdefault(iri, row)
+            if row["parent"] and str(row["parent"]) not in parents[iri]:
+                parents[iri].append(str(row["parent"]))
+        if not grouped:
+            self.problem(f"the root class <{root}> is not declared; declare it as an owl:Class")
+        out = []
+        for iri, row in grouped.items():
+            leaf = bool(row["isLeaf"]) and recognise and iri != root
+            occurrence = None
+            probability = 0.0
+            max_instances = 1
+            repetition = 0.0
+            if leaf:
+                q = self.check_value(table, row["occurrence"], f"class {self.where(iri)}", "frequencyOfOccurrence")
+                if q:
+                    occurrence, probability = q.iri, q.occurrence_probability
+                if row["maxInstances"] is not None:
+                    if not isinstance(row["maxInstances"], int) or isinstance(row["maxInstances"], bool) or row["maxInstances"] < 1:
+                        self.problem(f"class {self.where(iri)}: kbrec:maxInstances must be a positive integer, got {row['maxInstances']!r}")
+                    else:
+                        max_instances = int(row["maxInstances"])
+                repetition = probability
+                if row["repetition"] is not None:
+                    r = self.check_value(table, row["repetition"], f"class {self.where(iri)}", "frequencyOfRepetition")
+                    repetition = r.occurrence_probability if r else 0.0
+            out.append(ObjectClass(iri, local_name(iri), str(row["label"] or local_name(iri)),
+                                   tuple(parents[iri]),
+                                   str(row["comment"] or ""), leaf, occurrence, probability, max_instances, repetition))
+        return out
+
+    def typical_values(self, known: set[str], props: dict[str, TypicalProperty], table: dict[str, QualitativeValue]) -> list[TypicalValue]:
+        out = []
+        for row in self.kb.query("typical_values"):
+            cls, prop = str(row["class"]), str(row["property"])
+            if cls not in known:
+                continue
+            what = f"typical value {local_name(prop)} of class {self.where(cls)}"
+            value = row["value"]
+            if not _is_number(value):
+                self.problem(f"{what} is {value!r}, not a number; write it as a decimal such as 0.7 (unit: {props[prop].unit or 'see the property'})")
+                continue
+            q = self.check_value(table, row["variability"], what, "variability")
+            if q is None:
+                continue
+            mean = float(value)
+            info = props[prop]
+            if (info.minimum is not None and mean < info.minimum) or (info.maximum is not None and mean > info.maximum):
+                self.problem(f"{what} is {mean}, outside the property's range [{info.minimum}, {info.maximum}]")
+                continue
+            out.append(TypicalValue(cls, prop, mean, q.iri, info.std(mean, q.deviation_factor)))
+        return out
+
+    def relations(self, known: set[str], table: dict[str, QualitativeValue]) -> list[Relation]:
+        out = []
+        for row in self.kb.query("relations"):
+            subject, prop, target = str(row["class"]), str(row["property"]), str(row["target"])
+            if subject not in known:
+                continue
+            what = f"relation {local_name(subject)} {local_name(prop)} some {local_name(target)} ({self.where(subject).split(' ', 1)[1]})"
+            if target not in known:
+                self.problem(f"{what}: {local_name(target)} is not a class of this domain")
+                continue
+            q = self.check_value(table, row["frequency"], what, "frequency")
+            if q is not None:
+                out.append(Relation(subject, prop, target, q.iri, q.relation_probability))
+        return out
+
+    def features(self) -> list[Feature]:
+        computations = {str(r["computation"]): str(r["kind"]) for r in self.kb.query("computations")}
+        out = []
+        for row in self.kb.query("features"):
+            iri = str(row["feature"])
+            kind = "unary" if str(row["kind"]).endswith("UnaryFeature") else "pairwise"
+            what = f"feature {self.where(iri)}"
+            name = row["name"]
+            if not isinstance(name, str) or not name:
+                self.problem(f"{what} has no kbrec:featureName; give it the name its values carry in scene files")
+                continue
+            computation = str(row["computation"]) if row["computation"] else None
+            measured = bool(row["measured"])
+            if computation is None and not measured:
+                self.problem(f"{what} has neither kbrec:computedBy nor kbrec:isMeasured true; say how its value is obtained")
+                continue
+            if computation is not None:
+                wanted = KBREC_NS + ("UnaryComputation" if kind == "unary" else "PairwiseComputation")
+                if computations.get(computation) != wanted:
+                    known = ", ".join(sorted(local_name(c) for c, k in computations.items() if k == wanted))
+                    self.problem(f"{what}: kbrec:computedBy {local_name(computation)!r} is not a {kind} computation kbrec implements; use one of {known}")
+                    continue
+            out.append(Feature(iri, name, kind, str(row["notation"] or name), str(row["label"] or name), computation, measured,
+                               str(row["property"]) if row["property"] else None, str(row["unit"] or "")))
+        seen: dict[tuple[str, str], str] = {}
+        for f in out:
+            key = (f.kind, f.name)
+            if key in seen:
+                self.problem(f"features {self.where(seen[key])} and {self.where(f.iri)} share the {f.kind} feature name {f.name!r}; names must be unique")
+            seen[key] = f.iri
+        return out
+
+    def feature_sets(self, features: dict[str, Feature]) -> list[FeatureSet]:
+        grouped: dict[str, list[dict[str, object]]] = defaultdict(list)
+        for row in self.kb.query("feature_sets"):
+            grouped[str(row["set"])].append(row)
+        order = {"unary": 0, "pairwise": 1}
+        out = []
+        for iri, rows in grouped.items():
+            members = []
+            for row in rows:
+                f = row["feature"]
+                if f is None:
+                    continue
+                if str(f) not in features:
+                    self.problem(f"feature set {self.where(iri)} includes {local_name(str(f))!r}, which is not a valid feature of this domain")
+                    continue
+                members.append(features[str(f)])
+            members.sort(key=lambda m: (order[m.kind], m.notation, m.name))
+            out.append(FeatureSet(iri, str(rows[0]["notation"] or local_name(iri)), str(rows[0]["label"] or local_name(iri)),
+                                  tuple(m.iri for m in members)))
+        return out
+
+
+_QV_PROPS = {"occurrence": "occurrenceProbability", "relation": "relationProbability", "deviation": "deviationFactor"}
+
+
+def build_domain_model(kb: KnowledgeBase) -> DomainModel:
+    """Derive the domain model of a loaded ontology.
+
+    Raises
+    ------
+    OntologyLoadError
+        Listing every breach of the ontology pattern found (unknown or missing qualitative values, typical values
+        that are not numbers, features without a computation, feature sets naming unknown features, ...).
+    """
+    b = _Builder(kb)
+    table = b.qualitative_values()
+    props = b.properties()
+    row = b.domain_row()
+    source = str(kb.root.path)
+    if row is None or b.problems:
+        raise OntologyLoadError(source, b.problems)
+    root = str(row["rootClass"])
+    classes = b.classes(root, table, recognise=True)
+    support = None
+    if row["supportClass"]:
+        found = b.classes(str(row["supportClass"]), table, recognise=False)
+        support = next((c for c in found if c.iri == str(row["supportClass"])), None)
+    if not any(c.recognisable for c in classes) and classes:
+        b.problem(f"the root class {b.where(root)} has no subclasses to recognise")
+    known = {c.iri for c in classes} | ({support.iri} if support else set())
+    typical = b.typical_values(known, props, table)
+    relations = b.relations(known, table)
+    features = {f.iri: f for f in b.features()}
+    sets = b.feature_sets(features)
+    default = str(row["defaultFeatureSet"])
+    if sets and default not in {s.iri for s in sets}:
+        b.problem(f"domain {b.where(str(row['domain']))}: kbrec:defaultFeatureSet {local_name(default)!r} is not a kbrec:FeatureSet")
+    if b.problems:
+        raise OntologyLoadError(source, b.problems)
+    header = next((h for h in kb.query("ontologies") if h["ontology"] == kb.root.iri), {})
+    return DomainModel(
+        iri=str(row["domain"]), label=str(row["label"] or local_name(str(row["domain"]))), source=source,
+        ontology_iri=kb.root.iri, version_iri=kb.root.version_iri,
+        version_info=str(header["versionInfo"]) if header.get("versionInfo") else None,
+        primitive_kind=_PRIMITIVES[str(row["primitive"])],  # type: ignore[arg-type]
+        context_range=float(row["contextRange"]),  # type: ignore[arg-type]
+        root_class=root, support_class=support, default_feature_set=default,
+        classes=tuple(sorted(classes, key=lambda c: c.iri)), typical_values=tuple(typical), relations=tuple(relations),
+        features=tuple(features.values()), feature_sets=tuple(sets),
+        qualitative_values=tuple(sorted(table.values(), key=lambda q: q.rank)),
+        properties=tuple(props.values()), relation_properties=b.relation_properties(),
+    )
+
+
+def load_domain(path: str | Path) -> DomainModel:
+    """Load an ontology file (with its imports) and derive its domain model in one call.
+
+    Parameters
+    ----------
+    path : str or Path
+        An ontology file, or the name of a shipped domain (``office``, ``home``, ``tabletop``).
+
+    Examples
+    --------
+    >>> from kbrec import load_domain
+    >>> load_domain("office").class_names
+    ('ChairBackRest', 'ChairSeat', 'ComputerScreen', 'Floor', 'TableSide', 'TableTop', 'Wall')
+    """
+    from kbrec._resources import shipped_ontology
+
+    return build_domain_model(load_ontology(shipped_ontology(path)))

@@ -1,0 +1,266 @@
+"""The typed, immutable domain model that everything downstream of the knowledge base consumes.
+
+IRIs are plain strings; nothing here imports an RDF library (the model is derived in ``_build.py`` from the rows
+of the SPARQL queries in ``kbrec/queries``).
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+__all__ = [
+    "local_name",
+    "QualitativeValue",
+    "TypicalProperty",
+    "RelationProperty",
+    "TypicalValue",
+    "Relation",
+    "ObjectClass",
+    "Feature",
+    "FeatureSet",
+    "DomainModel",
+]
+
+FeatureKind = Literal["unary", "pairwise"]
+PrimitiveKind = Literal["planarPatch", "orientedBox"]
+
+
+def local_name(iri: str) -> str:
+    """The part of an IRI after its last ``#`` or ``/``: ``...office#TableTop`` -> ``TableTop``."""
+    for sep in ("#", "/"):
+        if sep in iri:
+            iri = iri.rsplit(sep, 1)[1] or iri
+    return iri
+
+
+@dataclass(frozen=True, slots=True)
+class QualitativeValue:
+    """One of null ... veryHigh with the numbers that sampling uses."""
+
+    iri: str
+    name: str
+    rank: int
+    occurrence_probability: float
+    relation_probability: float
+    deviation_factor: float
+
+
+@dataclass(frozen=True, slots=True)
+class TypicalProperty:
+    """A typical-value property (``kbrec:hasArea`` ...) with its unit, deviation scale and bounds."""
+
+    iri: str
+    name: str
+    label: str
+    unit: str
+    deviation_scale: float | None
+    minimum: float | None
+    maximum: float | None
+
+    def std(self, mean: float, deviation_factor: float) -> float:
+        """Standard deviation for a typical value: factor x scale, or factor x |mean| without a scale."""
+        base = self.deviation_scale if self.deviation_scale is not None else abs(mean)
+        return deviation_factor * base
+
+
+@dataclass(frozen=True, slots=True)
+class RelationProperty:
+    """A spatial relation property (``kbrec:isOn`` ...) with its inverse, if any."""
+
+    iri: str
+    name: str
+    label: str
+    inverse: str | None
+    symmetric: bool
+
+
+@dataclass(frozen=True, slots=True)
+class TypicalValue:
+    """``class SubClassOf property value mean``, annotated with a variability that gives ``std``."""
+
+    class_iri: str
+    property_iri: str
+    mean: float
+    variability: str
+    std: float
+
+    @property
+    def property_name(self) -> str:
+        return local_name(self.property_iri)
+
+
+@dataclass(frozen=True, slots=True)
+class Relation:
+    """``subject SubClassOf property some object``, annotated with how often it holds."""
+
+    subject_iri: str
+    property_iri: str
+    object_iri: str
+    frequency: str
+    probability: float
+
+    @property
+    def property_name(self) -> str:
+        return local_name(self.property_iri)
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectClass:
+    """A class of the domain's hierarchy; the recognisable ones are its leaves."""
+
+    iri: str
+    name: str
+    label: str
+    parents: tuple[str, ...]
+    comment: str = ""
+    recognisable: bool = False
+    occurrence: str | None = None
+    occurrence_probability: float = 0.0
+    max_instances: int = 1
+    repetition_probability: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Feature:
+    """A unary or pairwise feature: computed by kbrec (``computation``) or measured by perception."""
+
+    iri: str
+    name: str
+    kind: FeatureKind
+    notation: str
+    label: str
+    computation: str | None
+    measured: bool
+    property_iri: str | None
+    unit: str
+
+
+@dataclass(frozen=True, slots=True)
+class FeatureSet:
+    """A named selection of features (e.g. configuration #2); ``features`` are IRIs, unary first, by notation."""
+
+    iri: str
+    notation: str
+    label: str
+    features: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return local_name(self.iri)
+
+
+@dataclass(frozen=True, slots=True)
+class DomainModel:
+    """Everything kbrec knows about one domain, as read from its ontology through SPARQL.
+
+    Attributes
+    ----------
+    classes : tuple of ObjectClass
+        The domain's class hierarchy under its root class; ``recognisable_classes`` are its leaves.
+    typical_values, relations : tuples
+        The annotated SubClassOf axioms, as declared (see ``typical_values_of`` for inherited values).
+    features, feature_sets : tuples
+        Feature individuals and the sets that list them; ``default_feature_set`` is an IRI.
+    qualitative_values : tuple of QualitativeValue
+        The table null ... veryHigh with occurrence and relation probabilities and deviation factors.
+    """
+
+    iri: str
+    label: str
+    source: str
+    ontology_iri: str | None
+    version_iri: str | None
+    version_info: str | None
+    primitive_kind: PrimitiveKind
+    context_range: float
+    root_class: str
+    support_class: ObjectClass | None
+    default_feature_set: str
+    classes: tuple[ObjectClass, ...]
+    typical_values: tuple[TypicalValue, ...]
+    relations: tuple[Relation, ...]
+    features: tuple[Feature, ...]
+    feature_sets: tuple[FeatureSet, ...]
+    qualitative_values: tuple[QualitativeValue, ...]
+    properties: tuple[TypicalProperty, ...]
+    relation_properties: tuple[RelationProperty, ...] = field(default=())
+
+    @property
+    def name(self) -> str:
+        """Short name of the domain: the ontology's last IRI segment (``office``)."""
+        return local_name(self.ontology_iri or self.iri)
+
+    @property
+    def recognisable_classes(self) -> tuple[ObjectClass, ...]:
+        """The classes a recogniser chooses between, in a fixed order (by name)."""
+        return tuple(sorted((c for c in self.classes if c.recognisable), key=lambda c: c.name))
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.recognisable_classes)
+
+    def resolve_class(self, name_or_iri: str) -> ObjectClass:
+        """The class with this local name, label or IRI (the support class included).
+
+        Raises ``KeyError`` naming the closest known names.
+        """
+        every = self.classes + ((self.support_class,) if self.support_class else ())
+        for c in every:
+            if name_or_iri in (c.iri, c.name, c.label):
+                return c
+        close = difflib.get_close_matches(name_or_iri, [c.name for c in every], n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else f"; known: {', '.join(c.name for c in every)}"
+        raise KeyError(f"No class {name_or_iri!r} in domain {self.name}{hint}")
+
+    def feature(self, name_or_iri: str) -> Feature:
+        """The feature with this feature name, notation or IRI."""
+        for f in self.features:
+            if name_or_iri in (f.iri, f.name, f.notation, local_name(f.iri)):
+                return f
+        raise KeyError(f"No feature {name_or_iri!r} in domain {self.name}; known: {', '.join(f.name for f in self.features)}")
+
+    def feature_set(self, key: str | None = None) -> FeatureSet:
+        """The feature set with this notation (``#2``), local name, label or IRI; the default one for ``None``."""
+        key = self.default_feature_set if key is None else key
+        for s in self.feature_sets:
+            if key in (s.iri, s.name, s.notation, s.label):
+                return s
+        known = ", ".join(f"{s.notation} ({s.name})" for s in self.feature_sets)
+        raise KeyError(f"No feature set {key!r} in domain {self.name}; known: {known}")
+
+    def ancestors(self, class_iri: str) -> tuple[str, ...]:
+        """The class and its named ancestors inside the domain, nearest first (breadth-first)."""
+        by_iri = {c.iri: c for c in self.classes}
+        if self.support_class:
+            by_iri[self.support_class.iri] = self.support_class
+        order, frontier = [class_iri], [class_iri]
+        while frontier:
+            nxt = [p for c in frontier if c in by_iri for p in by_iri[c].parents if p not in order]
+            order.extend(dict.fromkeys(nxt))
+            frontier = nxt
+        return tuple(order)
+
+    def typical_values_of(self, class_iri: str) -> dict[str, TypicalValue]:
+        """Typical values per property IRI for a class, inheriting those its ancestors declare."""
+        own: dict[str, dict[str, TypicalValue]] = {}
+        for tv in self.typical_values:
+            own.setdefault(tv.class_iri, {})[tv.property_iri] = tv
+        result: dict[str, TypicalValue] = {}
+        for iri in reversed(self.ancestors(class_iri)):
+            result.update(own.get(iri, {}))
+        return result
+
+    def qualitative_value(self, iri_or_name: str) -> QualitativeValue:
+        for q in self.qualitative_values:
+            if iri_or_name in (q.iri, q.name):
+                return q
+        raise KeyError(f"No qualitative value {iri_or_name!r}; known: {', '.join(q.name for q in self.qualitative_values)}")
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready dictionary of the whole model."""
+        data = asdict(self)
+        data["name"] = self.name
+        data["recognisable_classes"] = list(self.class_names)
+        return data

@@ -1,0 +1,116 @@
+"""OWL reasoning over a loaded knowledge base: HermiT through owlready2 (Java), owlrl as the pure-Python fallback."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import shutil
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Literal
+
+from rdflib import Graph, Namespace
+from rdflib.namespace import OWL, RDF, RDFS
+
+from kbrec._errors import OntologyLoadError, ReasonerUnavailableWarning
+from kbrec.kb._knowledge_base import KnowledgeBase, quiet_ill_typed_literals
+
+__all__ = ["ReasonerResult", "check_consistency", "java_available"]
+
+_OWLRL_ERRORS = Namespace("http://www.daml.org/2002/03/agents/agent-ont#")
+
+
+@dataclass(frozen=True, slots=True)
+class ReasonerResult:
+    """What a reasoner said about a knowledge base."""
+
+    reasoner: Literal["HermiT", "owlrl"]
+    consistent: bool
+    unsatisfiable_classes: tuple[str, ...]
+    messages: tuple[str, ...]
+    seconds: float
+    note: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.consistent and not self.unsatisfiable_classes
+
+
+def java_available() -> bool:
+    """True when a ``java`` executable is on the PATH (HermiT needs it)."""
+    import owlready2
+
+    return shutil.which(owlready2.JAVA_EXE) is not None
+
+
+def check_consistency(kb: KnowledgeBase, *, reasoner: Literal["auto", "hermit", "owlrl"] = "auto",
+                      extra: Graph | None = None) -> ReasonerResult:
+    """Classify the knowledge base (plus optional ``extra`` triples) and report consistency and unsatisfiable classes.
+
+    ``auto`` uses HermiT when Java is available and otherwise owlrl, with a ``ReasonerUnavailableWarning``.
+    """
+    if reasoner not in ("auto", "hermit", "owlrl"):
+        raise ValueError(f"reasoner not supported: {reasoner!r}; use 'auto', 'hermit' or 'owlrl'")
+    if reasoner == "hermit" or (reasoner == "auto" and java_available()):
+        return _hermit(kb, extra)
+    note = "Java not found on PATH: used owlrl (OWL 2 RL rules, weaker than HermiT's full OWL 2 DL reasoning)"
+    if reasoner == "auto":
+        warnings.warn(ReasonerUnavailableWarning(note + "; install Java 17+ for HermiT"), stacklevel=2)
+    else:
+        note = "owlrl (OWL 2 RL rules) as asked"
+    return _owlrl(kb, extra, note)
+
+
+def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
+    import owlready2
+
+    start = time.perf_counter()
+    world = owlready2.World()
+    # Imports first, so that owlready2 finds each imported ontology already loaded and never goes to the network.
+    # owlready2 prints parser tracebacks through sys.excepthook; kbrec reports the error itself.
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            for doc in reversed(kb.documents):
+                with open(doc.path, "rb") as fh:
+                    world.get_ontology(doc.iri or doc.path.as_uri()).load(fileobj=fh, only_local=True)
+            if extra is not None and len(extra):
+                data = extra.serialize(format="nt", encoding="utf-8")
+                world.get_ontology("urn:kbrec:extra").load(fileobj=io.BytesIO(data), format="ntriples", only_local=True)
+    except owlready2.OwlReadyOntologyParsingError as exc:
+        world.close()
+        detail = exc.args[-1] if exc.args else exc
+        if isinstance(detail, tuple):
+            detail = detail[-1][0] if detail and isinstance(detail[-1], tuple) else detail[-1]
+        raise OntologyLoadError(str(kb.root.path), f"owlready2 (the bridge to HermiT) cannot read it: {detail}") from None
+    consistent, messages = True, []
+    unsatisfiable: tuple[str, ...] = ()
+    try:
+        with world.get_ontology("urn:kbrec:inferences"):
+            owlready2.sync_reasoner_hermit(world, infer_property_values=False, debug=0)
+        unsatisfiable = tuple(sorted(c.iri for c in world.inconsistent_classes() if hasattr(c, "iri")))
+    except owlready2.OwlReadyInconsistentOntologyError as exc:
+        consistent = False
+        messages.append(str(exc).strip().splitlines()[0] if str(exc).strip() else "HermiT: inconsistent ontology")
+    finally:
+        world.close()
+    return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start)
+
+
+def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str) -> ReasonerResult:
+    import owlrl
+
+    start = time.perf_counter()
+    graph = kb.union_graph()
+    if extra is not None:
+        graph += extra
+    try:
+        with quiet_ill_typed_literals():
+            owlrl.DeductiveClosure(owlrl.OWLRL_Semantics, axiomatic_triples=False, datatype_axioms=False).expand(graph)
+    except (ValueError, ArithmeticError) as exc:  # owlrl stops at the first ill-typed literal
+        raise OntologyLoadError(str(kb.root.path), f"owlrl cannot reason over it: {exc or type(exc).__name__} "
+                                "(usually a literal whose text does not fit its datatype)") from None
+    messages = tuple(sorted(str(m) for m in graph.objects(None, _OWLRL_ERRORS.error)))
+    unsatisfiable = tuple(sorted(str(c) for c in graph.subjects(RDFS.subClassOf, OWL.Nothing)
+                                 if c != OWL.Nothing and (c, RDF.type, OWL.Class) in graph))
+    return ReasonerResult("owlrl", not messages, unsatisfiable, messages, time.perf_counter() - start, note)

@@ -1,0 +1,108 @@
+"""A user's own ontology that follows the pattern works with no code change.
+
+The ontology is written here with rdflib (not copied from a shipped file), imports the core through its own
+catalog, and declares a kitchen with three classes, inherited typical values and a relation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from rdflib import BNode, Graph, Literal, Namespace, URIRef
+from rdflib.namespace import OWL, RDF, RDFS, SKOS, XSD
+
+from kbrec import load_domain
+from kbrec.kb import KBREC
+
+from ..conftest import ONTOLOGIES
+
+KITCHEN = Namespace("http://example.org/kitchen#")
+KITCHEN_IRI = URIRef("http://example.org/kitchen")
+CORE_IRI = URIRef("https://w3id.org/kbrec/ontologies/core")
+
+
+def _annotated_subclass(g: Graph, cls: URIRef, prop: URIRef, kind: URIRef, value, annotation: URIRef, qv: URIRef) -> None:
+    restriction = BNode()
+    g.add((cls, RDFS.subClassOf, restriction))
+    g.add((restriction, RDF.type, OWL.Restriction))
+    g.add((restriction, OWL.onProperty, prop))
+    g.add((restriction, kind, value))
+    target, axiom = BNode(), BNode()
+    g.add((target, RDF.type, OWL.Restriction))
+    g.add((target, OWL.onProperty, prop))
+    g.add((target, kind, value))
+    g.add((axiom, RDF.type, OWL.Axiom))
+    g.add((axiom, OWL.annotatedSource, cls))
+    g.add((axiom, OWL.annotatedProperty, RDFS.subClassOf))
+    g.add((axiom, OWL.annotatedTarget, target))
+    g.add((axiom, annotation, qv))
+
+
+def write_kitchen(folder: Path) -> Path:
+    g = Graph()
+    g.add((KITCHEN_IRI, RDF.type, OWL.Ontology))
+    g.add((KITCHEN_IRI, OWL.imports, CORE_IRI))
+    g.add((KITCHEN_IRI, RDFS.label, Literal("my kitchen", lang="en")))
+    for name, parent in [("Thing", KBREC.PhysicalObject), ("Appliance", KITCHEN.Thing), ("Counter", KITCHEN.Thing),
+                         ("Kettle", KITCHEN.Appliance), ("Toaster", KITCHEN.Appliance)]:
+        g.add((KITCHEN[name], RDF.type, OWL.Class))
+        g.add((KITCHEN[name], RDFS.subClassOf, parent))
+        g.add((KITCHEN[name], RDFS.label, Literal(name.lower(), lang="en")))
+    for name, freq in [("Counter", KBREC.veryHigh), ("Kettle", KBREC.high), ("Toaster", KBREC.low)]:
+        g.add((KITCHEN[name], KBREC.frequencyOfOccurrence, freq))
+    # Appliances stand at counter height: declared once on the parent, inherited by Kettle and Toaster.
+    _annotated_subclass(g, KITCHEN.Appliance, KBREC.hasCentroidHeight, OWL.hasValue, Literal("1.0", datatype=XSD.decimal), KBREC.variability, KBREC.low)
+    _annotated_subclass(g, KITCHEN.Kettle, KBREC.hasSize, OWL.hasValue, Literal("0.004", datatype=XSD.decimal), KBREC.variability, KBREC.medium)
+    _annotated_subclass(g, KITCHEN.Counter, KBREC.hasCentroidHeight, OWL.hasValue, Literal("0.9", datatype=XSD.decimal), KBREC.variability, KBREC.veryLow)
+    _annotated_subclass(g, KITCHEN.Kettle, KBREC.isOn, OWL.someValuesFrom, KITCHEN.Counter, KBREC.frequency, KBREC.veryHigh)
+    for name, comp in [("height", KBREC.centroidHeight), ("size", KBREC.volume)]:
+        g.add((KITCHEN[name], RDF.type, KBREC.UnaryFeature))
+        g.add((KITCHEN[name], KBREC.computedBy, comp))
+        g.add((KITCHEN[name], KBREC.featureName, Literal(name)))
+        g.add((KITCHEN[name], SKOS.notation, Literal(name[0])))
+    g.add((KITCHEN.near, RDF.type, KBREC.PairwiseFeature))
+    g.add((KITCHEN.near, KBREC.computedBy, KBREC.horizontalCentroidDistance))
+    g.add((KITCHEN.near, KBREC.featureName, Literal("gap")))
+    g.add((KITCHEN.basic, RDF.type, KBREC.FeatureSet))
+    for f in ("height", "size", "near"):
+        g.add((KITCHEN.basic, KBREC.includesFeature, KITCHEN[f]))
+    g.add((KITCHEN.domain, RDF.type, KBREC.Domain))
+    g.add((KITCHEN.domain, KBREC.primitiveKind, KBREC.orientedBox))
+    g.add((KITCHEN.domain, KBREC.contextRange, Literal("0.5", datatype=XSD.decimal)))
+    g.add((KITCHEN.domain, KBREC.defaultFeatureSet, KITCHEN.basic))
+    g.add((KITCHEN.domain, KBREC.rootClass, KITCHEN.Thing))
+    path = folder / "kitchen.owl"
+    g.serialize(path, format="xml")
+    (folder / "catalog-v001.xml").write_text(
+        '<?xml version="1.0"?>\n<catalog xmlns="urn:oasis:names:tc:entity:xmlns:xml:catalog">\n'
+        f'  <uri name="{CORE_IRI}" uri="{(ONTOLOGIES / "core.owl").resolve().as_uri()}"/>\n</catalog>\n')
+    return path
+
+
+@pytest.fixture
+def kitchen(tmp_path: Path):
+    return load_domain(write_kitchen(tmp_path))
+
+
+def test_user_domain_model(kitchen) -> None:
+    assert kitchen.class_names == ("Counter", "Kettle", "Toaster")
+    assert kitchen.name == "kitchen" and kitchen.context_range == 0.5
+    kettle = kitchen.resolve_class("Kettle")
+    assert kettle.occurrence_probability == 0.8
+    values = kitchen.typical_values_of(kettle.iri)
+    assert values[str(KBREC.hasCentroidHeight)].mean == 1.0  # inherited from Appliance
+    assert values[str(KBREC.hasSize)].std == pytest.approx(0.35 * 0.004)  # medium, relative deviation
+    toaster = kitchen.typical_values_of(kitchen.resolve_class("Toaster").iri)
+    assert set(toaster) == {str(KBREC.hasCentroidHeight)}
+    (relation,) = kitchen.relations
+    assert (relation.property_name, relation.probability) == ("isOn", 0.9)
+    assert [kitchen.feature(f).name for f in kitchen.feature_set().features] == ["height", "size", "gap"]
+
+
+def test_user_domain_validates_clean(tmp_path: Path) -> None:
+    from kbrec import validate
+
+    report = validate(write_kitchen(tmp_path), reasoner="owlrl")
+    assert report.conforms, report.format()
+    assert report.domain is not None and report.domain.class_names == ("Counter", "Kettle", "Toaster")

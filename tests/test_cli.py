@@ -1,0 +1,84 @@
+"""The command line: help that teaches, stable exit codes, results on stdout and diagnostics on stderr."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from kbrec.cli import main
+
+from .conftest import requires_java
+
+K = "https://w3id.org/kbrec/ontologies/core#"
+
+
+def test_help_lists_commands_and_examples(capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    for word in ("validate", "domain", "demo", "examples:", "office, home, tabletop"):
+        assert word in out
+
+
+@pytest.mark.parametrize("command", ["validate", "domain", "demo"])
+def test_each_subcommand_has_help(command: str, capsys) -> None:
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    assert "usage: kbrec " + command in capsys.readouterr().out
+
+
+def test_no_command_prints_help_and_exits_2(capsys) -> None:
+    assert main([]) == 2
+    assert "usage: kbrec" in capsys.readouterr().out
+
+
+def test_domain_json(capsys) -> None:
+    assert main(["domain", "office", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["name"] == "office" and len(data["recognisable_classes"]) == 7
+
+
+def test_domain_text(capsys) -> None:
+    assert main(["domain", "tabletop"]) == 0
+    out = capsys.readouterr().out
+    assert "Fork ⊑ Cutlery" in out and "isLeftOf Plate" in out
+
+
+def test_domain_bad_file_exits_2_with_message(tmp_path, capsys) -> None:
+    bad = tmp_path / "broken.owl"
+    bad.write_text("<rdf:RDF><oops")
+    assert main(["domain", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "broken.owl: not well-formed RDF/XML" in err and "Traceback" not in err
+
+
+def test_validate_exit_codes(mutated, capsys) -> None:
+    assert main(["validate", "--reasoner", "none", "office", "home"]) == 0
+    bad = mutated("office", (f'<kbrec:frequencyOfOccurrence rdf:resource="{K}veryHigh"/>',
+                             f'<kbrec:frequencyOfOccurrence rdf:resource="{K}sometimes"/>'))
+    capsys.readouterr()
+    assert main(["validate", "--reasoner", "none", str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert "office.owl: 1 problem(s)" in out and "TableTop" in out
+    assert main(["validate", "--reasoner", "none", str(bad.parent / "missing.owl")]) == 2
+
+
+def test_validate_json(mutated, capsys) -> None:
+    bad = mutated("office", (f'<kbrec:frequencyOfOccurrence rdf:resource="{K}veryHigh"/>',
+                             f'<kbrec:frequencyOfOccurrence rdf:resource="{K}sometimes"/>'))
+    assert main(["validate", "--json", "--reasoner", "none", str(bad)]) == 1
+    (report,) = json.loads(capsys.readouterr().out)
+    assert report["conforms"] is False and report["problems"][0]["file"] == "office.owl"
+
+
+@requires_java
+def test_console_script_demo_runs_end_to_end() -> None:
+    done = subprocess.run([sys.executable, "-m", "kbrec.cli", "demo"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    for name in ("office", "home", "tabletop"):
+        assert f"Domain {name}" in done.stdout
+    assert "Summary:" in done.stdout and "HermiT" in done.stdout
