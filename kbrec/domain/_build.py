@@ -28,6 +28,7 @@ __all__ = ["build_domain_model", "load_domain"]
 
 _PRIMITIVES = {KBREC_NS + "planarPatch": "planarPatch", KBREC_NS + "orientedBox": "orientedBox"}
 _HOWTO = "see README 'The ontology pattern'"
+DEFAULT_CONTACT_TOLERANCE = 0.02  # metres; a geometric tolerance, used when a domain does not state its own
 
 
 def _is_number(value: object) -> bool:
@@ -98,6 +99,12 @@ class _Builder:
         for key in ("rootClass", "defaultFeatureSet"):
             if row[key] is None:
                 self.problem(f"{where}: missing kbrec:{key}")
+        for key, minimum in (("sceneExtent", 0.0), ("contactTolerance", -1e-12)):
+            if row[key] is not None and (not _is_number(row[key]) or float(row[key]) <= minimum):
+                self.problem(f"{where}: kbrec:{key} must be a positive number of metres, got {row[key]!r}")
+        if row["supportClass"] is None and row["sceneExtent"] is None:
+            self.problem(f"{where}: a domain without kbrec:supportClass needs kbrec:sceneExtent (metres), the region "
+                         "synthetic scenes scatter objects over")
         return row
 
     def properties(self) -> dict[str, TypicalProperty]:
@@ -295,6 +302,8 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
         version_info=str(header["versionInfo"]) if header.get("versionInfo") else None,
         primitive_kind=_PRIMITIVES[str(row["primitive"])],  # type: ignore[arg-type]
         context_range=float(row["contextRange"]),  # type: ignore[arg-type]
+        scene_extent=float(row["sceneExtent"]) if row["sceneExtent"] is not None else None,  # type: ignore[arg-type]
+        contact_tolerance=float(row["contactTolerance"]) if row["contactTolerance"] is not None else DEFAULT_CONTACT_TOLERANCE,  # type: ignore[arg-type]
         root_class=root, support_class=support, default_feature_set=default,
         classes=tuple(sorted(classes, key=lambda c: c.iri)), typical_values=tuple(typical), relations=tuple(relations),
         features=tuple(features.values()), feature_sets=tuple(sets),

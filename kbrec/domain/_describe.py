@@ -15,7 +15,8 @@ def describe(model: DomainModel) -> str:
         f"Domain {model.name}: {model.label}",
         f"  ontology     {model.ontology_iri}  (version {model.version_iri or '-'}; {model.version_info or 'no versionInfo'})",
         f"  source       {model.source}",
-        f"  primitives   {model.primitive_kind}; context range {model.context_range:g} m",
+        f"  primitives   {model.primitive_kind}; context range {model.context_range:g} m; contact tolerance {model.contact_tolerance:g} m"
+        + (f"; scene extent {model.scene_extent:g} m" if model.scene_extent else ""),
     ]
     if model.support_class:
         lines.append(f"  support      {model.support_class.name}")

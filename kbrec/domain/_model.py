@@ -165,6 +165,9 @@ class DomainModel:
         Feature individuals and the sets that list them; ``default_feature_set`` is an IRI.
     qualitative_values : tuple of QualitativeValue
         The table null ... veryHigh with occurrence and relation probabilities and deviation factors.
+    context_range, scene_extent, contact_tolerance : float
+        Metres: largest gap for a scene-graph edge; side of the region synthetic scenes scatter free objects over
+        (None for domains on a support); largest gap at which primitives touch (default 0.02 m).
     """
 
     iri: str
@@ -175,6 +178,8 @@ class DomainModel:
     version_info: str | None
     primitive_kind: PrimitiveKind
     context_range: float
+    scene_extent: float | None
+    contact_tolerance: float
     root_class: str
     support_class: ObjectClass | None
     default_feature_set: str

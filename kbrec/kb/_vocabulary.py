@@ -71,6 +71,8 @@ class KBREC(DefinedNamespace):
     featureName: URIRef
     isMeasured: URIRef
     contextRange: URIRef
+    sceneExtent: URIRef
+    contactTolerance: URIRef
     hasTypicalValue: URIRef
     hasArea: URIRef
     hasCentroidHeight: URIRef

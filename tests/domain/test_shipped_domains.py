@@ -48,6 +48,7 @@ def test_office_classes_hierarchy_and_occurrence(office) -> None:
     assert top.parents == ("https://w3id.org/kbrec/ontologies/office#Furniture",)
     assert top.occurrence_probability == 0.9
     assert office.resolve_class("Wall").max_instances == 3
+    assert (office.context_range, office.scene_extent, office.contact_tolerance) == (1.0, 4.0, 0.1)
     assert {c.name for c in office.classes if not c.recognisable} == {"Object", "Building", "Furniture", "Device"}
 
 
@@ -100,6 +101,7 @@ def test_tabletop_domain(tabletop) -> None:
     assert tabletop.class_names == TABLETOP
     assert tabletop.support_class is not None and tabletop.support_class.name == "Table"
     assert not tabletop.support_class.recognisable
+    assert tabletop.scene_extent is None and tabletop.contact_tolerance == 0.01
     rels = {(r.subject_iri.rsplit("#")[1], r.property_name, r.object_iri.rsplit("#")[1]) for r in tabletop.relations}
     assert {("Fork", "isLeftOf", "Plate"), ("Knife", "isRightOf", "Plate"), ("Spoon", "isRightOf", "Plate")} <= rels
     unary = [tabletop.feature(i).name for i in tabletop.feature_set().features if tabletop.feature(i).kind == "unary"]

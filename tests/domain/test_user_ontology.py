@@ -70,6 +70,7 @@ def write_kitchen(folder: Path) -> Path:
     g.add((KITCHEN.domain, RDF.type, KBREC.Domain))
     g.add((KITCHEN.domain, KBREC.primitiveKind, KBREC.orientedBox))
     g.add((KITCHEN.domain, KBREC.contextRange, Literal("0.5", datatype=XSD.decimal)))
+    g.add((KITCHEN.domain, KBREC.sceneExtent, Literal("3.0", datatype=XSD.decimal)))
     g.add((KITCHEN.domain, KBREC.defaultFeatureSet, KITCHEN.basic))
     g.add((KITCHEN.domain, KBREC.rootClass, KITCHEN.Thing))
     path = folder / "kitchen.owl"
