@@ -34,6 +34,8 @@ examples:
   kbrec validate ontologies/ my_domain.owl    check every .owl file of a folder, and one of your own
   kbrec domain tabletop                       what kbrec knows about the restaurant table
   kbrec domain office --json > office.json    the same as JSON, for scripts
+  kbrec synth office -n 1500 -o office.jsonl  1500 synthetic training scenes, as a scene file
+  kbrec scenes office.jsonl --domain office   validate a scene file and count its objects per class
   kbrec demo                                  the main job: validate and describe every shipped domain
 
 Run 'kbrec COMMAND --help' for a command's options.
@@ -101,6 +103,57 @@ def _cmd_domain(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from kbrec.domain import load_domain
+    from kbrec.synth import write_synthetic
+
+    try:
+        domain = load_domain(args.ontology)
+        summary = write_synthetic(domain, args.n, args.output, random_state=args.seed, block_size=args.block_size,
+                                  progress=not args.quiet)
+    except KbrecError as exc:
+        print(f"kbrec synth: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(summary)
+    return EXIT_OK
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    from kbrec.scenes import summarise_scene_file
+
+    classes, resolve = None, None
+    try:
+        if args.domain:
+            from kbrec.domain import load_domain
+
+            domain = load_domain(args.domain)
+            classes = domain.class_names
+
+            def resolve(label: str) -> str:
+                try:
+                    return domain.resolve_class(label).name
+                except KeyError:
+                    return label
+
+        summary = summarise_scene_file(args.file, classes=classes, skip_invalid=args.skip_invalid, resolve_label=resolve)
+    except KbrecError as exc:
+        print(f"kbrec scenes: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for line in summary["skipped"]:
+        print(f"kbrec scenes: skipped {line}", file=sys.stderr)
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        print()
+    else:
+        print(f"{summary['file']}: {summary['scenes']} scenes, {summary['objects']} objects "
+              f"({summary['unlabelled']} unlabelled, {summary['with_confidence']} with confidences), "
+              f"{summary['edges']} edges in {summary['scenes_with_edges']} scenes that list them, "
+              f"{summary['scenes_with_support']} with a support; {len(summary['skipped'])} skipped")
+        for name, count in summary["objects_per_class"].items():
+            print(f"  {name:<20} {count}")
+    return EXIT_OK
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kbrec.demo import run_demo
 
@@ -139,6 +192,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("ontology", metavar="ONTOLOGY", help="ontology file or shipped domain name (office, home, tabletop)")
     p.add_argument("--json", action="store_true", help="print the domain model as JSON")
     p.set_defaults(func=_cmd_domain)
+
+    p = sub.add_parser("synth", help="sample synthetic training scenes from an ontology into a scene file",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Sample scenes with the four published steps: include each class with its occurrence\n"
+                                   "probability, draw its typical values from truncated Gaussians, sample its relations and place\n"
+                                   "the objects in 3-D so that the relations hold; edges join objects within the domain's context\n"
+                                   "range. The output is a JSON Lines scene file (header line, then one scene per line).",
+                       epilog="examples:\n  kbrec synth office -n 1500 --seed 0 -o office-1500.jsonl\n"
+                              "  kbrec synth my_domain.owl -n 100000 -o big.jsonl --block-size 20000")
+    p.add_argument("ontology", metavar="ONTOLOGY", help="ontology file or shipped domain name")
+    p.add_argument("-n", type=int, default=1000, help="number of scenes (default: 1000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed; the same seed and -n give the same scenes (default: 0)")
+    p.add_argument("-o", "--output", required=True, help="scene file to write (JSON Lines, written atomically)")
+    p.add_argument("--block-size", type=int, default=10_000, help="scenes generated together, bounding memory (default: 10000)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_synth)
+
+    p = sub.add_parser("scenes", help="validate a scene file and summarise what it holds",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Read a scene file (JSON Lines or one JSON document), validating every scene against the\n"
+                                   "schema and the checks a schema cannot make (finite numbers, unique ids, known labels, edges\n"
+                                   "between existing objects), and print counts per class. Each problem names its path.",
+                       epilog="exit status: 0 readable, 2 problems (or, with --skip-invalid, only an unreadable file)\n\n"
+                              "examples:\n  kbrec scenes office.jsonl\n  kbrec scenes my_dataset.json --domain office --skip-invalid")
+    p.add_argument("file", metavar="FILE", help="scene file")
+    p.add_argument("--domain", metavar="ONTOLOGY", help="check labels against this domain's classes (names, labels or IRIs)")
+    p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes, list them on stderr, and go on")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_cmd_scenes)
 
     p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
                        description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"

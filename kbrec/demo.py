@@ -7,7 +7,9 @@ import time
 import warnings
 
 from kbrec._errors import KbrecError, ReasonerUnavailableWarning
-from kbrec.domain import describe
+from kbrec.domain import DomainModel, describe
+from kbrec.features import FeatureExtractor
+from kbrec.synth import SceneGenerator
 from kbrec.validation import validate
 
 __all__ = ["run_demo"]
@@ -36,6 +38,8 @@ def run_demo(domains: list[str], *, reasoner: str = "auto") -> int:
         if report.domain is not None:
             print(describe(report.domain))
             print()
+            print(_synthesis(report.domain))
+            print()
         if not report.conforms:
             status = max(status, 1)
         reasoner_name = report.reasoner.reasoner if report.reasoner else "no reasoner"
@@ -43,3 +47,18 @@ def run_demo(domains: list[str], *, reasoner: str = "auto") -> int:
     print("Summary:")
     print("\n".join(summary))
     return status
+
+
+def _synthesis(domain: DomainModel, n_scenes: int = 1500) -> str:
+    """Sample synthetic scenes with all features and say what came out."""
+    start = time.perf_counter()
+    batch = SceneGenerator(domain, random_state=0).sample(n_scenes)
+    graph = FeatureExtractor(domain).transform(batch)
+    seconds = time.perf_counter() - start
+    counts = {name: 0 for name in domain.class_names}
+    for label in batch.labels:
+        counts[domain.class_names[label]] += 1
+    top = ", ".join(f"{name} {count}" for name, count in sorted(counts.items(), key=lambda kv: -kv[1]))
+    return (f"Synthetic scenes: {n_scenes} scenes, {batch.n_nodes} objects, {len(graph.edges)} edges, "
+            f"{graph.node_features.shape[1]} unary + {graph.edge_features.shape[1]} pairwise features "
+            f"(feature set {FeatureExtractor(domain).feature_set.notation}) in {seconds:.2f} s\n  objects: {top}")

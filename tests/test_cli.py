@@ -24,7 +24,7 @@ def test_help_lists_commands_and_examples(capsys) -> None:
         assert word in out
 
 
-@pytest.mark.parametrize("command", ["validate", "domain", "demo"])
+@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "demo"])
 def test_each_subcommand_has_help(command: str, capsys) -> None:
     with pytest.raises(SystemExit):
         main([command, "--help"])
@@ -82,3 +82,40 @@ def test_console_script_demo_runs_end_to_end() -> None:
     for name in ("office", "home", "tabletop"):
         assert f"Domain {name}" in done.stdout
     assert "Summary:" in done.stdout and "HermiT" in done.stdout
+
+
+def test_synth_writes_a_scene_file(tmp_path, capsys) -> None:
+    from kbrec.scenes import read_scenes
+
+    out = tmp_path / "office.jsonl"
+    assert main(["synth", "office", "-n", "120", "--seed", "4", "-o", str(out), "-q"]) == 0
+    assert f"wrote 120 scenes" in capsys.readouterr().out
+    batch = read_scenes(out)
+    assert batch.n_scenes == 120 and batch.class_names[0] == "ChairBackRest"
+    again = tmp_path / "again.jsonl"
+    main(["synth", "office", "-n", "120", "--seed", "4", "-o", str(again), "-q"])
+    strip = lambda p: [l for l in p.read_text().splitlines()[1:]]  # noqa: E731 - the header holds a timestamp
+    assert strip(out) == strip(again)
+
+
+def test_synth_bad_ontology_exits_2(tmp_path, capsys) -> None:
+    assert main(["synth", str(tmp_path / "none.owl"), "-n", "5", "-o", str(tmp_path / "x.jsonl")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_scenes_summary_and_skip_invalid(tmp_path, capsys) -> None:
+    out = tmp_path / "office.jsonl"
+    main(["synth", "office", "-n", "40", "-o", str(out), "-q"])
+    capsys.readouterr()
+    assert main(["scenes", str(out), "--domain", "office", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["scenes"] == 40 and sum(summary["objects_per_class"].values()) == summary["objects"]
+    lines = out.read_text().splitlines()
+    lines[3] = lines[3].replace('"label":"TableTop"', '"label":"Desk"').replace('"label":"Wall"', '"label":"Desk"')
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("\n".join(lines) + "\n")
+    assert main(["scenes", str(bad), "--domain", "office"]) == 2
+    assert "unknown class 'Desk'" in capsys.readouterr().err
+    assert main(["scenes", str(bad), "--domain", "office", "--skip-invalid"]) == 0
+    captured = capsys.readouterr()
+    assert "39 scenes" in captured.out and "skipped scenes[2] (line 4)" in captured.err

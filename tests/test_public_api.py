@@ -4,7 +4,8 @@ import importlib
 
 import pytest
 
-PACKAGES = ["kbrec", "kbrec.kb", "kbrec.domain", "kbrec.validation"]
+PACKAGES = ["kbrec", "kbrec.kb", "kbrec.domain", "kbrec.validation", "kbrec.geometry", "kbrec.scenes", "kbrec.features",
+            "kbrec.synth"]
 
 
 @pytest.mark.parametrize("package", PACKAGES)

@@ -39,7 +39,8 @@ def _annotated_subclass(g: Graph, cls: URIRef, prop: URIRef, kind: URIRef, value
     g.add((axiom, annotation, qv))
 
 
-def write_kitchen(folder: Path) -> Path:
+def write_kitchen(folder: Path, sizes: bool = False) -> Path:
+    """The kitchen ontology; with ``sizes`` every class also gets a length, width and height (boxes to synthesise)."""
     g = Graph()
     g.add((KITCHEN_IRI, RDF.type, OWL.Ontology))
     g.add((KITCHEN_IRI, OWL.imports, CORE_IRI))
@@ -56,6 +57,10 @@ def write_kitchen(folder: Path) -> Path:
     _annotated_subclass(g, KITCHEN.Kettle, KBREC.hasSize, OWL.hasValue, Literal("0.004", datatype=XSD.decimal), KBREC.variability, KBREC.medium)
     _annotated_subclass(g, KITCHEN.Counter, KBREC.hasCentroidHeight, OWL.hasValue, Literal("0.9", datatype=XSD.decimal), KBREC.variability, KBREC.veryLow)
     _annotated_subclass(g, KITCHEN.Kettle, KBREC.isOn, OWL.someValuesFrom, KITCHEN.Counter, KBREC.frequency, KBREC.veryHigh)
+    if sizes:
+        for name, (length, width, height) in {"Counter": (2.0, 0.6, 0.05), "Kettle": (0.2, 0.15, 0.25), "Toaster": (0.3, 0.2, 0.2)}.items():
+            for prop, value in ((KBREC.hasLength, length), (KBREC.hasWidth, width), (KBREC.hasHeight, height)):
+                _annotated_subclass(g, KITCHEN[name], prop, OWL.hasValue, Literal(str(value), datatype=XSD.decimal), KBREC.variability, KBREC.low)
     for name, comp in [("height", KBREC.centroidHeight), ("size", KBREC.volume)]:
         g.add((KITCHEN[name], RDF.type, KBREC.UnaryFeature))
         g.add((KITCHEN[name], KBREC.computedBy, comp))

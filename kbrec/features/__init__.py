@@ -1,0 +1,8 @@
+"""Features: the registry of computations bound to the ontology's feature individuals, edges and extraction."""
+
+from kbrec.features import _computations  # noqa: F401  (registers the computations)
+from kbrec.features._edges import context_edges
+from kbrec.features._extract import FeatureExtractor, GraphFeatures
+from kbrec.features._registry import PAIRWISE, UNARY, FeatureContext
+
+__all__ = ["FeatureContext", "FeatureExtractor", "GraphFeatures", "PAIRWISE", "UNARY", "context_edges"]

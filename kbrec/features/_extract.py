@@ -1,0 +1,112 @@
+"""Feature extraction for a SceneBatch: the features of a domain's feature set, as node and edge matrices."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kbrec.domain import DomainModel, Feature
+from kbrec.features._edges import context_edges
+from kbrec.features._registry import PAIRWISE, UNARY, FeatureContext
+from kbrec.scenes import SceneBatch
+
+__all__ = ["GraphFeatures", "FeatureExtractor"]
+
+
+@dataclass(frozen=True)
+class GraphFeatures:
+    """A batch of scene graphs with features, ready for a recogniser.
+
+    Attributes
+    ----------
+    node_features : ndarray of shape (n_nodes, n_unary); NaN marks a missing value
+    edges : ndarray of int, shape (n_edges, 2)
+    edge_features : ndarray of shape (n_edges, n_pairwise)
+    node_ptr : ndarray of int, shape (n_scenes + 1,)
+    labels : ndarray of int, shape (n_nodes,), -1 where unlabelled
+    confidence : ndarray of shape (n_nodes, n_classes) or None
+    unary_names, pairwise_names : tuple of str
+    """
+
+    node_features: NDArray[np.float64]
+    edges: NDArray[np.int64]
+    edge_features: NDArray[np.float64]
+    node_ptr: NDArray[np.int64]
+    labels: NDArray[np.int64]
+    confidence: NDArray[np.float64] | None
+    unary_names: tuple[str, ...]
+    pairwise_names: tuple[str, ...]
+    class_names: tuple[str, ...]
+
+
+class FeatureExtractor:
+    """Computes a domain's features for scene batches; which features comes from a feature set in the ontology.
+
+    Parameters
+    ----------
+    domain : DomainModel
+    feature_set : str, optional
+        Notation (``#2``), name or IRI of one of the domain's feature sets; the domain's default when omitted.
+
+    Notes
+    -----
+    An object that carries a value under a feature's name (``features`` in the scene file) keeps that value; the
+    computation fills in the others. A measured feature no object carries, or a computation that needs a support
+    surface in a scene without one, gives NaN: a missing value, not an error.
+    """
+
+    def __init__(self, domain: DomainModel, feature_set: str | None = None) -> None:
+        self.domain = domain
+        self.feature_set = domain.feature_set(feature_set)
+        chosen = [domain.feature(i) for i in self.feature_set.features]
+        self.unary_features: tuple[Feature, ...] = tuple(f for f in chosen if f.kind == "unary")
+        self.pairwise_features: tuple[Feature, ...] = tuple(f for f in chosen if f.kind == "pairwise")
+
+    @property
+    def unary_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.unary_features)
+
+    @property
+    def pairwise_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.pairwise_features)
+
+    def context(self, batch: SceneBatch) -> FeatureContext:
+        return FeatureContext(batch.primitives, batch.scene_of, batch.supports, self.domain.contact_tolerance)
+
+    def edges(self, batch: SceneBatch) -> NDArray[np.int64]:
+        """The batch's own edges, or those within the domain's context range."""
+        if batch.edges is not None:
+            return batch.edges
+        return context_edges(batch.node_ptr, batch.primitives, self.domain.context_range)
+
+    def unary(self, batch: SceneBatch, context: FeatureContext | None = None) -> NDArray[np.float64]:
+        """Node feature matrix, shape (n_nodes, n_unary)."""
+        ctx = context or self.context(batch)
+        out = np.full((batch.n_nodes, len(self.unary_features)), np.nan)
+        for k, f in enumerate(self.unary_features):
+            given = batch.measured.get(f.name)
+            if f.computation is not None:
+                out[:, k] = UNARY[f.computation](ctx)
+            if given is not None:
+                has = np.isfinite(given)
+                out[has, k] = given[has]
+        return out
+
+    def pairwise(self, batch: SceneBatch, edges: NDArray[np.int64], context: FeatureContext | None = None) -> NDArray[np.float64]:
+        """Edge feature matrix, shape (n_edges, n_pairwise), for pairs (i, j) in ``edges``."""
+        ctx = context or self.context(batch)
+        out = np.full((len(edges), len(self.pairwise_features)), np.nan)
+        i, j = edges[:, 0], edges[:, 1]
+        for k, f in enumerate(self.pairwise_features):
+            if f.computation is not None and len(edges):
+                out[:, k] = PAIRWISE[f.computation](ctx, i, j)
+        return out
+
+    def transform(self, batch: SceneBatch) -> GraphFeatures:
+        """Edges plus node and edge features for a whole batch."""
+        ctx = self.context(batch)
+        edges = self.edges(batch)
+        return GraphFeatures(self.unary(batch, ctx), edges, self.pairwise(batch, edges, ctx), batch.node_ptr, batch.labels,
+                             batch.confidence, self.unary_names, self.pairwise_names, batch.class_names)

@@ -1,0 +1,31 @@
+"""Scenes: the block-diagonal SceneBatch and the versioned JSON Lines scene file with its JSON Schema."""
+
+from kbrec.scenes._batch import SceneBatch
+from kbrec.scenes._summary import summarise_scene_file
+from kbrec.scenes._io import (
+    FORMAT,
+    VERSION,
+    ReadReport,
+    SceneFileError,
+    iter_scene_batches,
+    make_header,
+    read_scenes,
+    scene_dicts,
+    schema,
+    write_scenes,
+)
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "ReadReport",
+    "SceneBatch",
+    "SceneFileError",
+    "iter_scene_batches",
+    "make_header",
+    "read_scenes",
+    "scene_dicts",
+    "schema",
+    "summarise_scene_file",
+    "write_scenes",
+]

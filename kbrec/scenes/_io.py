@@ -1,0 +1,521 @@
+"""The versioned scene file: JSON Lines (header line, then one scene per line), read as streamed batches.
+
+Reading validates each scene against ``scene-file.schema.json`` and then checks what a schema cannot: finite
+numbers, unique ids, known class labels, edges between existing objects, proper rotation matrices. Every problem
+is reported with its path (``scenes[3].objects[7].centroid: expected 3 numbers``).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import fastjsonschema
+import jsonschema
+import numpy as np
+
+from kbrec._errors import KbrecError
+from kbrec.geometry import Primitives, Supports
+from kbrec.scenes._batch import SceneBatch
+
+__all__ = ["FORMAT", "VERSION", "SceneFileError", "ReadReport", "schema", "iter_scene_batches", "read_scenes",
+           "write_scenes", "scene_dicts", "make_header"]
+
+FORMAT, VERSION = "kbrec-scenes", 1
+_SCHEMA_PATH = Path(__file__).with_name("scene-file.schema.json")
+
+
+class SceneFileError(KbrecError, ValueError):
+    """A scene file cannot be read: each problem names the file and the path inside it."""
+
+    def __init__(self, source: str, problems: list[str]) -> None:
+        self.source, self.problems = source, list(problems)
+        shown = "\n".join(f"  - {p}" for p in self.problems[:20])
+        more = f"\n  ... and {len(self.problems) - 20} more" if len(self.problems) > 20 else ""
+        hint = "\n(use --skip-invalid to skip bad scenes and report them)" if len(self.problems) else ""
+        super().__init__(f"{source}: {len(self.problems)} problem(s) in the scene file:\n{shown}{more}{hint}")
+
+
+@dataclass
+class ReadReport:
+    """What a lenient read (``skip_invalid=True``) skipped, one message per scene."""
+
+    skipped: list[str] = field(default_factory=list)
+    scenes_read: int = 0
+
+
+@functools.lru_cache(maxsize=1)
+def schema() -> dict[str, Any]:
+    """The JSON Schema of scene files (``kbrec/scenes/scene-file.schema.json``)."""
+    return json.loads(_SCHEMA_PATH.read_text(encoding="utf-8"))
+
+
+@functools.lru_cache(maxsize=4)
+def _validators(part: str) -> tuple[Any, jsonschema.protocols.Validator]:
+    sub = {"$schema": schema()["$schema"], "$defs": schema()["$defs"], "$ref": f"#/$defs/{part}"}
+    return fastjsonschema.compile(sub), jsonschema.Draft202012Validator(sub)
+
+
+def _path(prefix: str, parts: Iterable[Any]) -> str:
+    out = prefix
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else f".{p}"
+    return out
+
+
+def _explain(error: jsonschema.ValidationError, prefix: str) -> list[str]:
+    # A oneOf over geometries: report the branch the object asked for by its "type".
+    if error.validator == "oneOf" and error.context and isinstance(error.instance, dict):
+        kinds = {"box": 0, "patch": 1}
+        branch = kinds.get(error.instance.get("type"))
+        if branch is not None:
+            sub = [e for e in error.context if e.relative_schema_path and e.relative_schema_path[0] == branch]
+            if sub:
+                return [m for e in sub for m in _explain(e, prefix)]
+    where = _path(prefix, error.absolute_path)
+    expected = error.schema.get("x-expected") if isinstance(error.schema, dict) else None
+    if error.validator == "required":
+        return [f"{where}: {error.message}"]
+    if error.validator in ("additionalProperties", "enum"):
+        return [f"{where}: {error.message}"]
+    return [f"{where}: {expected or error.message}"]
+
+
+def _schema_problems(instance: Any, part: str, prefix: str) -> list[str]:
+    fast, full = _validators(part)
+    try:
+        fast(instance)
+        return []
+    except fastjsonschema.JsonSchemaException:
+        pass
+    problems = [m for e in sorted(full.iter_errors(instance), key=lambda e: list(map(str, e.absolute_path))) for m in _explain(e, prefix)]
+    return problems or [f"{prefix}: does not match the scene schema"]
+
+
+def _finite(values: Any) -> bool:
+    """True when every number in a (nested) list is finite; pure Python, as it runs once per object."""
+    if isinstance(values, (int, float)):
+        return math.isfinite(values)
+    return all(_finite(v) for v in values)
+
+
+def _is_rotation(m: list[list[float]]) -> bool:
+    """Columns orthonormal (to 1e-3) and determinant +1, for a 3x3 matrix given as rows."""
+    cols = [[m[0][k], m[1][k], m[2][k]] for k in range(3)]
+    for a in range(3):
+        for b in range(a, 3):
+            dot = sum(cols[a][r] * cols[b][r] for r in range(3))
+            if abs(dot - (1.0 if a == b else 0.0)) > 1e-3:
+                return False
+    x, y, z = cols
+    det = x[0] * (y[1] * z[2] - y[2] * z[1]) - x[1] * (y[0] * z[2] - y[2] * z[0]) + x[2] * (y[0] * z[1] - y[1] * z[0])
+    return det > 0
+
+
+class _ChunkBuilder:
+    """Turns validated scene dictionaries into one SceneBatch."""
+
+    def __init__(self, classes: list[str], dynamic: bool, resolve_label: Any) -> None:
+        self.classes, self.dynamic, self.resolve_label = classes, dynamic, resolve_label
+        self.reset()
+
+    def reset(self) -> None:
+        self.scene_ids: list[str] = []
+        self.sizes: list[int] = []
+        self.object_ids: list[str] = []
+        self.labels: list[int] = []
+        self.kinds: list[bool] = []
+        self.centroid: list[list[float]] = []
+        self.axes: list[np.ndarray] = []
+        self.extents: list[list[float]] = []
+        self.area: list[float] = []
+        self.measured: list[dict[str, float]] = []
+        self.confidence: list[list[float] | None] = []
+        self.tracks: list[str] = []
+        self.edges: list[list[int]] = []
+        self.any_edges_missing = False
+        self.support_centre: list[list[float]] = []
+        self.support_polygon: list[list[list[float]]] = []
+        self.metadata: list[dict[str, object]] = []
+
+    def label_index(self, label: str | None, where: str, problems: list[str]) -> int:
+        if label is None:
+            return -1
+        name = self.resolve_label(label)
+        if name in self.classes:
+            return self.classes.index(name)
+        if self.dynamic:
+            self.classes.append(name)
+            return len(self.classes) - 1
+        problems.append(f"{where}.label: unknown class {label!r}; known: {', '.join(self.classes)} "
+                        "(map foreign labels with a label map, or skip such scenes with --skip-invalid)")
+        return -1
+
+    def add(self, scene: dict[str, Any], where: str) -> list[str]:
+        """Check one schema-valid scene and append it; returns its problems (nothing is appended then)."""
+        problems: list[str] = []
+        ids: dict[str, int] = {}
+        rows = []
+        for k, obj in enumerate(scene["objects"]):
+            at = f"{where}.objects[{k}]"
+            if obj["id"] in ids:
+                problems.append(f"{at}.id: duplicate object id {obj['id']!r} (also objects[{ids[obj['id']]}])")
+            ids[obj["id"]] = k
+            label = self.label_index(obj.get("label"), at, problems)
+            geometry = _geometry(obj["geometry"], f"{at}.geometry", problems)
+            features = obj.get("features") or {}
+            measured = {}
+            for name, value in features.items():
+                if value is None:
+                    continue
+                if not math.isfinite(value):
+                    problems.append(f"{at}.features.{name}: {value} is not a finite number (leave the feature out when unknown)")
+                measured[name] = float(value)
+            conf = _confidence(obj.get("confidence"), self.classes, f"{at}.confidence", problems)
+            rows.append((obj["id"], label, geometry, measured, conf, str(obj.get("track", ""))))
+        edges = []
+        if "edges" in scene:
+            for e, (a, b) in enumerate(scene["edges"]):
+                for end in (a, b):
+                    if end not in ids:
+                        problems.append(f"{where}.edges[{e}]: no object with id {end!r} in this scene")
+                if a == b:
+                    problems.append(f"{where}.edges[{e}]: an edge joins an object to itself ({a!r})")
+                elif a in ids and b in ids:
+                    edges.append(sorted((ids[a], ids[b])))
+        support = scene.get("support")
+        if support is not None:
+            if not _finite(support["centroid"]) or not _finite(support["polygon"]):
+                problems.append(f"{where}.support: NaN or infinite coordinates")
+        if problems:
+            return problems
+        offset = len(self.object_ids)
+        self.scene_ids.append(scene["id"])
+        self.sizes.append(len(rows))
+        for oid, label, (is_patch, c, ax, ext, area), measured, conf, track in rows:
+            self.object_ids.append(oid)
+            self.labels.append(label)
+            self.kinds.append(is_patch)
+            self.centroid.append(c)
+            self.axes.append(ax)
+            self.extents.append(ext)
+            self.area.append(area)
+            self.measured.append(measured)
+            self.confidence.append(conf)
+            self.tracks.append(track)
+        if "edges" in scene:
+            self.edges += [[offset + a, offset + b] for a, b in edges]
+        else:
+            self.any_edges_missing = True
+        if support is not None:
+            self.support_centre.append(list(map(float, support["centroid"])))
+            self.support_polygon.append([list(map(float, p)) for p in _counter_clockwise(support["polygon"])])
+        else:
+            self.support_centre.append([math.nan] * 3)
+            self.support_polygon.append([[math.nan, math.nan]] * 3)
+        self.metadata.append(dict(scene.get("metadata") or {}))
+        return []
+
+    def build(self) -> SceneBatch:
+        n = len(self.object_ids)
+        names = sorted({k for m in self.measured for k in m})
+        measured = {k: np.array([m.get(k, np.nan) for m in self.measured]) for k in names}
+        confidence = None
+        if any(c is not None for c in self.confidence):
+            confidence = np.full((n, len(self.classes)), np.nan)
+            for i, c in enumerate(self.confidence):
+                if c is not None:
+                    confidence[i, : len(c)] = c
+        max_v = max((len(p) for p in self.support_polygon), default=3)
+        polygon = np.array([p + [p[-1]] * (max_v - len(p)) for p in self.support_polygon], dtype=float).reshape(-1, max_v, 2)
+        prims = Primitives(np.array(self.centroid, dtype=float).reshape(n, 3), np.array(self.axes, dtype=float).reshape(n, 3, 3),
+                           np.array(self.extents, dtype=float).reshape(n, 3), np.array(self.kinds, dtype=bool),
+                           np.array(self.area, dtype=float))
+        batch = SceneBatch(
+            np.array(self.scene_ids, dtype=str), np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.int64),
+            np.array(self.object_ids, dtype=str), np.array(self.labels, dtype=np.int64), prims, measured, confidence,
+            np.array(self.tracks, dtype=str), Supports(np.array(self.support_centre, dtype=float).reshape(-1, 3), polygon),
+            None if self.any_edges_missing else np.array(self.edges, dtype=np.int64).reshape(-1, 2),
+            tuple(self.classes), tuple(self.metadata))
+        self.reset()
+        return batch
+
+
+def _counter_clockwise(points: list[list[float]]) -> list[list[float]]:
+    pts = np.asarray(points, dtype=float)
+    x, y = pts[:, 0], pts[:, 1]
+    signed = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    return points if signed >= 0 else points[::-1]
+
+
+_IDENTITY = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+
+
+def _geometry(g: dict[str, Any], where: str, problems: list[str]) -> tuple[bool, list[float], Any, list[float], float]:
+    if not all(_finite(v) for k, v in g.items() if k != "type"):
+        problems.append(f"{where}: NaN or infinite coordinates")
+        return False, [0.0] * 3, _IDENTITY, [0.0] * 3, math.nan
+    centroid = list(map(float, g["centroid"]))
+    if g["type"] == "box":
+        if "rotation" in g:
+            if not _is_rotation(g["rotation"]):
+                problems.append(f"{where}.rotation: not a rotation matrix (columns must be orthonormal axes with determinant +1)")
+            axes = g["rotation"]
+        elif "yaw" in g:
+            c, s = math.cos(g["yaw"]), math.sin(g["yaw"])
+            axes = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        else:
+            axes = _IDENTITY
+        return False, centroid, axes, list(map(float, g["extents"])), math.nan
+    normal = np.asarray(g["normal"], dtype=float)
+    norm = np.linalg.norm(normal)
+    if norm < 1e-9:
+        problems.append(f"{where}.normal: the zero vector is not a normal")
+        return True, centroid, _IDENTITY, [0.0] * 3, math.nan
+    normal /= norm
+    if "polygon" in g:
+        pts = np.asarray(g["polygon"], dtype=float)
+        flat = pts - pts.mean(axis=0)
+        flat -= np.outer(flat @ normal, normal)
+        _, _, vt = np.linalg.svd(flat, full_matrices=False)
+        u = vt[0] - normal * (vt[0] @ normal)
+        u /= np.linalg.norm(u)
+        v = np.cross(normal, u)
+        uv = np.stack([flat @ u, flat @ v], axis=1)
+        extents = [float(np.ptp(uv[:, 0])), float(np.ptp(uv[:, 1]))]
+        area = float(0.5 * abs(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1])))
+        area = float(g.get("area", area))
+    else:
+        axis = np.asarray(g.get("axis", [0.0, 0.0, 0.0]), dtype=float)
+        axis -= normal * (axis @ normal)
+        if np.linalg.norm(axis) < 1e-9:
+            axis = np.cross([0.0, 0.0, 1.0], normal)
+            if np.linalg.norm(axis) < 1e-9:
+                axis = np.array([1.0, 0.0, 0.0])
+        u = axis / np.linalg.norm(axis)
+        v = np.cross(normal, u)
+        extents = list(map(float, g["extents"]))
+        area = float(g.get("area", math.nan))
+    return True, centroid, np.stack([u, v, normal], axis=1), [extents[0], extents[1], 0.0], area
+
+
+def _confidence(value: Any, classes: list[str], where: str, problems: list[str]) -> list[float] | None:
+    if value is None:
+        return None
+    if isinstance(value, dict):
+        unknown = [k for k in value if k not in classes]
+        if unknown:
+            problems.append(f"{where}: unknown class(es) {', '.join(map(repr, unknown))}; known: {', '.join(classes)}")
+            return None
+        vector = [float(value.get(c, 0.0)) for c in classes]
+    else:
+        if len(value) != len(classes):
+            problems.append(f"{where}: {len(value)} values for {len(classes)} classes (the header's 'classes' order)")
+            return None
+        vector = [float(v) for v in value]
+    if not _finite(vector):
+        problems.append(f"{where}: NaN or infinite confidence")
+        return None
+    return vector
+
+
+def make_header(domain: str | None = None, classes: tuple[str, ...] | list[str] | None = None, **extra: object) -> dict[str, object]:
+    """A scene-file header: format, version, optional domain and class list, and any extra fields (source, seed)."""
+    header: dict[str, object] = {"format": FORMAT, "version": VERSION}
+    if domain:
+        header["domain"] = domain
+    if classes is not None:
+        header["classes"] = list(classes)
+    header.update({k: v for k, v in extra.items() if v is not None})
+    return header
+
+
+def _open_records(path: Path) -> tuple[dict[str, Any], Iterator[tuple[int, Any]]]:
+    """The header and an iterator of (line number, scene) for JSON Lines or a single JSON document."""
+    fh = open(path, encoding="utf-8")
+    first = fh.readline()
+    try:
+        head = json.loads(first)
+    except json.JSONDecodeError:
+        head = None
+    if isinstance(head, dict) and "format" in head:
+        def lines() -> Iterator[tuple[int, Any]]:
+            with fh:
+                for number, line in enumerate(fh, start=2):
+                    if not line.strip():
+                        continue
+                    try:
+                        yield number, json.loads(line)
+                    except json.JSONDecodeError as exc:
+                        raise SceneFileError(str(path), [f"line {number}: not valid JSON ({exc.msg} at column {exc.colno}); "
+                                                         "the file may be truncated"]) from None
+        return head, lines()
+    rest = first + fh.read()
+    fh.close()
+    try:
+        doc = json.loads(rest)
+    except json.JSONDecodeError as exc:
+        raise SceneFileError(str(path), [f"line {exc.lineno}: not valid JSON ({exc.msg}); the file may be truncated"]) from None
+    if not isinstance(doc, dict) or "header" not in doc or "scenes" not in doc:
+        raise SceneFileError(str(path), ["expected JSON Lines whose first line is a header with \"format\": \"kbrec-scenes\", "
+                                         "or one JSON object with \"header\" and \"scenes\""])
+    scenes = doc["scenes"]
+    if not isinstance(scenes, list):
+        raise SceneFileError(str(path), ["scenes: expected a list of scenes"])
+    return doc["header"], iter([(0, s) for s in scenes])
+
+
+def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str] | None = None, chunk_size: int = 1000,
+                       skip_invalid: bool = False, report: ReadReport | None = None,
+                       resolve_label: Any = None) -> Iterator[SceneBatch]:
+    """Stream a scene file as batches of at most ``chunk_size`` scenes.
+
+    Parameters
+    ----------
+    classes : sequence of str, optional
+        Class names labels must belong to (a domain's ``class_names``); default: the header's ``classes``, or the
+        labels in order of first appearance.
+    skip_invalid : bool, default=False
+        Skip scenes with problems (recorded in ``report.skipped``) instead of raising.
+    resolve_label : callable, optional
+        Maps a label (name or IRI) to a class name, e.g. ``lambda l: domain.resolve_class(l).name``.
+
+    Raises
+    ------
+    SceneFileError
+        The file is not a scene file, or a scene has problems and ``skip_invalid`` is False.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneFileError(str(path), ["no such file"])
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    header, records = _open_records(path)
+    problems = _schema_problems(header, "header", "header")
+    if problems:
+        raise SceneFileError(str(path), problems)
+    class_list = list(classes if classes is not None else header.get("classes", []))
+    dynamic = classes is None and "classes" not in header
+
+    def default_resolve(label: str) -> str:
+        return label.rsplit("#", 1)[-1] if "#" in label else label
+
+    builder = _ChunkBuilder(class_list, dynamic, resolve_label or default_resolve)
+    report = report if report is not None else ReadReport()
+    seen: set[str] = set()
+    errors: list[str] = []
+    for index, (line, scene) in enumerate(records):
+        where = f"scenes[{index}]" + (f" (line {line})" if line else "")
+        problems = _schema_problems(scene, "scene", f"scenes[{index}]")
+        if not problems:
+            if scene["id"] in seen:
+                problems = [f"scenes[{index}].id: duplicate scene id {scene['id']!r}"]
+            else:
+                seen.add(scene["id"])
+                problems = builder.add(scene, f"scenes[{index}]")
+        if problems:
+            if skip_invalid:
+                report.skipped.append(f"{where}: " + "; ".join(problems))
+                continue
+            errors += problems
+            if len(errors) >= 50:
+                break
+            continue
+        report.scenes_read += 1
+        if len(builder.scene_ids) >= chunk_size and not errors:
+            yield builder.build()
+    if errors:
+        raise SceneFileError(str(path), errors)
+    if builder.scene_ids:
+        yield builder.build()
+
+
+def read_scenes(path: str | Path, **kwargs: Any) -> SceneBatch:
+    """Read a whole scene file into one SceneBatch (see ``iter_scene_batches`` for the options)."""
+    batches = list(iter_scene_batches(path, **kwargs))
+    if not batches:
+        raise SceneFileError(str(path), ["the file holds no scenes"])
+    return SceneBatch.concatenate(batches)
+
+
+def _round(values: np.ndarray) -> list[Any]:
+    return np.round(values, 6).tolist()
+
+
+def scene_dicts(batch: SceneBatch) -> Iterator[dict[str, Any]]:
+    """The scenes of a batch as dictionaries of the file format."""
+    p = batch.primitives
+    centroid, extents, axes = _round(p.centroid), _round(p.extents), _round(p.axes)
+    area = p.area
+    by_scene_edges: dict[int, list[list[str]]] = {}
+    if batch.edges is not None and len(batch.edges):
+        scene_of = batch.scene_of[batch.edges[:, 0]]
+        for s, (a, b) in zip(scene_of.tolist(), batch.edges.tolist()):
+            by_scene_edges.setdefault(s, []).append([str(batch.object_ids[a]), str(batch.object_ids[b])])
+    measured = {k: v for k, v in batch.measured.items()}
+    present = batch.supports.present
+    for s in range(batch.n_scenes):
+        objects = []
+        for i in range(int(batch.node_ptr[s]), int(batch.node_ptr[s + 1])):
+            if p.is_patch[i]:
+                ax = p.axes[i]
+                geometry: dict[str, Any] = {"type": "patch", "centroid": centroid[i], "normal": _round(ax[:, 2]),
+                                            "axis": _round(ax[:, 0]), "extents": extents[i][:2]}
+                if math.isfinite(area[i]):
+                    geometry["area"] = round(float(area[i]), 6)
+            else:
+                geometry = {"type": "box", "centroid": centroid[i], "extents": extents[i], "rotation": axes[i]}
+            obj: dict[str, Any] = {"id": str(batch.object_ids[i])}
+            if batch.labels[i] >= 0:
+                obj["label"] = batch.class_names[batch.labels[i]]
+            obj["geometry"] = geometry
+            feats = {k: round(float(v[i]), 6) for k, v in measured.items() if math.isfinite(v[i])}
+            if feats:
+                obj["features"] = feats
+            if batch.confidence is not None and np.all(np.isfinite(batch.confidence[i])):
+                obj["confidence"] = _round(batch.confidence[i])
+            if batch.track_ids[i]:
+                obj["track"] = str(batch.track_ids[i])
+            objects.append(obj)
+        scene: dict[str, Any] = {"id": str(batch.scene_ids[s]), "objects": objects}
+        if batch.edges is not None:
+            scene["edges"] = by_scene_edges.get(s, [])
+        if present[s]:
+            poly = batch.supports.polygon[s]
+            keep = [0] + [k for k in range(1, len(poly)) if not np.allclose(poly[k], poly[k - 1])]
+            scene["support"] = {"centroid": _round(batch.supports.centre[s]), "polygon": _round(poly[keep])}
+        if batch.metadata and batch.metadata[s]:
+            scene["metadata"] = batch.metadata[s]
+        yield scene
+
+
+def write_scenes(path: str | Path, batches: Iterable[SceneBatch], header: dict[str, object]) -> int:
+    """Write batches as a JSON Lines scene file, atomically (temporary file, then rename). Returns the scene count."""
+    path = Path(path)
+    problems = _schema_problems(header, "header", "header")
+    if problems:
+        raise ValueError("invalid scene-file header: " + "; ".join(problems))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    count = 0
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(header, separators=(",", ":")) + "\n")
+            for batch in batches:
+                for scene in scene_dicts(batch):
+                    fh.write(json.dumps(scene, separators=(",", ":"), allow_nan=False) + "\n")
+                    count += 1
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return count

@@ -1,0 +1,9 @@
+"""Synthetic scenes sampled from a domain ontology: the published four-step generator, with 3-D geometry."""
+
+from kbrec.synth._generate import SampledRelations, SceneGenerator, generate_scenes, truncated_normal
+from kbrec.synth._plan import GenerationPlan, SynthesisError, compile_plan
+from kbrec.synth._relations import relation_holds
+from kbrec.synth._write import write_synthetic
+
+__all__ = ["GenerationPlan", "SampledRelations", "SceneGenerator", "SynthesisError", "compile_plan", "generate_scenes",
+           "relation_holds", "truncated_normal", "write_synthetic"]

@@ -1,0 +1,150 @@
+"""What the generator needs from a domain model, compiled once: slots, value distributions, relations, order."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kbrec._errors import KbrecError
+from kbrec.domain import DomainModel, local_name
+
+__all__ = ["GenerationPlan", "ValueSpec", "RelationSpec", "SynthesisError", "compile_plan", "RELATION_KINDS"]
+
+# How each relation property places its subject; user relations that are sub-properties of these behave alike.
+RELATION_KINDS = {"isOn": "on", "isUnder": "under", "isNearTo": "near", "isLeftOf": "left", "isRightOf": "right",
+                  "isBehind": "behind", "isInFrontOf": "front"}
+INVERSE = {"on": "under", "under": "on", "near": "near", "left": "right", "right": "left", "behind": "front", "front": "behind"}
+PRIORITY = {"on": 0, "under": 0, "left": 1, "right": 1, "behind": 1, "front": 1, "near": 2}
+
+_LWH = ("hasLength", "hasWidth", "hasHeight")
+
+
+class SynthesisError(KbrecError, ValueError):
+    """The domain model lacks what synthetic scenes need (named class, property and fix)."""
+
+
+@dataclass(frozen=True)
+class ValueSpec:
+    """A truncated Gaussian N(mean, std) on [lo, hi] for one typical value."""
+
+    mean: float
+    std: float
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class RelationSpec:
+    subject: int      # class index
+    kind: str         # on, under, near, left, right, behind, front
+    target: int       # class index
+    probability: float
+    name: str         # the relation property's local name
+
+
+@dataclass(frozen=True)
+class GenerationPlan:
+    """Slots (class, instance) in placement order and everything sampled per class."""
+
+    class_names: tuple[str, ...]
+    slot_class: np.ndarray          # (M,) class index of each slot, in placement order
+    slot_instance: np.ndarray       # (M,) instance number within its class
+    occurrence: np.ndarray          # (C,)
+    repetition: np.ndarray          # (C,)
+    max_instances: np.ndarray       # (C,)
+    values: tuple[dict[str, ValueSpec], ...]   # per class: property local name -> spec
+    shape: tuple[str, ...]          # per class: "patch", "box" or "lwh"
+    relations: tuple[RelationSpec, ...]
+    measured: tuple[tuple[str, str], ...]      # (feature name, property local name)
+    support: dict[str, ValueSpec] | None
+    context_range: float
+    scene_extent: float | None
+    contact_tolerance: float
+
+
+def _spec(domain: DomainModel, class_iri: str) -> dict[str, ValueSpec]:
+    props = {p.iri: p for p in domain.properties}
+    out = {}
+    for prop, tv in domain.typical_values_of(class_iri).items():
+        info = props[prop]
+        lo = info.minimum if info.minimum is not None else -np.inf
+        hi = info.maximum if info.maximum is not None else np.inf
+        out[local_name(prop)] = ValueSpec(tv.mean, tv.std, lo, hi)
+    return out
+
+
+def compile_plan(domain: DomainModel) -> GenerationPlan:
+    """Compile a domain model into a generation plan.
+
+    Raises
+    ------
+    SynthesisError
+        A class lacks the typical values its primitive needs (e.g. ``hasArea`` for a planar patch).
+    """
+    classes = domain.recognisable_classes
+    names = tuple(c.name for c in classes)
+    index = {c.iri: k for k, c in enumerate(classes)}
+    values = tuple(_spec(domain, c.iri) for c in classes)
+    problems, shapes = [], []
+    for c, spec in zip(classes, values):
+        if any(p in spec for p in _LWH):
+            missing = [p for p in _LWH if p not in spec]
+            shape = "lwh"
+        elif domain.primitive_kind == "planarPatch":
+            missing = [p for p in ("hasArea",) if p not in spec]
+            shape = "patch"
+        else:
+            missing = [p for p in ("hasBiggestArea", "hasSize") if p not in spec]
+            shape = "box"
+        if missing:
+            needs = {"lwh": "hasLength, hasWidth and hasHeight", "patch": "hasArea (and optionally hasElongation, hasOrientation)",
+                     "box": "hasBiggestArea and hasSize (or hasLength, hasWidth and hasHeight)"}[shape]
+            problems.append(f"class {c.name} lacks typical value(s) {', '.join('kbrec:' + m for m in missing)}; "
+                            f"a {shape} primitive needs {needs} (see README 'Synthetic scenes')")
+        shapes.append(shape)
+    if problems:
+        raise SynthesisError(f"{domain.source}: cannot synthesise scenes:\n" + "\n".join(f"  - {p}" for p in problems))
+
+    kinds = {}
+    for rp in domain.relation_properties:
+        kinds[rp.iri] = RELATION_KINDS.get(rp.name)
+    relations = []
+    for r in domain.relations:
+        kind = kinds.get(r.property_iri) or RELATION_KINDS.get(local_name(r.property_iri))
+        subjects = [k for k, c in enumerate(classes) if r.subject_iri in domain.ancestors(c.iri)]
+        targets = [k for k, c in enumerate(classes) if r.object_iri in domain.ancestors(c.iri)]
+        if kind is None or not subjects or not targets or r.probability <= 0:
+            continue
+        for s in subjects:
+            for t in targets:
+                if s != t:
+                    relations.append(RelationSpec(s, kind, t, r.probability, local_name(r.property_iri)))
+
+    # Placement order: classes that many relations point at (supports, hubs) first, so that their partners can be
+    # placed relative to them; ties by name for determinism.
+    score = np.zeros(len(classes))
+    for r in relations:
+        score[r.target] += 1.0 + (PRIORITY[r.kind] == 0)
+    order = sorted(range(len(classes)), key=lambda k: (-score[k], names[k]))
+    slot_class, slot_instance = [], []
+    for k in order:
+        for i in range(classes[k].max_instances):
+            slot_class.append(k)
+            slot_instance.append(i)
+
+    measured = tuple((f.name, local_name(f.property_iri)) for f in domain.features if f.measured and f.property_iri)
+    support = _spec(domain, domain.support_class.iri) if domain.support_class else None
+    if support is not None:
+        missing = [p for p in ("hasLength", "hasWidth") if p not in support]
+        if missing:
+            raise SynthesisError(f"{domain.source}: the support class {domain.support_class.name} lacks "
+                                 f"{', '.join('kbrec:' + m for m in missing)}; give its table top's length and width")
+    if support is None and domain.scene_extent is None:
+        raise SynthesisError(f"{domain.source}: the domain has neither kbrec:supportClass nor kbrec:sceneExtent")
+    return GenerationPlan(
+        names, np.array(slot_class, dtype=np.int64), np.array(slot_instance, dtype=np.int64),
+        np.array([c.occurrence_probability for c in classes]), np.array([c.repetition_probability for c in classes]),
+        np.array([c.max_instances for c in classes], dtype=np.int64), values, tuple(shapes), tuple(relations), measured,
+        support, domain.context_range, domain.scene_extent, domain.contact_tolerance)
+

@@ -1,0 +1,50 @@
+"""Whether relations hold in a batch's geometry: the check that placement made the sampled relations true."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kbrec.geometry import border_frame, box_gap, is_on, is_under
+from kbrec.scenes import SceneBatch
+
+__all__ = ["relation_holds"]
+
+
+def relation_holds(batch: SceneBatch, subject: NDArray[np.int64], target: NDArray[np.int64], kind: NDArray[np.str_],
+                   *, context_range: float, contact_tolerance: float) -> NDArray[np.bool_]:
+    """For each (subject, target, kind), True when the geometry satisfies the relation.
+
+    on / under: resting on, or right below, the target (``geometry.is_on`` / ``is_under``); near: box gap within the
+    context range; left / right / behind / front: within the context range and, seen from the target's nearest
+    support border (or from the room centre), the offset's dominant direction is that one.
+    """
+    p = batch.primitives
+    out = np.zeros(len(subject), bool)
+    for k in np.unique(kind):
+        sel = kind == k
+        i, j = subject[sel], target[sel]
+        if k == "on":
+            out[sel] = is_on(p, i, j, contact_tolerance)
+        elif k == "under":
+            out[sel] = is_under(p, i, j, contact_tolerance)
+        elif k == "near":
+            out[sel] = box_gap(p, i, j) <= context_range + 1e-9
+        else:
+            scenes = batch.scene_of[j]
+            xy = p.centroid[j, :2]
+            forward = np.zeros((len(j), 2))
+            present = batch.supports.present[scenes]
+            if np.any(present):
+                f, _ = border_frame(xy[present], batch.supports.polygon[scenes[present]])
+                forward[present] = f
+            norm = np.linalg.norm(xy, axis=1, keepdims=True)
+            room = -xy / np.where(norm > 1e-6, norm, 1.0)
+            forward[~present] = np.where(norm[~present] > 1e-6, room[~present], np.array([[1.0, 0.0]]))
+            left = np.stack([-forward[:, 1], forward[:, 0]], axis=1)
+            delta = p.centroid[i, :2] - xy
+            lateral, ahead = np.einsum("nk,nk->n", delta, left), np.einsum("nk,nk->n", delta, forward)
+            dominant = {"left": lateral > np.abs(ahead), "right": -lateral > np.abs(ahead),
+                        "behind": ahead > np.abs(lateral), "front": -ahead > np.abs(lateral)}[str(k)]
+            out[sel] = dominant & (box_gap(p, i, j) <= context_range + 1e-9)
+    return out
