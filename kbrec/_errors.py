@@ -7,6 +7,10 @@ __all__ = [
     "OntologyLoadError",
     "OntologyInconsistentError",
     "ReasonerUnavailableWarning",
+    "NotFittedError",
+    "InferenceError",
+    "ModelFileError",
+    "ConvergenceWarning",
 ]
 
 
@@ -41,3 +45,19 @@ class OntologyInconsistentError(KbrecError, ValueError):
 
 class ReasonerUnavailableWarning(UserWarning):
     """HermiT could not run (no Java); the pure-Python OWL RL reasoner was used instead."""
+
+
+class NotFittedError(KbrecError, ValueError):
+    """A recogniser was asked to predict before ``fit`` (or ``load``)."""
+
+
+class InferenceError(KbrecError, RuntimeError):
+    """Inference cannot run as asked (e.g. exact inference on a graph too large for it)."""
+
+
+class ModelFileError(KbrecError, ValueError):
+    """A model file is corrupt, truncated, of an unknown version, or does not match the current ontology."""
+
+
+class ConvergenceWarning(UserWarning):
+    """An optimiser or message-passing run stopped before converging."""

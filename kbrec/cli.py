@@ -36,6 +36,7 @@ examples:
   kbrec domain office --json > office.json    the same as JSON, for scripts
   kbrec synth office -n 1500 -o office.jsonl  1500 synthetic training scenes, as a scene file
   kbrec scenes office.jsonl --domain office   validate a scene file and count its objects per class
+  kbrec train office -n 1500 -o office.npz    train the CRF on 1500 synthetic scenes
   kbrec demo                                  the main job: validate and describe every shipped domain
 
 Run 'kbrec COMMAND --help' for a command's options.
@@ -154,6 +155,31 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from kbrec.domain import load_domain
+    from kbrec.recognizers import train
+
+    params = {}
+    if args.recognizer == "crf":
+        params = {"inference": args.inference, "tying": args.tying}
+    try:
+        domain = load_domain(args.ontology)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model, report, _ = train(domain, scenes=args.scenes, n_scenes=args.n, random_state=args.seed,
+                                     feature_set=args.features, recognizer=args.recognizer, **params)
+        for w in caught:
+            if issubclass(w.category, UserWarning):
+                print(f"kbrec train: warning: {w.message}", file=sys.stderr)
+        path = model.save(args.output, domain=domain, feature_set=report.feature_set)
+    except (KbrecError, KeyError) as exc:
+        print(f"kbrec train: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(report.format())
+    print(f"  model written to {path}")
+    return EXIT_OK
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kbrec.demo import run_demo
 
@@ -221,6 +247,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes, list them on stderr, and go on")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_scenes)
+
+    p = sub.add_parser("train", help="train a recogniser (CRF by default) from an ontology or labelled scenes",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Train on N synthetic scenes sampled from the ontology (the published method: no real data),\n"
+                                   "or on a labelled scene file. The features come from one of the ontology's feature sets. The\n"
+                                   "model file is .npz arrays plus JSON metadata (no pickle) naming the ontology, classes and features.",
+                       epilog="examples:\n  kbrec train office -n 1500 --seed 0 -o office.npz\n"
+                              "  kbrec train office --features '#1' -o office-unary.npz\n"
+                              "  kbrec train tabletop --scenes labelled.jsonl --recognizer local -o local.npz")
+    p.add_argument("ontology", metavar="ONTOLOGY", help="ontology file or shipped domain name")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--scenes", metavar="FILE", help="labelled scene file to train on (instead of synthetic scenes)")
+    source.add_argument("-n", type=int, default=1500, help="number of synthetic training scenes (default: 1500)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--features", metavar="SET", help="feature set: notation (#2), name or IRI (default: the domain's)")
+    p.add_argument("--recognizer", default="crf", help="crf (default), local, or an installed plugin's name")
+    p.add_argument("--inference", choices=["bp", "icm", "exact"], default="bp", help="CRF MAP inference (default: bp)")
+    p.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
+    p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
+    p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
                        description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"

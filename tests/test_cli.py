@@ -24,7 +24,7 @@ def test_help_lists_commands_and_examples(capsys) -> None:
         assert word in out
 
 
-@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "demo"])
+@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "train", "demo"])
 def test_each_subcommand_has_help(command: str, capsys) -> None:
     with pytest.raises(SystemExit):
         main([command, "--help"])
@@ -119,3 +119,21 @@ def test_scenes_summary_and_skip_invalid(tmp_path, capsys) -> None:
     assert main(["scenes", str(bad), "--domain", "office", "--skip-invalid"]) == 0
     captured = capsys.readouterr()
     assert "39 scenes" in captured.out and "skipped scenes[2] (line 4)" in captured.err
+
+
+def test_train_from_ontology_and_from_scene_file(tmp_path, capsys) -> None:
+    from kbrec import load_domain
+    from kbrec.recognizers import CRFRecognizer, LocalRecognizer, load_model
+
+    model = tmp_path / "office.npz"
+    assert main(["train", "office", "-n", "300", "--seed", "1", "-o", str(model)]) == 0
+    out = capsys.readouterr().out
+    assert "trained on 300 scenes" in out and "features #2" in out and "training accuracy" in out
+    assert isinstance(load_model(model, domain=load_domain("office")), CRFRecognizer)
+    scenes = tmp_path / "labelled.jsonl"
+    main(["synth", "office", "-n", "200", "-o", str(scenes), "-q"])
+    local = tmp_path / "local.npz"
+    assert main(["train", "office", "--scenes", str(scenes), "--recognizer", "local", "--features", "#1", "-o", str(local)]) == 0
+    assert isinstance(load_model(local), LocalRecognizer)
+    assert main(["train", "office", "--features", "#9", "-o", str(tmp_path / "x.npz")]) == 2
+    assert "No feature set '#9'" in capsys.readouterr().err

@@ -1,0 +1,295 @@
+"""Inference on batches of scene graphs in log space: ICM, loopy belief propagation, exact variable elimination.
+
+All functions take log-potentials (scores; the energy is their negative): ``unary`` of shape (n_nodes, n_classes)
+and ``pairwise`` of shape (n_edges, n_classes, n_classes) for edges (i, j), ``pairwise[e, a, b]`` being the score
+of node i in class a and node j in class b. A batch is one block-diagonal graph, so many scenes run at once.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.special import logsumexp
+
+from kbrec._errors import ConvergenceWarning, InferenceError
+from kbrec._random import RandomState, check_random_state
+
+__all__ = ["BPResult", "icm", "loopy_bp", "exact_map", "exact_marginals", "scores", "graph_coloring"]
+
+Array = NDArray[np.float64]
+Ints = NDArray[np.int64]
+
+
+def scores(unary: Array, pairwise: Array, edges: Ints, labels: Ints, scene_of: Ints | None = None, n_scenes: int = 1) -> Array:
+    """Total log-potential of a labelling (minus its energy), per scene when ``scene_of`` is given."""
+    node = unary[np.arange(len(labels)), labels]
+    edge = pairwise[np.arange(len(edges)), labels[edges[:, 0]], labels[edges[:, 1]]] if len(edges) else np.zeros(0)
+    if scene_of is None:
+        return np.array([node.sum() + edge.sum()])
+    total = np.bincount(scene_of, weights=node, minlength=n_scenes)
+    if len(edges):
+        total += np.bincount(scene_of[edges[:, 0]], weights=edge, minlength=n_scenes)
+    return total
+
+
+def graph_coloring(n_nodes: int, edges: Ints, rng: np.random.Generator) -> Ints:
+    """A proper colouring (no edge joins two nodes of one colour), built colour by colour from maximal independent
+    sets found with random priorities (Luby). Vectorised over the edge list."""
+    color = np.full(n_nodes, -1, dtype=np.int64)
+    if len(edges) == 0:
+        color[:] = 0
+        return color
+    ei, ej = edges[:, 0], edges[:, 1]
+    prio = rng.random(n_nodes)
+    remaining = np.ones(n_nodes, bool)
+    c = 0
+    while remaining.any():
+        cand = remaining.copy()
+        chosen = np.zeros(n_nodes, bool)
+        while cand.any():
+            both = cand[ei] & cand[ej]
+            loser = np.zeros(n_nodes, bool)
+            loser[ei[both & (prio[ei] < prio[ej])]] = True
+            loser[ej[both & (prio[ej] < prio[ei])]] = True
+            win = cand & ~loser
+            chosen |= win
+            cand &= ~win
+            blocked = np.zeros(n_nodes, bool)
+            blocked[ej[win[ei]]] = True
+            blocked[ei[win[ej]]] = True
+            cand &= ~blocked
+        color[chosen] = c
+        remaining &= ~chosen
+        c += 1
+    return color
+
+
+def _incidence(n_nodes: int, edges: Ints) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    e = np.arange(len(edges))
+    ones = np.ones(len(edges))
+    src = sp.csr_matrix((ones, (edges[:, 0], e)), shape=(n_nodes, len(edges)))
+    dst = sp.csr_matrix((ones, (edges[:, 1], e)), shape=(n_nodes, len(edges)))
+    return src, dst
+
+
+def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = None, max_iter: int = 50,
+        restarts: int = 0, random_state: RandomState = None, init: Ints | None = None) -> tuple[Ints, int]:
+    """Iterated conditional modes (Besag 1986): each node in turn takes its best class given its neighbours.
+
+    Nodes are updated one colour class at a time, which equals a sequential sweep (no two neighbours move at once).
+    The first run starts from the unary argmax (or ``init``); each restart starts from random labels, and each scene
+    keeps its best-scoring labelling. Returns (labels, sweeps of the first run).
+    """
+    rng = check_random_state(random_state)
+    n, k = unary.shape
+    node_ptr = np.array([0, n]) if node_ptr is None else node_ptr
+    scene_of = np.repeat(np.arange(len(node_ptr) - 1), np.diff(node_ptr))
+    color = graph_coloring(n, edges, rng)
+    classes = [np.flatnonzero(color == c) for c in range(int(color.max()) + 1)] if n else []
+    ei, ej = (edges[:, 0], edges[:, 1]) if len(edges) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    plan = []
+    for nodes in classes:
+        pos = np.full(n, -1)
+        pos[nodes] = np.arange(len(nodes))
+        as_src = np.flatnonzero(pos[ei] >= 0)
+        as_dst = np.flatnonzero(pos[ej] >= 0)
+        m_src = sp.csr_matrix((np.ones(len(as_src)), (pos[ei[as_src]], np.arange(len(as_src)))), shape=(len(nodes), len(as_src)))
+        m_dst = sp.csr_matrix((np.ones(len(as_dst)), (pos[ej[as_dst]], np.arange(len(as_dst)))), shape=(len(nodes), len(as_dst)))
+        plan.append((nodes, as_src, as_dst, m_src, m_dst))
+
+    def run(labels: Ints) -> tuple[Ints, int]:
+        for sweep in range(1, max_iter + 1):
+            changed = False
+            for nodes, as_src, as_dst, m_src, m_dst in plan:
+                s = unary[nodes].copy()
+                if len(as_src):
+                    s += m_src @ pairwise[as_src, :, labels[ej[as_src]]]
+                if len(as_dst):
+                    s += m_dst @ pairwise[as_dst, labels[ei[as_dst]], :]
+                new = np.argmax(s, axis=1)
+                if np.any(new != labels[nodes]):
+                    changed = True
+                    labels[nodes] = new
+            if not changed:
+                return labels, sweep
+        return labels, max_iter
+
+    start = np.argmax(unary, axis=1) if init is None else np.asarray(init, dtype=np.int64).copy()
+    best, n_iter = run(start)
+    if restarts:
+        n_scenes = len(node_ptr) - 1
+        best_score = scores(unary, pairwise, edges, best, scene_of, n_scenes)
+        for _ in range(restarts):
+            cand, _ = run(rng.integers(0, k, n))
+            cand_score = scores(unary, pairwise, edges, cand, scene_of, n_scenes)
+            better = cand_score > best_score + 1e-12
+            if better.any():
+                take = better[scene_of]
+                best[take] = cand[take]
+                best_score = np.where(better, cand_score, best_score)
+    return best, n_iter
+
+
+@dataclass(frozen=True)
+class BPResult:
+    """Loopy belief propagation's answer.
+
+    ``beliefs`` are marginals (sum-product) or normalised max-marginals (max-product), shape (n_nodes, n_classes);
+    ``labels`` their argmax; ``converged`` tells whether the largest message change fell below ``tol``; ``delta`` is
+    that change at the last iteration.
+    """
+
+    beliefs: Array
+    labels: Ints
+    converged: bool
+    n_iter: int
+    delta: float
+
+
+def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", damping: float = 0.5, tol: float = 1e-6,
+             max_iter: int = 100, warn: bool = True) -> BPResult:
+    """Loopy belief propagation with a flooding schedule, damped, in log space.
+
+    ``mode="sum"`` gives marginals (sum-product), ``mode="max"`` max-marginals for MAP (max-product). Exact on trees.
+    """
+    if mode not in ("sum", "max"):
+        raise ValueError(f"mode not supported: {mode!r}; use 'sum' or 'max'")
+    if not 0.0 <= damping < 1.0:
+        raise ValueError(f"damping must be in [0, 1), got {damping}")
+    n, k = unary.shape
+    if len(edges) == 0:
+        beliefs = np.exp(unary - logsumexp(unary, axis=1, keepdims=True))
+        return BPResult(beliefs, np.argmax(unary, axis=1), True, 0, 0.0)
+    reduce = (lambda a, axis: logsumexp(a, axis=axis)) if mode == "sum" else (lambda a, axis: a.max(axis=axis))
+    src, dst = _incidence(n, edges)
+    ei, ej = edges[:, 0], edges[:, 1]
+    to_j = np.zeros((len(edges), k))  # message i -> j, over j's classes
+    to_i = np.zeros((len(edges), k))  # message j -> i, over i's classes
+    delta, it = np.inf, 0
+    for it in range(1, max_iter + 1):
+        belief = unary + src @ to_i + dst @ to_j
+        cavity_i = belief[ei] - to_i
+        cavity_j = belief[ej] - to_j
+        new_j = reduce(cavity_i[:, :, None] + pairwise, 1)
+        new_i = reduce(cavity_j[:, None, :] + pairwise, 2)
+        new_j -= new_j.max(axis=1, keepdims=True)
+        new_i -= new_i.max(axis=1, keepdims=True)
+        delta = max(float(np.abs(new_j - to_j).max()), float(np.abs(new_i - to_i).max()))
+        to_j = damping * to_j + (1.0 - damping) * new_j
+        to_i = damping * to_i + (1.0 - damping) * new_i
+        if delta < tol:
+            break
+    belief = unary + src @ to_i + dst @ to_j
+    beliefs = np.exp(belief - logsumexp(belief, axis=1, keepdims=True))
+    converged = delta < tol
+    if not converged and warn:
+        warnings.warn(ConvergenceWarning(f"loopy BP ({mode}-product) did not converge in {max_iter} iterations "
+                                         f"(last change {delta:.2e} > tol {tol:.0e}); raise max_iter or damping"), stacklevel=2)
+    return BPResult(beliefs, np.argmax(belief, axis=1), converged, it, delta)
+
+
+# ---------------------------------------------------------------- exact inference by variable elimination
+_MAX_TABLE = 4_000_000
+
+
+def _min_degree_order(n: int, pairs: list[tuple[int, int]]) -> list[int]:
+    nbrs = [set() for _ in range(n)]
+    for a, b in pairs:
+        nbrs[a].add(b)
+        nbrs[b].add(a)
+    order, alive = [], set(range(n))
+    while alive:
+        v = min(alive, key=lambda x: (len(nbrs[x] & alive), x))
+        live = nbrs[v] & alive
+        for a, b in itertools.combinations(live, 2):
+            nbrs[a].add(b)
+            nbrs[b].add(a)
+        order.append(v)
+        alive.remove(v)
+    return order
+
+
+def _scene_factors(unary: Array, pairwise: Array, edges: Ints) -> list[tuple[tuple[int, ...], Array]]:
+    factors: list[tuple[tuple[int, ...], Array]] = [((v,), unary[v]) for v in range(len(unary))]
+    for e, (a, b) in enumerate(edges):
+        table = pairwise[e] if a < b else pairwise[e].T
+        factors.append(((min(a, b), max(a, b)), table))
+    return factors
+
+
+def _combine(factors: list[tuple[tuple[int, ...], Array]], k: int) -> tuple[tuple[int, ...], Array]:
+    union = tuple(sorted({v for vs, _ in factors for v in vs}))
+    if k ** len(union) > _MAX_TABLE:
+        raise InferenceError(f"exact inference would build a table of {k}^{len(union)} entries; the graph is too "
+                             "densely connected for variable elimination. Use inference='bp' or 'icm'")
+    total = np.zeros((k,) * len(union))
+    for vs, table in factors:
+        shape = [k if v in vs else 1 for v in union]
+        total = total + table.reshape(shape)
+    return union, total
+
+
+def _eliminate(factors: list[tuple[tuple[int, ...], Array]], order: list[int], k: int, mode: str) -> tuple[float, list]:
+    traces = []
+    for v in order:
+        involved = [f for f in factors if v in f[0]]
+        factors = [f for f in factors if v not in f[0]]
+        union, table = _combine(involved, k)
+        axis = union.index(v)
+        if mode == "max":
+            traces.append((v, union, np.argmax(table, axis=axis)))
+            reduced = table.max(axis=axis)
+        else:
+            reduced = logsumexp(table, axis=axis)
+        factors.append((tuple(u for u in union if u != v), reduced))
+    return float(sum(np.sum(t) for _, t in factors)), traces
+
+
+def _scene_slices(n: int, edges: Ints, node_ptr: Ints | None):
+    node_ptr = np.array([0, n]) if node_ptr is None else node_ptr
+    edge_scene = np.searchsorted(node_ptr, edges[:, 0], side="right") - 1 if len(edges) else np.zeros(0, np.int64)
+    for s in range(len(node_ptr) - 1):
+        lo, hi = int(node_ptr[s]), int(node_ptr[s + 1])
+        sel = np.flatnonzero(edge_scene == s)
+        yield lo, hi, sel, edges[sel] - lo
+
+
+def exact_map(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = None) -> Ints:
+    """The most probable labelling of each scene, exactly, by max-product variable elimination (min-degree order)."""
+    n, k = unary.shape
+    labels = np.zeros(n, dtype=np.int64)
+    for lo, hi, sel, local in _scene_slices(n, edges, node_ptr):
+        factors = _scene_factors(unary[lo:hi], pairwise[sel], local)
+        order = _min_degree_order(hi - lo, [tuple(e) for e in local.tolist()])
+        _, traces = _eliminate(factors, order, k, "max")
+        value: dict[int, int] = {}
+        for v, union, arg in reversed(traces):
+            index = tuple(value[u] for u in union if u != v)
+            value[v] = int(arg[index]) if index else int(arg)
+        labels[lo:hi] = [value[v] for v in range(hi - lo)]
+    return labels
+
+
+def exact_marginals(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = None) -> Array:
+    """Exact per-node marginals of each scene by sum-product variable elimination (one elimination per node)."""
+    n, k = unary.shape
+    out = np.zeros((n, k))
+    for lo, hi, sel, local in _scene_slices(n, edges, node_ptr):
+        factors = _scene_factors(unary[lo:hi], pairwise[sel], local)
+        pairs = [tuple(e) for e in local.tolist()]
+        for q in range(hi - lo):
+            order = [v for v in _min_degree_order(hi - lo, pairs) if v != q]
+            remaining_factors = factors
+            for v in order:
+                involved = [f for f in remaining_factors if v in f[0]]
+                remaining_factors = [f for f in remaining_factors if v not in f[0]]
+                union, table = _combine(involved, k)
+                remaining_factors.append((tuple(u for u in union if u != v), logsumexp(table, axis=union.index(v))))
+            _, table = _combine(remaining_factors, k)
+            out[lo + q] = np.exp(table - logsumexp(table))
+    return out

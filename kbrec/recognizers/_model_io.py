@@ -1,0 +1,74 @@
+"""Model files without pickle: one ``.npz`` with the arrays and a JSON metadata string (format, version, ontology,
+classes, features, parameters), written atomically and read with ``allow_pickle=False``."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kbrec._errors import ModelFileError
+
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "save_model_file", "load_model_file", "check_domain"]
+
+MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 1
+
+
+def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = {"format": MODEL_FORMAT, "version": MODEL_VERSION, **meta}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, __metadata__=np.array(json.dumps(header)), **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(str(arrays.pop("__metadata__")))
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, json.JSONDecodeError) as exc:
+        raise ModelFileError(f"{path}: not a readable kbrec model file ({type(exc).__name__}: {exc}); it may be truncated "
+                             "or corrupt: train it again with 'kbrec train'") from None
+    if meta.get("format") != MODEL_FORMAT:
+        raise ModelFileError(f"{path}: not a kbrec model file (format {meta.get('format')!r})")
+    if meta.get("version") != MODEL_VERSION:
+        raise ModelFileError(f"{path}: model file version {meta.get('version')!r}; this kbrec reads version {MODEL_VERSION}")
+    return meta, arrays
+
+
+def check_domain(meta: dict[str, Any], domain: Any, path: str) -> None:
+    """Raise ModelFileError when a model was trained for another ontology, classes or feature set than ``domain``'s."""
+    problems = []
+    if meta.get("ontology_iri") != domain.ontology_iri:
+        problems.append(f"trained for ontology {meta.get('ontology_iri')}, not {domain.ontology_iri}")
+    elif meta.get("version_iri") != domain.version_iri:
+        problems.append(f"trained for ontology version {meta.get('version_iri')}, the ontology is now {domain.version_iri}")
+    if tuple(meta.get("classes", ())) != domain.class_names:
+        problems.append(f"classes {meta.get('classes')} differ from the ontology's {list(domain.class_names)}")
+    names = {f.name for f in domain.features}
+    missing = [n for n in meta.get("unary_names", []) + meta.get("pairwise_names", []) if n not in names]
+    if missing:
+        problems.append(f"features {missing} are no longer in the ontology")
+    if problems:
+        raise ModelFileError(f"{path}: the model does not match the current ontology: " + "; ".join(problems)
+                             + ". Retrain it with 'kbrec train'")

@@ -1,0 +1,211 @@
+"""The CRF: analytic gradients, pseudo-likelihood recovery, confidences, the estimator contract, model files."""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kbrec import load_domain
+from kbrec._errors import KbrecError, ModelFileError, NotFittedError
+from kbrec.features import FeatureExtractor, GraphFeatures
+from kbrec.recognizers import (CRFRecognizer, LocalRecognizer, available_recognizers, exact_map, get_recognizer,
+                               load_model, scores)
+from kbrec.synth import SceneGenerator
+
+from .conftest import random_graphs
+
+
+@pytest.mark.parametrize("tying", ["full", "symmetric", "diagonal"])
+@pytest.mark.parametrize("confidence", ["multiply", "log"])
+def test_gradient_matches_finite_differences(rng, tying: str, confidence: str) -> None:
+    k = 3
+    labels = rng.integers(0, k, 40)
+    conf = rng.dirichlet(np.ones(k), size=40)
+    conf[::3] = np.nan  # some objects without confidences
+    graphs = random_graphs(rng, 8, 5, 6, k, labels=labels, confidence=conf)
+    crf = CRFRecognizer(tying=tying, confidence=confidence, max_iter=1, l2_unary=0.1, l2_pairwise=0.05)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        crf.fit(graphs)
+    x = rng.normal(size=k * 3 + k + k * k * 2 + k * k)  # unary weights and biases, pairwise weights and biases
+    _, g = crf._objective(x)
+    h = 1e-6
+    numeric = np.array([(crf._objective(x + h * np.eye(len(x))[i])[0] - crf._objective(x - h * np.eye(len(x))[i])[0]) / (2 * h)
+                        for i in range(len(x))])
+    assert np.allclose(g, numeric, rtol=1e-4, atol=1e-7)
+
+
+def sample_exact(unary, pairwise, edges, rng):
+    """Draw a labelling from P(y) proportional to exp(score), by enumeration (small scenes only)."""
+    n, k = unary.shape
+    states = np.array(list(itertools.product(range(k), repeat=n)))
+    logp = np.array([scores(unary, pairwise, edges, y)[0] for y in states])
+    p = np.exp(logp - logp.max())
+    return states[rng.choice(len(states), p=p / p.sum())]
+
+
+def test_pseudo_likelihood_recovers_the_generating_model(rng) -> None:
+    k, n_nodes = 3, 5
+    true = CRFRecognizer(tying="full")
+    true.classes_, true.unary_names_, true.pairwise_names_ = ("a", "b", "c"), ("u0", "u1", "u2"), ("p0", "p1")
+    true.unary_weights_ = rng.normal(size=(k, 3)) * 1.5
+    true.unary_bias_ = rng.normal(size=k) * 0.5
+    true.pairwise_weights_ = rng.normal(size=(k, k, 2)) * 1.0
+    true.pairwise_bias_ = rng.normal(size=(k, k)) * 1.0
+    from kbrec.recognizers._preprocess import Standardizer
+
+    true.unary_scaler_ = Standardizer(np.zeros(3), np.ones(3), np.zeros(0, dtype=np.int64))
+    true.pairwise_scaler_ = Standardizer(np.zeros(2), np.ones(2), np.zeros(0, dtype=np.int64))
+
+    def labelled(n_scenes: int) -> GraphFeatures:
+        g = random_graphs(rng, n_scenes, n_nodes, 6, k)
+        u, p = true.potentials(g)
+        y = np.concatenate([sample_exact(u[s * n_nodes:(s + 1) * n_nodes], p[g.edges[:, 0] // n_nodes == s],
+                                         g.edges[g.edges[:, 0] // n_nodes == s] - s * n_nodes, rng) for s in range(n_scenes)])
+        return GraphFeatures(g.node_features, g.edges, g.edge_features, g.node_ptr, y, None, g.unary_names, g.pairwise_names, g.class_names)
+
+    train, test = labelled(1500), random_graphs(rng, 200, n_nodes, 6, k)
+    learned = CRFRecognizer(inference="exact", l2_unary=1e-4, l2_pairwise=1e-4).fit(train)
+    u, p = true.potentials(test)
+    truth = exact_map(u, p, test.edges, node_ptr=test.node_ptr)
+    agreement = np.mean(learned.predict(test) == truth)
+    assert agreement >= 0.9, agreement
+
+
+@pytest.fixture(scope="module")
+def office_graphs():
+    office = load_domain("office")
+    fx = FeatureExtractor(office)
+    return office, fx.transform(SceneGenerator(office, random_state=0).sample(800)), fx.transform(SceneGenerator(office, random_state=1).sample(300))
+
+
+def test_crf_beats_the_local_baseline_with_context(office_graphs) -> None:
+    _, train, test = office_graphs
+    crf = CRFRecognizer(random_state=0).fit(train)
+    local = LocalRecognizer().fit(train)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        crf_acc = np.mean(crf.predict(test) == test.labels)
+        icm_acc = np.mean(crf.predict(test, inference="icm") == test.labels)
+    local_acc = np.mean(local.predict(test) == test.labels)
+    assert crf_acc > local_acc and icm_acc > local_acc and crf_acc > 0.9
+    proba = crf.predict_proba(test)
+    assert proba.shape == (len(test.labels), 7) and np.allclose(proba.sum(axis=1), 1.0)
+
+
+def test_confidences_enter_the_unary_factor(office_graphs) -> None:
+    _, train, test = office_graphs
+    rng = np.random.default_rng(0)
+    k = len(test.class_names)
+    good = np.full((len(test.labels), k), 0.02)
+    good[np.arange(len(test.labels)), test.labels] = 1.0
+    noisy = GraphFeatures(test.node_features + rng.normal(0, 2.0, test.node_features.shape), test.edges, test.edge_features,
+                          test.node_ptr, test.labels, None, test.unary_names, test.pairwise_names, test.class_names)
+    with_conf = GraphFeatures(*[getattr(noisy, f) for f in ("node_features", "edges", "edge_features", "node_ptr", "labels")],
+                              good, noisy.unary_names, noisy.pairwise_names, noisy.class_names)
+    for mode in ("multiply", "log"):
+        crf = CRFRecognizer(confidence=mode, inference="icm", random_state=0).fit(train)
+        without = np.mean(crf.predict(noisy) == test.labels)
+        helped = np.mean(crf.predict(with_conf) == test.labels)
+        assert helped > without + 0.05, (mode, without, helped)
+
+
+def test_estimator_contract(office_graphs) -> None:
+    _, train, test = office_graphs
+    crf = CRFRecognizer("icm", tying="symmetric", l2_unary=0.5)
+    assert crf.get_params()["tying"] == "symmetric" and crf.l2_unary == 0.5  # __init__ stores, unchanged
+    with pytest.raises(NotFittedError, match="call 'fit'"):
+        crf.predict(test)
+    assert crf.fit(train) is crf and crf.n_iter_ > 0 and crf.classes_ == train.class_names
+    with pytest.raises(ValueError, match=r"The 'inference' parameter of CRFRecognizer must be one of \{'bp', 'exact', 'icm'\}. Got 'gibbs'."):
+        CRFRecognizer("gibbs").fit(train)
+    with pytest.raises(ValueError, match="The 'l2_unary' parameter of CRFRecognizer must be a number >= 0.0. Got -1"):
+        CRFRecognizer(l2_unary=-1).fit(train)
+    fewer = GraphFeatures(test.node_features[:, :3], test.edges, test.edge_features, test.node_ptr, test.labels, None,
+                          test.unary_names[:3], test.pairwise_names, test.class_names)
+    with pytest.raises(ValueError, match="X has 3 unary features .* but CRFRecognizer expects 4"):
+        crf.predict(fewer)
+    with pytest.raises(ValueError, match="nodes have no label"):
+        CRFRecognizer().fit(train, labels=np.full(len(train.labels), -1))
+
+
+def test_symmetric_and_diagonal_tying_shape_the_weights(office_graphs) -> None:
+    _, train, _ = office_graphs
+    sym = CRFRecognizer(tying="symmetric").fit(train)
+    assert np.allclose(sym.pairwise_weights_, np.swapaxes(sym.pairwise_weights_, 0, 1))
+    diag = CRFRecognizer(tying="diagonal").fit(train)
+    off = ~np.eye(7, dtype=bool)
+    assert np.all(diag.pairwise_weights_[off] == 0) and np.all(diag.pairwise_bias_[off] == 0)
+
+
+def test_missing_features_get_indicators(office_graphs) -> None:
+    _, train, test = office_graphs
+    holes = train.node_features.copy()
+    holes[::5, 0] = np.nan
+    gappy = GraphFeatures(holes, train.edges, train.edge_features, train.node_ptr, train.labels, None, train.unary_names,
+                          train.pairwise_names, train.class_names)
+    crf = CRFRecognizer(max_iter=80).fit(gappy)
+    assert crf.unary_weights_.shape == (7, 5)  # four features and one missing-value indicator
+    blank = test.node_features.copy()
+    blank[:, 0] = np.nan
+    missing = GraphFeatures(blank, test.edges, test.edge_features, test.node_ptr, test.labels, None, test.unary_names,
+                            test.pairwise_names, test.class_names)
+    assert np.all(np.isfinite(crf.predict_proba(missing)))
+
+
+def test_save_load_round_trip_and_bad_files(office_graphs, tmp_path: Path) -> None:
+    office, train, test = office_graphs
+    crf = CRFRecognizer(random_state=0).fit(train)
+    path = crf.save(tmp_path / "office.npz", domain=office, feature_set="#2")
+    again = load_model(path, domain=office)
+    assert isinstance(again, CRFRecognizer) and again.get_params() == crf.get_params()
+    assert np.array_equal(again.predict(test), crf.predict(test))
+    assert np.allclose(again.predict_proba(test), crf.predict_proba(test))
+    with pytest.raises(ModelFileError, match="does not match the current ontology: trained for ontology .*office"):
+        load_model(path, domain=load_domain("home"))
+    truncated = tmp_path / "cut.npz"
+    truncated.write_bytes(path.read_bytes()[:300])
+    with pytest.raises(ModelFileError, match="cut.npz: not a readable kbrec model file.*truncated or corrupt"):
+        load_model(truncated)
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a zip")
+    with pytest.raises(ModelFileError, match="junk.npz: not a readable kbrec model file"):
+        CRFRecognizer.load(junk)
+    with pytest.raises(ModelFileError, match="no such model file"):
+        load_model(tmp_path / "none.npz")
+    local_path = LocalRecognizer().fit(train).save(tmp_path / "local.npz", domain=office)
+    assert isinstance(load_model(local_path), LocalRecognizer)
+    with pytest.raises(ModelFileError, match="holds a 'local' model, not a CRF"):
+        CRFRecognizer.load(local_path)
+
+
+def test_registry_and_an_entry_point_plugin(tmp_path: Path, monkeypatch) -> None:
+    assert {"crf", "local"} <= set(available_recognizers())
+    with pytest.raises(KbrecError, match="No recognizer 'crf2'; available: crf, local"):
+        get_recognizer("crf2")
+    assert isinstance(get_recognizer("crf", inference="icm"), CRFRecognizer)
+    # A third-party package registering a recogniser through the kbrec.recognizers entry-point group.
+    (tmp_path / "majority_plugin.py").write_text(
+        "import numpy as np\n"
+        "class Majority:\n"
+        "    def __init__(self): pass\n"
+        "    def fit(self, graphs, labels=None):\n"
+        "        self.classes_ = graphs.class_names\n"
+        "        self.top_ = int(np.bincount(graphs.labels).argmax()); return self\n"
+        "    def predict(self, graphs): return np.full(len(graphs.labels), self.top_)\n"
+        "    def predict_proba(self, graphs):\n"
+        "        p = np.zeros((len(graphs.labels), len(self.classes_))); p[:, self.top_] = 1; return p\n"
+        "    def save(self, path, **kw): return path\n")
+    dist = tmp_path / "majority_plugin-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: majority-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[kbrec.recognizers]\nmajority = majority_plugin:Majority\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert "majority" in available_recognizers()
+    graphs = random_graphs(np.random.default_rng(0), 3, 4, 2, 2, labels=np.array([1] * 10 + [0] * 2))
+    model = get_recognizer("majority").fit(graphs)
+    assert model.predict(graphs).tolist() == [1] * 12
