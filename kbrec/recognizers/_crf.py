@@ -50,8 +50,9 @@ class CRFRecognizer:
         L2 strengths on unary weights and on pairwise weights and biases (the loss is the mean over nodes).
     max_iter : int, default=300
         L-BFGS-B iterations.
-    icm_restarts : int, default=2
-        Random restarts of ICM (each scene keeps its best labelling).
+    icm_restarts : int, default=0
+        Random restarts of ICM after the first run from the unary argmax; each scene keeps its best labelling.
+        The published method runs ICM once (0).
     bp_damping : float, default=0.5
     bp_tol : float, default=1e-5
     bp_max_iter : int, default=100
@@ -77,7 +78,7 @@ class CRFRecognizer:
     }
 
     def __init__(self, inference: str = "bp", *, tying: str = "full", confidence: str = "multiply", l2_unary: float = 1e-3,
-                 l2_pairwise: float = 1e-3, max_iter: int = 300, icm_restarts: int = 2, bp_damping: float = 0.5,
+                 l2_pairwise: float = 1e-3, max_iter: int = 300, icm_restarts: int = 0, bp_damping: float = 0.5,
                  bp_tol: float = 1e-5, bp_max_iter: int = 100, random_state: RandomState = None) -> None:
         self.inference = inference
         self.tying = tying
@@ -131,7 +132,9 @@ class CRFRecognizer:
         check_graphs(self, graphs)
         xu, xp, conf = self._design(graphs)
         unary = self._unary_scores(xu, conf, self.unary_weights_, self.unary_bias_)
-        pairwise = np.einsum("eg,abg->eab", xp, self.pairwise_weights_, optimize=True) + self.pairwise_bias_
+        k = len(self.classes_)
+        flat = self.pairwise_weights_.reshape(k * k, -1)
+        pairwise = (xp @ flat.T + self.pairwise_bias_.reshape(-1)).reshape(-1, k, k)
         return unary, pairwise
 
     # ------------------------------------------------------------------ training
@@ -238,7 +241,7 @@ class CRFRecognizer:
         if method == "exact":
             return exact_map(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
         return loopy_bp(unary, pairwise, graphs.edges, mode="max", damping=self.bp_damping, tol=self.bp_tol,
-                        max_iter=self.bp_max_iter).labels
+                        max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr).labels
 
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         """Per-node class probabilities, shape (n_nodes, n_classes): sum-product BP marginals (exact with 'exact')."""
@@ -246,7 +249,7 @@ class CRFRecognizer:
         if self.inference == "exact":
             return exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
         return loopy_bp(unary, pairwise, graphs.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
-                        max_iter=self.bp_max_iter).beliefs
+                        max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr).beliefs
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path, *, domain: Any = None, feature_set: str | None = None) -> Path:

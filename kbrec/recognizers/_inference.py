@@ -23,6 +23,26 @@ __all__ = ["BPResult", "icm", "loopy_bp", "exact_map", "exact_marginals", "score
 
 Array = NDArray[np.float64]
 Ints = NDArray[np.int64]
+_SMALL_SCENE = 64  # scenes up to this size are swept node by node, all scenes at once
+
+
+def _rowmax(x: Array) -> Array:
+    """Maximum of each row. NumPy's ``max(axis=1)`` is ten times slower on the narrow (n, k) arrays used here."""
+    out = x[:, 0].copy()
+    for c in range(1, x.shape[1]):
+        np.maximum(out, x[:, c], out=out)
+    return out
+
+
+def _rowargmax(x: Array) -> Ints:
+    """Index of each row's maximum (the first one on ties), by the same column sweep."""
+    best = x[:, 0].copy()
+    arg = np.zeros(len(x), dtype=np.int64)
+    for c in range(1, x.shape[1]):
+        better = x[:, c] > best
+        best[better] = x[better, c]
+        arg[better] = c
+    return arg
 
 
 def scores(unary: Array, pairwise: Array, edges: Ints, labels: Ints, scene_of: Ints | None = None, n_scenes: int = 1) -> Array:
@@ -88,9 +108,17 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
     rng = check_random_state(random_state)
     n, k = unary.shape
     node_ptr = np.array([0, n]) if node_ptr is None else node_ptr
-    scene_of = np.repeat(np.arange(len(node_ptr) - 1), np.diff(node_ptr))
-    color = graph_coloring(n, edges, rng)
-    classes = [np.flatnonzero(color == c) for c in range(int(color.max()) + 1)] if n else []
+    sizes = np.diff(node_ptr)
+    scene_of = np.repeat(np.arange(len(node_ptr) - 1), sizes)
+    if n and sizes.max() <= _SMALL_SCENE:
+        # Many small scenes: the t-th node of every scene forms one class (scenes share no edges), which is a
+        # sequential sweep within each scene at no colouring cost.
+        color = np.arange(n) - node_ptr[scene_of]
+    else:
+        color = graph_coloring(n, edges, rng)
+    order = np.argsort(color, kind="stable")
+    bounds = np.searchsorted(color[order], np.arange(int(color.max()) + 2)) if n else np.zeros(1, np.int64)
+    classes = [order[bounds[c]:bounds[c + 1]] for c in range(len(bounds) - 1)]
     ei, ej = (edges[:, 0], edges[:, 1]) if len(edges) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
     plan = []
     for nodes in classes:
@@ -111,7 +139,7 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
                     s += m_src @ pairwise[as_src, :, labels[ej[as_src]]]
                 if len(as_dst):
                     s += m_dst @ pairwise[as_dst, labels[ei[as_dst]], :]
-                new = np.argmax(s, axis=1)
+                new = _rowargmax(s)
                 if np.any(new != labels[nodes]):
                     changed = True
                     labels[nodes] = new
@@ -119,7 +147,7 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
                 return labels, sweep
         return labels, max_iter
 
-    start = np.argmax(unary, axis=1) if init is None else np.asarray(init, dtype=np.int64).copy()
+    start = _rowargmax(unary) if init is None else np.asarray(init, dtype=np.int64).copy()
     best, n_iter = run(start)
     if restarts:
         n_scenes = len(node_ptr) - 1
@@ -152,10 +180,13 @@ class BPResult:
 
 
 def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", damping: float = 0.5, tol: float = 1e-6,
-             max_iter: int = 100, warn: bool = True) -> BPResult:
+             max_iter: int = 100, node_ptr: Ints | None = None, warn: bool = True) -> BPResult:
     """Loopy belief propagation with a flooding schedule, damped, in log space.
 
     ``mode="sum"`` gives marginals (sum-product), ``mode="max"`` max-marginals for MAP (max-product). Exact on trees.
+    Messages are normalised log-vectors. Sum-product multiplies by ``exp(pairwise - max)`` once computed, so each
+    iteration needs no exponential of the (n_edges, k, k) table. With ``node_ptr``, each scene stops updating when
+    its own messages have converged, so one slow scene does not hold the others.
     """
     if mode not in ("sum", "max"):
         raise ValueError(f"mode not supported: {mode!r}; use 'sum' or 'max'")
@@ -165,32 +196,79 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
     if len(edges) == 0:
         beliefs = np.exp(unary - logsumexp(unary, axis=1, keepdims=True))
         return BPResult(beliefs, np.argmax(unary, axis=1), True, 0, 0.0)
-    reduce = (lambda a, axis: logsumexp(a, axis=axis)) if mode == "sum" else (lambda a, axis: a.max(axis=axis))
     src, dst = _incidence(n, edges)
     ei, ej = edges[:, 0], edges[:, 1]
+    if node_ptr is None:
+        edge_scene = np.zeros(len(edges), dtype=np.int64)
+    else:
+        edge_scene = np.searchsorted(node_ptr, ei, side="right") - 1
+        if np.any(np.diff(edge_scene) < 0):  # group edges by scene (messages are internal; beliefs do not depend on it)
+            order = np.argsort(edge_scene, kind="stable")
+            edges, pairwise, edge_scene = edges[order], pairwise[order], edge_scene[order]
+            src, dst = _incidence(n, edges)
+            ei, ej = edges[:, 0], edges[:, 1]
+    if mode == "sum":
+        shift = pairwise.max(axis=(1, 2), keepdims=True)
+        table = np.exp(np.maximum(pairwise - shift, -700.0))   # (E, k, k), in (0, 1]
+        table_t = np.ascontiguousarray(np.swapaxes(table, 1, 2))
+
+        def to_j_of(cav: Array, rows: Ints | None) -> Array:
+            v = np.exp(cav - _rowmax(cav)[:, None])
+            return np.log(np.matmul(v[:, None, :], table if rows is None else table[rows])[:, 0, :] + 1e-300)
+
+        def to_i_of(cav: Array, rows: Ints | None) -> Array:
+            v = np.exp(cav - _rowmax(cav)[:, None])
+            return np.log(np.matmul(v[:, None, :], table_t if rows is None else table_t[rows])[:, 0, :] + 1e-300)
+    else:
+        def to_j_of(cav: Array, rows: Ints | None) -> Array:
+            return (cav[:, :, None] + (pairwise if rows is None else pairwise[rows])).max(axis=1)
+
+        def to_i_of(cav: Array, rows: Ints | None) -> Array:
+            return (cav[:, None, :] + (pairwise if rows is None else pairwise[rows])).max(axis=2)
+
     to_j = np.zeros((len(edges), k))  # message i -> j, over j's classes
     to_i = np.zeros((len(edges), k))  # message j -> i, over i's classes
+    belief = unary.copy()              # unary plus all incoming messages, kept up to date incrementally
+    active = np.arange(len(edges))
     delta, it = np.inf, 0
     for it in range(1, max_iter + 1):
-        belief = unary + src @ to_i + dst @ to_j
-        cavity_i = belief[ei] - to_i
-        cavity_j = belief[ej] - to_j
-        new_j = reduce(cavity_i[:, :, None] + pairwise, 1)
-        new_i = reduce(cavity_j[:, None, :] + pairwise, 2)
-        new_j -= new_j.max(axis=1, keepdims=True)
-        new_i -= new_i.max(axis=1, keepdims=True)
-        delta = max(float(np.abs(new_j - to_j).max()), float(np.abs(new_i - to_i).max()))
-        to_j = damping * to_j + (1.0 - damping) * new_j
-        to_i = damping * to_i + (1.0 - damping) * new_i
+        rows = active
+        full = len(rows) == len(edges)
+        src_rows, dst_rows = (ei, ej) if full else (ei[rows], ej[rows])
+        old_i, old_j = (to_i, to_j) if full else (to_i[rows], to_j[rows])
+        new_j = to_j_of(belief[src_rows] - old_i, None if full else rows)
+        new_i = to_i_of(belief[dst_rows] - old_j, None if full else rows)
+        new_j -= _rowmax(new_j)[:, None]
+        new_i -= _rowmax(new_i)[:, None]
+        change = np.maximum(_rowmax(np.abs(new_j - old_j)), _rowmax(np.abs(new_i - old_i)))
+        step_j = (1.0 - damping) * (new_j - old_j)
+        step_i = (1.0 - damping) * (new_i - old_i)
+        if full:
+            to_j += step_j
+            to_i += step_i
+            belief += src @ step_i + dst @ step_j
+        else:
+            to_j[rows] += step_j
+            to_i[rows] += step_i
+            m = len(rows)
+            belief += sp.csr_matrix((np.ones(m), (src_rows, np.arange(m))), shape=(n, m)) @ step_i
+            belief += sp.csr_matrix((np.ones(m), (dst_rows, np.arange(m))), shape=(n, m)) @ step_j
+        # Edges are grouped by scene, so each scene's largest change is a reduction over a contiguous segment.
+        scene_rows = edge_scene[rows]
+        starts = np.flatnonzero(np.r_[True, scene_rows[1:] != scene_rows[:-1]])
+        seg_max = np.maximum.reduceat(change, starts)
+        delta = float(seg_max.max())
         if delta < tol:
             break
+        keep = np.repeat(seg_max >= tol, np.diff(np.r_[starts, len(rows)]))
+        active = rows[keep]
     belief = unary + src @ to_i + dst @ to_j
     beliefs = np.exp(belief - logsumexp(belief, axis=1, keepdims=True))
     converged = delta < tol
     if not converged and warn:
         warnings.warn(ConvergenceWarning(f"loopy BP ({mode}-product) did not converge in {max_iter} iterations "
-                                         f"(last change {delta:.2e} > tol {tol:.0e}); raise max_iter or damping"), stacklevel=2)
-    return BPResult(beliefs, np.argmax(belief, axis=1), converged, it, delta)
+                                         f"(largest last change {delta:.2e} > tol {tol:.0e}); raise max_iter or damping"), stacklevel=2)
+    return BPResult(beliefs, _rowargmax(belief), converged, it, delta)
 
 
 # ---------------------------------------------------------------- exact inference by variable elimination
