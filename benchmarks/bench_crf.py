@@ -4,7 +4,7 @@ Targets: training 1500 office scenes (#2) <= 1.5 s; ICM <= 0.1 ms per 10-object 
 1000 nodes <= 5 ms, 10,000 nodes <= 50 ms; loopy BP marginals <= 1 ms per scene, >= 20,000 scenes/s batched,
 1000 nodes <= 50 ms. Also the accuracy of ICM, BP and exact MAP on held-out synthetic scenes of each domain.
 
-    .venv/bin/python benchmarks/bench_crf.py [--quick]
+    .venv/bin/python benchmarks/bench_crf.py [--large]
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 import warnings
 
 import numpy as np
-from _common import median_seconds
+from _common import median_seconds, run_child
 
 from kbrec import load_domain
 from kbrec._errors import InferenceError
@@ -24,6 +24,20 @@ from kbrec.recognizers import CRFRecognizer, exact_map, exact_marginals
 from kbrec.synth import SceneGenerator
 
 warnings.simplefilter("ignore")
+
+LARGE = """
+import time, warnings
+warnings.simplefilter("ignore")
+from kbrec import load_domain
+from kbrec.features import FeatureExtractor
+from kbrec.recognizers import CRFRecognizer
+from kbrec.synth import SceneGenerator
+domain = load_domain("office")
+start = time.perf_counter()
+graphs = FeatureExtractor(domain).transform(SceneGenerator(domain, random_state=0).sample(100_000))
+CRFRecognizer(random_state=0).fit(graphs)
+print(time.perf_counter() - start)
+"""
 
 
 def graphs_for(domain_name: str, n: int, seed: int, feature_set: str | None = None) -> GraphFeatures:
@@ -54,9 +68,13 @@ def big_graph(template: GraphFeatures, n: int, rng: np.random.Generator, degree:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--large", action="store_true", help="also train on 100,000 scenes (about a minute)")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
+    if args.large:
+        seconds, peak = run_child(LARGE)
+        print(f"training on 100,000 office scenes (generation + features + fit): {seconds:.1f} s, peak {peak:.0f} MB "
+              "(target <= 3 min, <= 4 GB)")
 
     train = graphs_for("office", 1500, 0)
     fit_time = median_seconds(lambda: CRFRecognizer(random_state=0).fit(train), 3, warmup=0)

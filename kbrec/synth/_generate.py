@@ -408,15 +408,21 @@ class SceneGenerator:
     def sample_with_relations(self, n_scenes: int) -> tuple[SceneBatch, SampledRelations]:
         """Scenes plus the relations sampled in the context-creation step (for inspection and tests)."""
         parts = list(self.iter_blocks(n_scenes, with_relations=True))
+        if not parts:
+            return _empty(self._plan()), SampledRelations(*(np.zeros(0, dtype=t) for t in (np.int64, np.int64, np.int64, str, str, bool)))
         batches = [p[0] for p in parts]  # type: ignore[index]
         rels = [p[1] for p in parts]  # type: ignore[index]
-        offsets = np.cumsum([0] + [b.n_nodes for b in batches])[:-1]
+        node_offsets = np.cumsum([0] + [b.n_nodes for b in batches])[:-1]
         scene_offsets = np.cumsum([0] + [b.n_scenes for b in batches])[:-1]
-        joined = SampledRelations(*(np.concatenate([getattr(r, f) + (o if f in ("subject", "target") else so if f == "scene" else 0)
-                                                    if f in ("subject", "target", "scene") else getattr(r, f)
-                                                    for r, o, so in zip(rels, offsets, scene_offsets)])
-                                    for f in ("scene", "subject", "target", "kind", "name", "placed")))
-        return SceneBatch.concatenate(batches) if len(batches) > 1 else batches[0], joined
+        joined = SampledRelations(
+            scene=np.concatenate([r.scene + o for r, o in zip(rels, scene_offsets)]),
+            subject=np.concatenate([r.subject + o for r, o in zip(rels, node_offsets)]),
+            target=np.concatenate([r.target + o for r, o in zip(rels, node_offsets)]),
+            kind=np.concatenate([r.kind for r in rels]),
+            name=np.concatenate([r.name for r in rels]),
+            placed=np.concatenate([r.placed for r in rels]),
+        )
+        return (SceneBatch.concatenate(batches) if len(batches) > 1 else batches[0]), joined
 
 
 def _empty(plan: GenerationPlan) -> SceneBatch:
