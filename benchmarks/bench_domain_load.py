@@ -9,9 +9,8 @@ in-memory store and SPARQL engine instead of Oxigraph.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
+from _common import median_seconds
 from rdflib import Graph
 
 from kbrec._resources import SHIPPED_DOMAINS, ontologies_dir
@@ -29,16 +28,6 @@ def rdflib_peer(domain: str) -> None:
     g.parse(ontologies_dir() / "core.owl", format="xml")
     for name in QUERIES:
         list(g.query(query_text(name)))
-
-
-def median_seconds(fn, repeats: int) -> float:
-    fn()  # warm-up: imports, query caches
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:

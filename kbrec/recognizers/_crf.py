@@ -134,8 +134,9 @@ class CRFRecognizer:
         unary = self._unary_scores(xu, conf, self.unary_weights_, self.unary_bias_)
         k = len(self.classes_)
         flat = self.pairwise_weights_.reshape(k * k, -1)
-        pairwise = (xp @ flat.T + self.pairwise_bias_.reshape(-1)).reshape(-1, k, k)
-        return unary, pairwise
+        pairwise = xp @ flat.T
+        pairwise += self.pairwise_bias_.reshape(-1)  # in place: a second (n_edges, k*k) array costs more than the product
+        return unary, pairwise.reshape(-1, k, k)
 
     # ------------------------------------------------------------------ training
     def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> CRFRecognizer:

@@ -4,14 +4,13 @@ classes, features, parameters), written atomically and read with ``allow_pickle=
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from kbrec._atomic import atomic_write
 from kbrec._errors import ModelFileError
 
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "save_model_file", "load_model_file", "check_domain"]
@@ -23,18 +22,9 @@ def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = {"format": MODEL_FORMAT, "version": MODEL_VERSION, **meta}
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, __metadata__=np.array(json.dumps(header)), **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path, "wb") as fh:
+        np.savez(fh, __metadata__=np.array(json.dumps(header)), **arrays)
     return path
 
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +19,7 @@ import fastjsonschema
 import jsonschema
 import numpy as np
 
+from kbrec._atomic import atomic_write
 from kbrec._errors import KbrecError
 from kbrec.geometry import Primitives, Supports
 from kbrec.scenes._batch import SceneBatch
@@ -502,20 +501,11 @@ def write_scenes(path: str | Path, batches: Iterable[SceneBatch], header: dict[s
     problems = _schema_problems(header, "header", "header")
     if problems:
         raise ValueError("invalid scene-file header: " + "; ".join(problems))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     count = 0
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(header, separators=(",", ":")) + "\n")
-            for batch in batches:
-                for scene in scene_dicts(batch):
-                    fh.write(json.dumps(scene, separators=(",", ":"), allow_nan=False) + "\n")
-                    count += 1
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps(header, separators=(",", ":")) + "\n")
+        for batch in batches:
+            for scene in scene_dicts(batch):
+                fh.write(json.dumps(scene, separators=(",", ":"), allow_nan=False) + "\n")
+                count += 1
     return count
