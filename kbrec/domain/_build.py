@@ -39,10 +39,14 @@ class _Builder:
     def __init__(self, kb: KnowledgeBase) -> None:
         self.kb = kb
         self.problems: list[str] = []
+        self._where: dict[str, str] = {}
 
     def where(self, iri: str) -> str:
-        doc = self.kb.document_of(iri)
-        return f"{local_name(iri)} ({doc.path.name})" if doc else f"<{iri}>"
+        """``Name (file.owl)`` for messages; looked up once per IRI, as messages are built for every axiom."""
+        if iri not in self._where:
+            doc = self.kb.document_of(iri)
+            self._where[iri] = f"{local_name(iri)} ({doc.path.name})" if doc else f"<{iri}>"
+        return self._where[iri]
 
     def problem(self, text: str) -> None:
         self.problems.append(text)
@@ -195,7 +199,7 @@ class _Builder:
             subject, prop, target = str(row["class"]), str(row["property"]), str(row["target"])
             if subject not in known:
                 continue
-            what = f"relation {local_name(subject)} {local_name(prop)} some {local_name(target)} ({self.where(subject).split(' ', 1)[1]})"
+            what = f"relation {local_name(subject)} {local_name(prop)} some {local_name(target)} of class {self.where(subject)}"
             if target not in known:
                 self.problem(f"{what}: {local_name(target)} is not a class of this domain")
                 continue
