@@ -126,16 +126,20 @@ class CRFRecognizer:
         base = xu @ w.T + b
         return base + conf if self.confidence == "log" else base * conf
 
-    def potentials(self, graphs: GraphFeatures) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Unary (n_nodes, n_classes) and pairwise (n_edges, n_classes, n_classes) log-potentials of a batch."""
+    def potentials(self, graphs: GraphFeatures, dtype: type = np.float64) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
+        """Unary (n_nodes, n_classes) and pairwise (n_edges, n_classes, n_classes) log-potentials of a batch.
+
+        Approximate inference uses ``float32`` tables: they halve the memory traffic that dominates it, and seven
+        significant digits are far more than MAP labels and marginals need.
+        """
         self._check_fitted()
         check_graphs(self, graphs)
         xu, xp, conf = self._design(graphs)
-        unary = self._unary_scores(xu, conf, self.unary_weights_, self.unary_bias_)
+        unary = self._unary_scores(xu, conf, self.unary_weights_, self.unary_bias_).astype(dtype, copy=False)
         k = len(self.classes_)
-        flat = self.pairwise_weights_.reshape(k * k, -1)
-        pairwise = xp @ flat.T
-        pairwise += self.pairwise_bias_.reshape(-1)  # in place: a second (n_edges, k*k) array costs more than the product
+        flat = self.pairwise_weights_.reshape(k * k, -1).astype(dtype)
+        pairwise = xp.astype(dtype, copy=False) @ flat.T
+        pairwise += self.pairwise_bias_.reshape(-1).astype(dtype)  # in place: a second (n_edges, k*k) array costs more than the product
         return unary, pairwise.reshape(-1, k, k)
 
     # ------------------------------------------------------------------ training
@@ -234,21 +238,23 @@ class CRFRecognizer:
         method = inference or self.inference
         if method not in ("bp", "icm", "exact"):
             raise ValueError(f"method not supported: {method!r}; use 'bp', 'icm' or 'exact'")
-        unary, pairwise = self.potentials(graphs)
+        if method == "exact":
+            unary, pairwise = self.potentials(graphs)
+            return exact_map(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
+        unary, pairwise = self.potentials(graphs, np.float32)
         if method == "icm":
             labels, _ = icm(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr, restarts=self.icm_restarts,
                             random_state=self.random_state)
             return labels
-        if method == "exact":
-            return exact_map(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
         return loopy_bp(unary, pairwise, graphs.edges, mode="max", damping=self.bp_damping, tol=self.bp_tol,
                         max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr).labels
 
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         """Per-node class probabilities, shape (n_nodes, n_classes): sum-product BP marginals (exact with 'exact')."""
-        unary, pairwise = self.potentials(graphs)
         if self.inference == "exact":
+            unary, pairwise = self.potentials(graphs)
             return exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
+        unary, pairwise = self.potentials(graphs, np.float32)
         return loopy_bp(unary, pairwise, graphs.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
                         max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr).beliefs
 

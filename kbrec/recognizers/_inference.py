@@ -89,9 +89,9 @@ def graph_coloring(n_nodes: int, edges: Ints, rng: np.random.Generator) -> Ints:
     return color
 
 
-def _incidence(n_nodes: int, edges: Ints) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+def _incidence(n_nodes: int, edges: Ints, dtype: type = np.float64) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     e = np.arange(len(edges))
-    ones = np.ones(len(edges))
+    ones = np.ones(len(edges), dtype=dtype)
     src = sp.csr_matrix((ones, (edges[:, 0], e)), shape=(n_nodes, len(edges)))
     dst = sp.csr_matrix((ones, (edges[:, 1], e)), shape=(n_nodes, len(edges)))
     return src, dst
@@ -126,8 +126,8 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
         pos[nodes] = np.arange(len(nodes))
         as_src = np.flatnonzero(pos[ei] >= 0)
         as_dst = np.flatnonzero(pos[ej] >= 0)
-        m_src = sp.csr_matrix((np.ones(len(as_src)), (pos[ei[as_src]], np.arange(len(as_src)))), shape=(len(nodes), len(as_src)))
-        m_dst = sp.csr_matrix((np.ones(len(as_dst)), (pos[ej[as_dst]], np.arange(len(as_dst)))), shape=(len(nodes), len(as_dst)))
+        m_src = sp.csr_matrix((np.ones(len(as_src), unary.dtype), (pos[ei[as_src]], np.arange(len(as_src)))), shape=(len(nodes), len(as_src)))
+        m_dst = sp.csr_matrix((np.ones(len(as_dst), unary.dtype), (pos[ej[as_dst]], np.arange(len(as_dst)))), shape=(len(nodes), len(as_dst)))
         plan.append((nodes, as_src, as_dst, m_src, m_dst))
 
     def run(labels: Ints) -> tuple[Ints, int]:
@@ -196,7 +196,10 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
     if len(edges) == 0:
         beliefs = np.exp(unary - logsumexp(unary, axis=1, keepdims=True))
         return BPResult(beliefs, np.argmax(unary, axis=1), True, 0, 0.0)
-    src, dst = _incidence(n, edges)
+    dtype = np.result_type(unary, pairwise)
+    unary, pairwise = unary.astype(dtype, copy=False), pairwise.astype(dtype, copy=False)
+    tiny = np.finfo(dtype).tiny
+    src, dst = _incidence(n, edges, dtype)
     ei, ej = edges[:, 0], edges[:, 1]
     if node_ptr is None:
         edge_scene = np.zeros(len(edges), dtype=np.int64)
@@ -205,20 +208,20 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
         if np.any(np.diff(edge_scene) < 0):  # group edges by scene (messages are internal; beliefs do not depend on it)
             order = np.argsort(edge_scene, kind="stable")
             edges, pairwise, edge_scene = edges[order], pairwise[order], edge_scene[order]
-            src, dst = _incidence(n, edges)
+            src, dst = _incidence(n, edges, dtype)
             ei, ej = edges[:, 0], edges[:, 1]
     if mode == "sum":
         shift = pairwise.max(axis=(1, 2), keepdims=True)
-        table = np.exp(np.maximum(pairwise - shift, -700.0))   # (E, k, k), in (0, 1]
+        table = np.exp(np.maximum(pairwise - shift, np.log(tiny)))   # (E, k, k), in (0, 1]
         table_t = np.ascontiguousarray(np.swapaxes(table, 1, 2))
 
         def to_j_of(cav: Array, rows: Ints | None) -> Array:
             v = np.exp(cav - _rowmax(cav)[:, None])
-            return np.log(np.matmul(v[:, None, :], table if rows is None else table[rows])[:, 0, :] + 1e-300)
+            return np.log(np.matmul(v[:, None, :], table if rows is None else table[rows])[:, 0, :] + tiny)
 
         def to_i_of(cav: Array, rows: Ints | None) -> Array:
             v = np.exp(cav - _rowmax(cav)[:, None])
-            return np.log(np.matmul(v[:, None, :], table_t if rows is None else table_t[rows])[:, 0, :] + 1e-300)
+            return np.log(np.matmul(v[:, None, :], table_t if rows is None else table_t[rows])[:, 0, :] + tiny)
     else:
         def to_j_of(cav: Array, rows: Ints | None) -> Array:
             return (cav[:, :, None] + (pairwise if rows is None else pairwise[rows])).max(axis=1)
@@ -226,8 +229,8 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
         def to_i_of(cav: Array, rows: Ints | None) -> Array:
             return (cav[:, None, :] + (pairwise if rows is None else pairwise[rows])).max(axis=2)
 
-    to_j = np.zeros((len(edges), k))  # message i -> j, over j's classes
-    to_i = np.zeros((len(edges), k))  # message j -> i, over i's classes
+    to_j = np.zeros((len(edges), k), dtype)  # message i -> j, over j's classes
+    to_i = np.zeros((len(edges), k), dtype)  # message j -> i, over i's classes
     belief = unary.copy()              # unary plus all incoming messages, kept up to date incrementally
     active = np.arange(len(edges))
     delta, it = np.inf, 0
@@ -251,8 +254,8 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
             to_j[rows] += step_j
             to_i[rows] += step_i
             m = len(rows)
-            belief += sp.csr_matrix((np.ones(m), (src_rows, np.arange(m))), shape=(n, m)) @ step_i
-            belief += sp.csr_matrix((np.ones(m), (dst_rows, np.arange(m))), shape=(n, m)) @ step_j
+            belief += sp.csr_matrix((np.ones(m, dtype), (src_rows, np.arange(m))), shape=(n, m)) @ step_i
+            belief += sp.csr_matrix((np.ones(m, dtype), (dst_rows, np.arange(m))), shape=(n, m)) @ step_j
         # Edges are grouped by scene, so each scene's largest change is a reduction over a contiguous segment.
         scene_rows = edge_scene[rows]
         starts = np.flatnonzero(np.r_[True, scene_rows[1:] != scene_rows[:-1]])
