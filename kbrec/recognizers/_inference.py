@@ -97,6 +97,19 @@ def _incidence(n_nodes: int, edges: Ints, dtype: type = np.float64) -> tuple[sp.
     return src, dst
 
 
+def _accumulator(rows: Ints, n_rows: int, dtype: type):
+    """A function adding the rows of a (len(rows), k) array into ``out[rows]``: ``np.add.at`` for few rows (no set-up
+    cost, which dominates small graphs), a prebuilt sparse matrix for many (faster per row)."""
+    if len(rows) < 256:
+        return lambda out, values: np.add.at(out, rows, values)
+    matrix = sp.csr_matrix((np.ones(len(rows), dtype), (rows, np.arange(len(rows)))), shape=(n_rows, len(rows)))
+
+    def add(out: Array, values: Array) -> None:
+        out += matrix @ values
+
+    return add
+
+
 def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = None, max_iter: int = 50,
         restarts: int = 0, random_state: RandomState = None, init: Ints | None = None) -> tuple[Ints, int]:
     """Iterated conditional modes (Besag 1986): each node in turn takes its best class given its neighbours.
@@ -126,19 +139,18 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
         pos[nodes] = np.arange(len(nodes))
         as_src = np.flatnonzero(pos[ei] >= 0)
         as_dst = np.flatnonzero(pos[ej] >= 0)
-        m_src = sp.csr_matrix((np.ones(len(as_src), unary.dtype), (pos[ei[as_src]], np.arange(len(as_src)))), shape=(len(nodes), len(as_src)))
-        m_dst = sp.csr_matrix((np.ones(len(as_dst), unary.dtype), (pos[ej[as_dst]], np.arange(len(as_dst)))), shape=(len(nodes), len(as_dst)))
-        plan.append((nodes, as_src, as_dst, m_src, m_dst))
+        plan.append((nodes, as_src, as_dst, _accumulator(pos[ei[as_src]], len(nodes), unary.dtype),
+                     _accumulator(pos[ej[as_dst]], len(nodes), unary.dtype)))
 
     def run(labels: Ints) -> tuple[Ints, int]:
         for sweep in range(1, max_iter + 1):
             changed = False
-            for nodes, as_src, as_dst, m_src, m_dst in plan:
+            for nodes, as_src, as_dst, add_src, add_dst in plan:
                 s = unary[nodes].copy()
                 if len(as_src):
-                    s += m_src @ pairwise[as_src, :, labels[ej[as_src]]]
+                    add_src(s, pairwise[as_src, :, labels[ej[as_src]]])
                 if len(as_dst):
-                    s += m_dst @ pairwise[as_dst, labels[ei[as_dst]], :]
+                    add_dst(s, pairwise[as_dst, labels[ei[as_dst]], :])
                 new = _rowargmax(s)
                 if np.any(new != labels[nodes]):
                     changed = True
