@@ -110,23 +110,66 @@ def _accumulator(rows: Ints, n_rows: int, dtype: type):
     return add
 
 
+def _greedy_coloring_small(n: int, edges: Ints) -> Ints:
+    """Greedy colouring of one small graph in plain Python (cheaper than array set-up at this size)."""
+    neighbours: list[list[int]] = [[] for _ in range(n)]
+    for a, b in edges.tolist():
+        neighbours[a].append(b)
+        neighbours[b].append(a)
+    color = [-1] * n
+    for v in range(n):
+        used = {color[u] for u in neighbours[v]}
+        c = 0
+        while c in used:
+            c += 1
+        color[v] = c
+    return np.array(color, dtype=np.int64)
+
+
+def _greedy_coloring_by_position(node_ptr: Ints, edges: Ints) -> Ints:
+    """Greedy colouring of many small scenes at once: the t-th node of every scene takes the smallest colour none of
+    its earlier neighbours has. Edges must join a lower to a higher node index of the same scene."""
+    sizes = np.diff(node_ptr)
+    n = int(node_ptr[-1])
+    scene_of = np.repeat(np.arange(len(sizes)), sizes)
+    position = np.arange(n) - node_ptr[scene_of]
+    color = np.zeros(n, dtype=np.int64)
+    if len(edges) == 0:
+        return color
+    width = int(sizes.max())
+    later = position[edges[:, 1]]
+    order = np.argsort(later, kind="stable")
+    bounds = np.searchsorted(later[order], np.arange(width + 1))
+    for t in range(1, width):
+        nodes = node_ptr[:-1][sizes > t] + t
+        row = np.full(n, -1)
+        row[nodes] = np.arange(len(nodes))
+        sel = order[bounds[t]:bounds[t + 1]]
+        used = np.zeros((len(nodes), width + 1), bool)
+        used[row[edges[sel, 1]], color[edges[sel, 0]]] = True
+        color[nodes] = np.argmin(used, axis=1)
+    return color
+
+
 def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = None, max_iter: int = 50,
         restarts: int = 0, random_state: RandomState = None, init: Ints | None = None) -> tuple[Ints, int]:
     """Iterated conditional modes (Besag 1986): each node in turn takes its best class given its neighbours.
 
     Nodes are updated one colour class at a time, which equals a sequential sweep (no two neighbours move at once).
-    The first run starts from the unary argmax (or ``init``); each restart starts from random labels, and each scene
-    keeps its best-scoring labelling. Returns (labels, sweeps of the first run).
+    A scene whose labels did not change in a sweep is done and is left out of later sweeps. The first run starts
+    from the unary argmax (or ``init``); each restart starts from random labels, and each scene keeps its
+    best-scoring labelling. Returns (labels, sweeps of the first run).
     """
     rng = check_random_state(random_state)
     n, k = unary.shape
     node_ptr = np.array([0, n]) if node_ptr is None else node_ptr
     sizes = np.diff(node_ptr)
-    scene_of = np.repeat(np.arange(len(node_ptr) - 1), sizes)
-    if n and sizes.max() <= _SMALL_SCENE:
-        # Many small scenes: the t-th node of every scene forms one class (scenes share no edges), which is a
-        # sequential sweep within each scene at no colouring cost.
-        color = np.arange(n) - node_ptr[scene_of]
+    n_scenes = len(sizes)
+    scene_of = np.repeat(np.arange(n_scenes), sizes)
+    if n_scenes == 1 and n <= _SMALL_SCENE:
+        color = _greedy_coloring_small(n, edges)
+    elif n and sizes.max() <= _SMALL_SCENE and (len(edges) == 0 or np.all(edges[:, 0] < edges[:, 1])):
+        color = _greedy_coloring_by_position(node_ptr, edges)
     else:
         color = graph_coloring(n, edges, rng)
     order = np.argsort(color, kind="stable")
@@ -139,30 +182,45 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
         pos[nodes] = np.arange(len(nodes))
         as_src = np.flatnonzero(pos[ei] >= 0)
         as_dst = np.flatnonzero(pos[ej] >= 0)
-        plan.append((nodes, as_src, as_dst, _accumulator(pos[ei[as_src]], len(nodes), unary.dtype),
-                     _accumulator(pos[ej[as_dst]], len(nodes), unary.dtype)))
+        rows_src, rows_dst = pos[ei[as_src]], pos[ej[as_dst]]
+        plan.append((nodes, scene_of[nodes], as_src, as_dst, rows_src, rows_dst, scene_of[ei[as_src]], scene_of[ej[as_dst]],
+                     _accumulator(rows_src, len(nodes), unary.dtype), _accumulator(rows_dst, len(nodes), unary.dtype)))
 
     def run(labels: Ints) -> tuple[Ints, int]:
+        active = np.ones(n_scenes, bool)
         for sweep in range(1, max_iter + 1):
-            changed = False
-            for nodes, as_src, as_dst, add_src, add_dst in plan:
+            changed = np.zeros(n_scenes, bool)
+            everyone = bool(active.all())
+            for nodes, node_scene, as_src, as_dst, rows_src, rows_dst, src_scene, dst_scene, add_src, add_dst in plan:
                 s = unary[nodes].copy()
-                if len(as_src):
-                    add_src(s, pairwise[as_src, :, labels[ej[as_src]]])
-                if len(as_dst):
-                    add_dst(s, pairwise[as_dst, labels[ei[as_dst]], :])
+                if everyone:
+                    if len(as_src):
+                        add_src(s, pairwise[as_src, :, labels[ej[as_src]]])
+                    if len(as_dst):
+                        add_dst(s, pairwise[as_dst, labels[ei[as_dst]], :])
+                    take = slice(None)
+                else:
+                    take = np.flatnonzero(active[node_scene])
+                    if len(take) == 0:
+                        continue
+                    e = as_src[active[src_scene]]
+                    np.add.at(s, rows_src[active[src_scene]], pairwise[e, :, labels[ej[e]]])
+                    e = as_dst[active[dst_scene]]
+                    np.add.at(s, rows_dst[active[dst_scene]], pairwise[e, labels[ei[e]], :])
+                    s = s[take]
                 new = _rowargmax(s)
-                if np.any(new != labels[nodes]):
-                    changed = True
-                    labels[nodes] = new
-            if not changed:
+                moved = new != labels[nodes[take]]
+                if moved.any():
+                    labels[nodes[take]] = new
+                    changed[node_scene[take][moved]] = True
+            if not changed.any():
                 return labels, sweep
+            active = changed
         return labels, max_iter
 
     start = _rowargmax(unary) if init is None else np.asarray(init, dtype=np.int64).copy()
     best, n_iter = run(start)
     if restarts:
-        n_scenes = len(node_ptr) - 1
         best_score = scores(unary, pairwise, edges, best, scene_of, n_scenes)
         for _ in range(restarts):
             cand, _ = run(rng.integers(0, k, n))
