@@ -28,6 +28,8 @@ _SMALL_SCENE = 64  # scenes up to this size are swept node by node, all scenes a
 
 def _rowmax(x: Array) -> Array:
     """Maximum of each row. NumPy's ``max(axis=1)`` is ten times slower on the narrow (n, k) arrays used here."""
+    if len(x) < 2048:  # below this, one reduction call costs less than a Python loop over the columns
+        return x.max(axis=1)
     out = x[:, 0].copy()
     for c in range(1, x.shape[1]):
         np.maximum(out, x[:, c], out=out)
@@ -36,6 +38,8 @@ def _rowmax(x: Array) -> Array:
 
 def _rowargmax(x: Array) -> Ints:
     """Index of each row's maximum (the first one on ties), by the same column sweep."""
+    if len(x) < 2048:
+        return np.argmax(x, axis=1)
     best = x[:, 0].copy()
     arg = np.zeros(len(x), dtype=np.int64)
     for c in range(1, x.shape[1]):
