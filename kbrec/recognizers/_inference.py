@@ -164,7 +164,6 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
     from the unary argmax (or ``init``); each restart starts from random labels, and each scene keeps its
     best-scoring labelling. Returns (labels, sweeps of the first run).
     """
-    rng = check_random_state(random_state)
     n, k = unary.shape
     node_ptr = np.array([0, n]) if node_ptr is None else node_ptr
     sizes = np.diff(node_ptr)
@@ -175,11 +174,61 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
     elif n and sizes.max() <= _SMALL_SCENE and (len(edges) == 0 or np.all(edges[:, 0] < edges[:, 1])):
         color = _greedy_coloring_by_position(node_ptr, edges)
     else:
-        color = graph_coloring(n, edges, rng)
+        color = graph_coloring(n, edges, check_random_state(random_state))
     order = np.argsort(color, kind="stable")
     bounds = np.searchsorted(color[order], np.arange(int(color.max()) + 2)) if n else np.zeros(1, np.int64)
     classes = [order[bounds[c]:bounds[c + 1]] for c in range(len(bounds) - 1)]
     ei, ej = (edges[:, 0], edges[:, 1]) if len(edges) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    if n_scenes == 1 and n <= _SMALL_SCENE:
+        run = _dense_icm(unary, pairwise, ei, ej, classes, max_iter)
+    else:
+        run = _sparse_icm(unary, pairwise, ei, ej, classes, scene_of, n_scenes, max_iter)
+
+    start = _rowargmax(unary) if init is None else np.asarray(init, dtype=np.int64).copy()
+    best, n_iter = run(start)
+    if restarts:
+        rng = check_random_state(random_state)  # made only when needed: creating a generator costs ~20 us
+        best_score = scores(unary, pairwise, edges, best, scene_of, n_scenes)
+        for _ in range(restarts):
+            cand, _ = run(rng.integers(0, k, n))
+            cand_score = scores(unary, pairwise, edges, cand, scene_of, n_scenes)
+            better = cand_score > best_score + 1e-12
+            if better.any():
+                take = better[scene_of]
+                best[take] = cand[take]
+                best_score = np.where(better, cand_score, best_score)
+    return best, n_iter
+
+
+def _dense_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[Ints], max_iter: int):
+    """ICM sweeps for one small graph on a dense (n, n, k, k) table of edge scores (zero where there is no edge):
+    each colour class is a couple of array operations."""
+    n, k = unary.shape
+    table = np.zeros((n, n, k, k), dtype=unary.dtype)
+    table[ei, ej] = pairwise
+    table[ej, ei] = np.swapaxes(pairwise, 1, 2)
+    everyone = np.arange(n)
+
+    def run(labels: Ints) -> tuple[Ints, int]:
+        for sweep in range(1, max_iter + 1):
+            changed = False
+            for nodes in classes:
+                s = unary[nodes] + table[nodes][:, everyone, :, labels].sum(axis=0)
+                new = np.argmax(s, axis=1)
+                if np.any(new != labels[nodes]):
+                    labels[nodes] = new
+                    changed = True
+            if not changed:
+                return labels, sweep
+        return labels, max_iter
+
+    return run
+
+
+def _sparse_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[Ints], scene_of: Ints, n_scenes: int,
+                max_iter: int):
+    """ICM sweeps for a batch of scenes on edge lists; a scene that did not change in a sweep sits out the next."""
+    n = len(unary)
     plan = []
     for nodes in classes:
         pos = np.full(n, -1)
@@ -222,19 +271,7 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
             active = changed
         return labels, max_iter
 
-    start = _rowargmax(unary) if init is None else np.asarray(init, dtype=np.int64).copy()
-    best, n_iter = run(start)
-    if restarts:
-        best_score = scores(unary, pairwise, edges, best, scene_of, n_scenes)
-        for _ in range(restarts):
-            cand, _ = run(rng.integers(0, k, n))
-            cand_score = scores(unary, pairwise, edges, cand, scene_of, n_scenes)
-            better = cand_score > best_score + 1e-12
-            if better.any():
-                take = better[scene_of]
-                best[take] = cand[take]
-                best_score = np.where(better, cand_score, best_score)
-    return best, n_iter
+    return run
 
 
 @dataclass(frozen=True)
