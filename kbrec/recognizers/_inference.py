@@ -114,20 +114,24 @@ def _accumulator(rows: Ints, n_rows: int, dtype: type):
     return add
 
 
-def _greedy_coloring_small(n: int, edges: Ints) -> Ints:
-    """Greedy colouring of one small graph in plain Python (cheaper than array set-up at this size)."""
+def _greedy_classes_small(n: int, edges: Ints) -> list[Ints]:
+    """Colour classes of one small graph by greedy colouring in plain Python (cheaper than arrays at this size)."""
     neighbours: list[list[int]] = [[] for _ in range(n)]
     for a, b in edges.tolist():
         neighbours[a].append(b)
         neighbours[b].append(a)
     color = [-1] * n
+    classes: list[list[int]] = []
     for v in range(n):
         used = {color[u] for u in neighbours[v]}
         c = 0
         while c in used:
             c += 1
         color[v] = c
-    return np.array(color, dtype=np.int64)
+        if c == len(classes):
+            classes.append([])
+        classes[c].append(v)
+    return [np.array(c, dtype=np.int64) for c in classes]
 
 
 def _greedy_coloring_by_position(node_ptr: Ints, edges: Ints) -> Ints:
@@ -166,22 +170,21 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
     """
     n, k = unary.shape
     node_ptr = np.array([0, n]) if node_ptr is None else node_ptr
-    sizes = np.diff(node_ptr)
-    n_scenes = len(sizes)
-    scene_of = np.repeat(np.arange(n_scenes), sizes)
-    if n_scenes == 1 and n <= _SMALL_SCENE:
-        color = _greedy_coloring_small(n, edges)
-    elif n and sizes.max() <= _SMALL_SCENE and (len(edges) == 0 or np.all(edges[:, 0] < edges[:, 1])):
-        color = _greedy_coloring_by_position(node_ptr, edges)
-    else:
-        color = graph_coloring(n, edges, check_random_state(random_state))
-    order = np.argsort(color, kind="stable")
-    bounds = np.searchsorted(color[order], np.arange(int(color.max()) + 2)) if n else np.zeros(1, np.int64)
-    classes = [order[bounds[c]:bounds[c + 1]] for c in range(len(bounds) - 1)]
+    n_scenes = len(node_ptr) - 1
     ei, ej = (edges[:, 0], edges[:, 1]) if len(edges) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
     if n_scenes == 1 and n <= _SMALL_SCENE:
-        run = _dense_icm(unary, pairwise, ei, ej, classes, max_iter)
+        run = _dense_icm(unary, pairwise, ei, ej, _greedy_classes_small(n, edges), max_iter)
+        scene_of = np.zeros(n, dtype=np.int64)
     else:
+        sizes = np.diff(node_ptr)
+        scene_of = np.repeat(np.arange(n_scenes), sizes)
+        if n and sizes.max() <= _SMALL_SCENE and (len(edges) == 0 or np.all(edges[:, 0] < edges[:, 1])):
+            color = _greedy_coloring_by_position(node_ptr, edges)
+        else:
+            color = graph_coloring(n, edges, check_random_state(random_state))
+        order = np.argsort(color, kind="stable")
+        bounds = np.searchsorted(color[order], np.arange(int(color.max()) + 2)) if n else np.zeros(1, np.int64)
+        classes = [order[bounds[c]:bounds[c + 1]] for c in range(len(bounds) - 1)]
         run = _sparse_icm(unary, pairwise, ei, ej, classes, scene_of, n_scenes, max_iter)
 
     start = _rowargmax(unary) if init is None else np.asarray(init, dtype=np.int64).copy()
@@ -208,17 +211,24 @@ def _dense_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[
     table[ei, ej] = pairwise
     table[ej, ei] = np.swapaxes(pairwise, 1, 2)
     everyone = np.arange(n)
+    adjacent = np.zeros((n, n), bool)
+    adjacent[ei, ej] = adjacent[ej, ei] = True
+    parts = [(nodes, unary[nodes], table[nodes]) for nodes in classes]
 
     def run(labels: Ints) -> tuple[Ints, int]:
+        # Only nodes with a neighbour that moved since their last update ("stale") need another look.
+        stale = np.ones(n, bool)
         for sweep in range(1, max_iter + 1):
-            changed = False
-            for nodes in classes:
-                s = unary[nodes] + table[nodes][:, everyone, :, labels].sum(axis=0)
-                new = np.argmax(s, axis=1)
-                if np.any(new != labels[nodes]):
+            for nodes, own, rows in parts:
+                if not stale[nodes].any():
+                    continue
+                stale[nodes] = False
+                new = np.argmax(own + rows[:, everyone, :, labels].sum(axis=0), axis=1)
+                moved = new != labels[nodes]
+                if moved.any():
                     labels[nodes] = new
-                    changed = True
-            if not changed:
+                    stale |= adjacent[nodes[moved]].any(axis=0)
+            if not stale.any():
                 return labels, sweep
         return labels, max_iter
 
