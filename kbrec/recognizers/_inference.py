@@ -306,8 +306,9 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
 
     ``mode="sum"`` gives marginals (sum-product), ``mode="max"`` max-marginals for MAP (max-product). Exact on trees.
     Messages are normalised log-vectors. Sum-product multiplies by ``exp(pairwise - max)`` once computed, so each
-    iteration needs no exponential of the (n_edges, k, k) table. With ``node_ptr``, each scene stops updating when
-    its own messages have converged, so one slow scene does not hold the others.
+    iteration needs no exponential of the (n_edges, k, k) table. With ``node_ptr``, each scene stops when its own
+    messages have converged: once the scenes still running hold less than half of the edges, they continue as a
+    smaller, compacted problem, so a few slow scenes cost little.
     """
     if mode not in ("sum", "max"):
         raise ValueError(f"mode not supported: {mode!r}; use 'sum' or 'max'")
@@ -316,83 +317,87 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
     n, k = unary.shape
     if len(edges) == 0:
         beliefs = np.exp(unary - logsumexp(unary, axis=1, keepdims=True))
-        return BPResult(beliefs, np.argmax(unary, axis=1), True, 0, 0.0)
+        return BPResult(beliefs, _rowargmax(unary), True, 0, 0.0)
     dtype = np.result_type(unary, pairwise)
     unary, pairwise = unary.astype(dtype, copy=False), pairwise.astype(dtype, copy=False)
-    tiny = np.finfo(dtype).tiny
-    src, dst = _incidence(n, edges, dtype)
-    ei, ej = edges[:, 0], edges[:, 1]
     if node_ptr is None:
         edge_scene = np.zeros(len(edges), dtype=np.int64)
     else:
-        edge_scene = np.searchsorted(node_ptr, ei, side="right") - 1
+        edge_scene = np.searchsorted(node_ptr, edges[:, 0], side="right") - 1
         if np.any(np.diff(edge_scene) < 0):  # group edges by scene (messages are internal; beliefs do not depend on it)
             order = np.argsort(edge_scene, kind="stable")
             edges, pairwise, edge_scene = edges[order], pairwise[order], edge_scene[order]
-            src, dst = _incidence(n, edges, dtype)
-            ei, ej = edges[:, 0], edges[:, 1]
-    if mode == "sum":
-        shift = pairwise.max(axis=(1, 2), keepdims=True)
-        table = np.exp(np.maximum(pairwise - shift, np.log(tiny)))   # (E, k, k), in (0, 1]
-        table_t = np.ascontiguousarray(np.swapaxes(table, 1, 2))
-
-        def to_j_of(cav: Array, rows: Ints | None) -> Array:
-            v = np.exp(cav - _rowmax(cav)[:, None])
-            return np.log(np.matmul(v[:, None, :], table if rows is None else table[rows])[:, 0, :] + tiny)
-
-        def to_i_of(cav: Array, rows: Ints | None) -> Array:
-            v = np.exp(cav - _rowmax(cav)[:, None])
-            return np.log(np.matmul(v[:, None, :], table_t if rows is None else table_t[rows])[:, 0, :] + tiny)
-    else:
-        def to_j_of(cav: Array, rows: Ints | None) -> Array:
-            return (cav[:, :, None] + (pairwise if rows is None else pairwise[rows])).max(axis=1)
-
-        def to_i_of(cav: Array, rows: Ints | None) -> Array:
-            return (cav[:, None, :] + (pairwise if rows is None else pairwise[rows])).max(axis=2)
-
     to_j = np.zeros((len(edges), k), dtype)  # message i -> j, over j's classes
     to_i = np.zeros((len(edges), k), dtype)  # message j -> i, over i's classes
-    belief = unary.copy()              # unary plus all incoming messages, kept up to date incrementally
-    active = np.arange(len(edges))
-    delta, it = np.inf, 0
-    for it in range(1, max_iter + 1):
-        rows = active
-        full = len(rows) == len(edges)
-        src_rows, dst_rows = (ei, ej) if full else (ei[rows], ej[rows])
-        old_i, old_j = (to_i, to_j) if full else (to_i[rows], to_j[rows])
-        new_j = to_j_of(belief[src_rows] - old_i, None if full else rows)
-        new_i = to_i_of(belief[dst_rows] - old_j, None if full else rows)
-        new_j -= _rowmax(new_j)[:, None]
-        new_i -= _rowmax(new_i)[:, None]
-        change = np.maximum(_rowmax(np.abs(new_j - old_j)), _rowmax(np.abs(new_i - old_i)))
-        step_j = (1.0 - damping) * (new_j - old_j)
-        step_i = (1.0 - damping) * (new_i - old_i)
-        if full:
-            to_j += step_j
-            to_i += step_i
-            belief += src @ step_i + dst @ step_j
-        else:
-            to_j[rows] += step_j
-            to_i[rows] += step_i
-            m = len(rows)
-            belief += sp.csr_matrix((np.ones(m, dtype), (src_rows, np.arange(m))), shape=(n, m)) @ step_i
-            belief += sp.csr_matrix((np.ones(m, dtype), (dst_rows, np.arange(m))), shape=(n, m)) @ step_j
-        # Edges are grouped by scene, so each scene's largest change is a reduction over a contiguous segment.
-        scene_rows = edge_scene[rows]
-        starts = np.flatnonzero(np.r_[True, scene_rows[1:] != scene_rows[:-1]])
-        seg_max = np.maximum.reduceat(change, starts)
-        delta = float(seg_max.max())
-        if delta < tol:
-            break
-        keep = np.repeat(seg_max >= tol, np.diff(np.r_[starts, len(rows)]))
-        active = rows[keep]
+    iterations, delta = _propagate(unary, pairwise, edges, edge_scene, to_j, to_i, mode, damping, tol, max_iter)
+    src, dst = _incidence(n, edges, dtype)
     belief = unary + src @ to_i + dst @ to_j
     beliefs = np.exp(belief - logsumexp(belief, axis=1, keepdims=True))
     converged = delta < tol
     if not converged and warn:
         warnings.warn(ConvergenceWarning(f"loopy BP ({mode}-product) did not converge in {max_iter} iterations "
                                          f"(largest last change {delta:.2e} > tol {tol:.0e}); raise max_iter or damping"), stacklevel=2)
-    return BPResult(beliefs, _rowargmax(belief), converged, it, delta)
+    return BPResult(beliefs, _rowargmax(belief), converged, iterations, delta)
+
+
+def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_j: Array, to_i: Array, mode: str,
+               damping: float, tol: float, budget: int) -> tuple[int, float]:
+    """Update the messages in place, all edges at once, until every scene has converged or ``budget`` iterations
+    are spent; hand the scenes still running to a compacted sub-problem once they hold under half the edges.
+    Returns (iterations used, largest last change). Edges must be grouped by scene."""
+    n, k = unary.shape
+    dtype = unary.dtype
+    tiny = np.finfo(dtype).tiny
+    ei, ej = edges[:, 0], edges[:, 1]
+    src, dst = _incidence(n, edges, dtype)
+    if mode == "sum":
+        shift = pairwise.max(axis=(1, 2), keepdims=True)
+        table = np.exp(np.maximum(pairwise - shift, np.log(tiny)))   # (E, k, k), in (0, 1]
+        table_t = np.ascontiguousarray(np.swapaxes(table, 1, 2))
+
+        def to_j_of(cav: Array) -> Array:
+            v = np.exp(cav - _rowmax(cav)[:, None])
+            return np.log(np.matmul(v[:, None, :], table)[:, 0, :] + tiny)
+
+        def to_i_of(cav: Array) -> Array:
+            v = np.exp(cav - _rowmax(cav)[:, None])
+            return np.log(np.matmul(v[:, None, :], table_t)[:, 0, :] + tiny)
+    else:
+        def to_j_of(cav: Array) -> Array:
+            return (cav[:, :, None] + pairwise).max(axis=1)
+
+        def to_i_of(cav: Array) -> Array:
+            return (cav[:, None, :] + pairwise).max(axis=2)
+
+    starts = np.flatnonzero(np.r_[True, edge_scene[1:] != edge_scene[:-1]])
+    lengths = np.diff(np.r_[starts, len(edges)])
+    belief = unary + src @ to_i + dst @ to_j  # unary plus all incoming messages, kept up to date
+    delta = np.inf
+    for it in range(1, budget + 1):
+        new_j = to_j_of(belief[ei] - to_i)
+        new_i = to_i_of(belief[ej] - to_j)
+        new_j -= _rowmax(new_j)[:, None]
+        new_i -= _rowmax(new_i)[:, None]
+        change = np.maximum(_rowmax(np.abs(new_j - to_j)), _rowmax(np.abs(new_i - to_i)))
+        step_j = (1.0 - damping) * (new_j - to_j)
+        step_i = (1.0 - damping) * (new_i - to_i)
+        to_j += step_j
+        to_i += step_i
+        belief += src @ step_i + dst @ step_j
+        scene_change = np.maximum.reduceat(change, starts)
+        delta = float(scene_change.max())
+        if delta < tol or it == budget:
+            return it, delta
+        running = np.repeat(scene_change >= tol, lengths)
+        if 2 * np.count_nonzero(running) < len(edges):
+            rows = np.flatnonzero(running)
+            nodes, inverse = np.unique(edges[rows], return_inverse=True)
+            sub_j, sub_i = to_j[rows], to_i[rows]
+            used, delta = _propagate(unary[nodes], pairwise[rows], inverse.reshape(-1, 2), edge_scene[rows], sub_j, sub_i,
+                                     mode, damping, tol, budget - it)
+            to_j[rows], to_i[rows] = sub_j, sub_i
+            return it + used, delta
+    return budget, delta
 
 
 # ---------------------------------------------------------------- exact inference by variable elimination
