@@ -94,6 +94,14 @@ def graph_coloring(n_nodes: int, edges: Ints, rng: np.random.Generator) -> Ints:
 
 
 def _incidence(n_nodes: int, edges: Ints, dtype: type = np.float64) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Node-by-edge incidence matrices of the edges' first and second ends (dense for tiny graphs, where a sparse
+    product's set-up costs more than the product)."""
+    if n_nodes * len(edges) <= 20_000:
+        src = np.zeros((n_nodes, len(edges)), dtype)
+        dst = np.zeros((n_nodes, len(edges)), dtype)
+        src[edges[:, 0], np.arange(len(edges))] = 1.0
+        dst[edges[:, 1], np.arange(len(edges))] = 1.0
+        return src, dst  # type: ignore[return-value]
     e = np.arange(len(edges))
     ones = np.ones(len(edges), dtype=dtype)
     src = sp.csr_matrix((ones, (edges[:, 0], e)), shape=(n_nodes, len(edges)))
