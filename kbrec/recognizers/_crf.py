@@ -53,9 +53,10 @@ class CRFRecognizer:
     icm_restarts : int, default=0
         Random restarts of ICM after the first run from the unary argmax; each scene keeps its best labelling.
         The published method runs ICM once (0).
-    bp_damping : float, default=0.3
-        Weight of the old message in each update (0.3 converged fastest on synthetic scenes; 0 oscillates more).
-    bp_tol : float, default=1e-4
+    bp_damping : float, default=0.25
+        Weight of the old message in each update (0.2-0.3 converge fastest on synthetic scenes at the same
+        accuracy; 0 oscillates more).
+    bp_tol : float, default=1e-3
         A scene stops when no log-message changes by more than this.
     bp_max_iter : int, default=100
     random_state : int, Generator or None, default=None
@@ -80,8 +81,8 @@ class CRFRecognizer:
     }
 
     def __init__(self, inference: str = "bp", *, tying: str = "full", confidence: str = "multiply", l2_unary: float = 1e-3,
-                 l2_pairwise: float = 1e-3, max_iter: int = 300, icm_restarts: int = 0, bp_damping: float = 0.3,
-                 bp_tol: float = 1e-4, bp_max_iter: int = 100, random_state: RandomState = None) -> None:
+                 l2_pairwise: float = 1e-3, max_iter: int = 300, icm_restarts: int = 0, bp_damping: float = 0.25,
+                 bp_tol: float = 1e-3, bp_max_iter: int = 100, random_state: RandomState = None) -> None:
         self.inference = inference
         self.tying = tying
         self.confidence = confidence
