@@ -24,6 +24,7 @@ __all__ = ["BPResult", "icm", "loopy_bp", "exact_map", "exact_marginals", "score
 Array = NDArray[np.float64]
 Ints = NDArray[np.int64]
 _SMALL_SCENE = 64  # scenes up to this size are swept node by node, all scenes at once
+_OSCILLATION_CHECK, _SAFE_DAMPING = 20, 0.5  # BP: light damping converges fastest; heavier damping stops oscillation
 
 
 def _rowmax(x: Array) -> Array:
@@ -396,6 +397,8 @@ def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_
         delta = float(scene_change.max())
         if delta < tol or it == budget:
             return it, delta
+        if it == _OSCILLATION_CHECK and damping < _SAFE_DAMPING:
+            damping = _SAFE_DAMPING  # still running after this many iterations: most likely oscillating, so damp more
         running = np.repeat(scene_change >= tol, lengths)
         if 2 * np.count_nonzero(running) < len(edges):
             rows = np.flatnonzero(running)
