@@ -37,6 +37,7 @@ examples:
   kbrec synth office -n 1500 -o office.jsonl  1500 synthetic training scenes, as a scene file
   kbrec scenes office.jsonl --domain office   validate a scene file and count its objects per class
   kbrec train office -n 1500 -o office.npz    train the CRF on 1500 synthetic scenes
+  kbrec eval office.npz --scenes test.jsonl   precision, recall, F-measure, confusion matrix (--plots DIR)
   kbrec demo                                  the main job: validate and describe every shipped domain
 
 Run 'kbrec COMMAND --help' for a command's options.
@@ -180,6 +181,93 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _domain_for(args: argparse.Namespace, ontology_iri: str | None):
+    """The ontology named by --ontology, or the shipped domain whose IRI the model or scene file names."""
+    from kbrec.domain import load_domain
+
+    if getattr(args, "ontology", None):
+        return load_domain(args.ontology)
+    for name in SHIPPED_DOMAINS:
+        if ontology_iri and ontology_iri.rstrip("/").endswith(f"/{name}"):
+            return load_domain(name)
+    raise KbrecError(f"which ontology? the data names {ontology_iri or 'none'}, which is not a shipped domain: "
+                     "pass --ontology FILE")
+
+
+def _report_out(args: argparse.Namespace, report, command: str) -> None:
+    from kbrec.evaluation import write_plots
+
+    for line in report.context.get("skipped", []):
+        print(f"kbrec {command}: skipped {line}", file=sys.stderr)
+    if args.plots:
+        for path in write_plots(report, args.plots):
+            print(f"kbrec {command}: wrote {path}", file=sys.stderr)
+    if args.json:
+        json.dump(report.to_dict(), sys.stdout, indent=2)
+        print()
+    else:
+        print(report.format())
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from kbrec.evaluation import evaluate_model, load_label_map
+    from kbrec.recognizers import load_model, train
+    from kbrec.recognizers._model_io import load_model_file
+
+    try:
+        label_map = load_label_map(args.label_map) if args.label_map else None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            if args.target.endswith(".npz"):
+                meta, _ = load_model_file(args.target)
+                domain = _domain_for(args, meta.get("ontology_iri"))
+                model = load_model(args.target, domain=domain)
+                context = {"evaluated": args.target, "protocol": "trained model"}
+            else:
+                from kbrec.domain import load_domain
+
+                domain = load_domain(args.target)
+                model, training, _ = train(domain, n_scenes=args.train_synthetic, random_state=args.seed,
+                                           feature_set=args.features)
+                print(training.format(), file=sys.stderr)
+                context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes (seed {args.seed})",
+                           "protocol": "train on the ontology, test on the file"}
+            report = evaluate_model(model, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
+                                    context=context)
+    except KbrecError as exc:
+        print(f"kbrec eval: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        _report_out(args, report, "eval")
+    except KbrecError as exc:
+        print(f"kbrec eval: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def _cmd_cv(args: argparse.Namespace) -> int:
+    from kbrec.evaluation import cross_validate, load_label_map
+    from kbrec.scenes._io import _open_records
+
+    try:
+        label_map = load_label_map(args.label_map) if args.label_map else None
+        header, _ = _open_records(Path(args.scenes)) if Path(args.scenes).is_file() else ({}, None)
+        domain = _domain_for(args, header.get("domain") if isinstance(header, dict) else None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by, feature_set=args.features,
+                                    label_map=label_map, skip_invalid=args.skip_invalid)
+    except (KbrecError, ValueError) as exc:
+        print(f"kbrec cv: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        _report_out(args, report, "cv")
+    except KbrecError as exc:
+        print(f"kbrec cv: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kbrec.demo import run_demo
 
@@ -267,6 +355,44 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
     p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
     p.set_defaults(func=_cmd_train)
+
+    eval_epilog = ("The JSON report holds micro and macro precision and recall, the F-measure (harmonic mean of the macro\n"
+                   "values), per-class figures, the confusion matrix and what was evaluated (ontology, feature set, file).\n\n")
+    p = sub.add_parser("eval", help="score a recogniser on a labelled scene file (text, JSON, PNG plots)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Evaluate a trained model (MODEL.npz) on labelled scenes, or train a CRF on synthetic scenes\n"
+                                   "of an ontology first and then evaluate it (the published protocol: no real training data).",
+                       epilog=eval_epilog + "examples:\n  kbrec eval office.npz --scenes test.jsonl --plots report/\n"
+                              "  kbrec eval office --train-synthetic 1500 --scenes uma-offices.jsonl --json\n"
+                              "  kbrec eval office.npz --scenes nyu.json --label-map nyu-to-office.json --skip-invalid")
+    p.add_argument("target", metavar="MODEL|ONTOLOGY", help="a model file (.npz), or an ontology to train on first")
+    p.add_argument("--scenes", required=True, metavar="FILE", help="labelled scene file to evaluate on")
+    p.add_argument("--ontology", metavar="FILE", help="the model's ontology, when it is not a shipped domain")
+    p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="synthetic training scenes (default: 1500)")
+    p.add_argument("--seed", type=int, default=0, help="seed for the synthetic training scenes (default: 0)")
+    p.add_argument("--features", metavar="SET", help="feature set when training from an ontology (default: the domain's)")
+    p.add_argument("--label-map", metavar="FILE", help='JSON object mapping your labels to classes, null to leave unscored')
+    p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes (listed on stderr) instead of stopping")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write confusion.png and per_class.png into DIR")
+    p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("cv", help="cross-validate the CRF on labelled scenes (trained and tested on real data)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="K-fold cross-validation on a labelled scene file: train on the other folds, test on the\n"
+                                   "held-out one, pool the predictions into one report. --group-by keeps scenes sharing a\n"
+                                   "metadata value (a room, an office) in the same fold.",
+                       epilog=eval_epilog + "examples:\n  kbrec cv --scenes uma-offices.jsonl --folds 5 --group-by office")
+    p.add_argument("--scenes", required=True, metavar="FILE", help="labelled scene file")
+    p.add_argument("--folds", type=int, default=5, help="number of folds (default: 5)")
+    p.add_argument("--group-by", metavar="KEY", help="scene metadata field whose scenes must share a fold")
+    p.add_argument("--ontology", metavar="FILE", help="ontology (default: the shipped domain the file's header names)")
+    p.add_argument("--features", metavar="SET", help="feature set (default: the domain's)")
+    p.add_argument("--label-map", metavar="FILE", help="JSON object mapping your labels to classes")
+    p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes instead of stopping")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write confusion.png and per_class.png into DIR")
+    p.set_defaults(func=_cmd_cv)
 
     p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
                        description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"

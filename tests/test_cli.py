@@ -24,7 +24,7 @@ def test_help_lists_commands_and_examples(capsys) -> None:
         assert word in out
 
 
-@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "train", "demo"])
+@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "train", "eval", "cv", "demo"])
 def test_each_subcommand_has_help(command: str, capsys) -> None:
     with pytest.raises(SystemExit):
         main([command, "--help"])
@@ -137,3 +137,21 @@ def test_train_from_ontology_and_from_scene_file(tmp_path, capsys) -> None:
     assert isinstance(load_model(local), LocalRecognizer)
     assert main(["train", "office", "--features", "#9", "-o", str(tmp_path / "x.npz")]) == 2
     assert "No feature set '#9'" in capsys.readouterr().err
+
+
+def test_eval_and_cv(tmp_path, capsys) -> None:
+    scenes, model, plots = tmp_path / "test.jsonl", tmp_path / "office.npz", tmp_path / "plots"
+    main(["synth", "office", "-n", "100", "--seed", "8", "-o", str(scenes), "-q"])
+    main(["train", "office", "-n", "400", "-o", str(model)])
+    capsys.readouterr()
+    assert main(["eval", str(model), "--scenes", str(scenes), "--plots", str(plots)]) == 0
+    out = capsys.readouterr().out
+    assert "micro precision/recall" in out and "F-measure" in out
+    assert (plots / "confusion.png").stat().st_size > 1000 and (plots / "per_class.png").stat().st_size > 1000
+    assert main(["eval", "office", "--train-synthetic", "200", "--scenes", str(scenes), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["protocol"] == "train on the ontology, test on the file" and report["n_objects"] > 0
+    assert main(["cv", "--scenes", str(scenes), "--folds", "3"]) == 0
+    assert "micro precision/recall" in capsys.readouterr().out
+    assert main(["eval", str(model), "--scenes", str(tmp_path / "none.jsonl")]) == 2
+    assert "no such file" in capsys.readouterr().err

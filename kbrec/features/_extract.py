@@ -40,6 +40,22 @@ class GraphFeatures:
     pairwise_names: tuple[str, ...]
     class_names: tuple[str, ...]
 
+    @property
+    def n_scenes(self) -> int:
+        return len(self.node_ptr) - 1
+
+    def select_scenes(self, keep: NDArray[np.bool_]) -> GraphFeatures:
+        """The scenes where ``keep`` (shape (n_scenes,)) is True, renumbered, as a new GraphFeatures."""
+        sizes = np.diff(self.node_ptr)
+        node_keep = np.repeat(keep, sizes)
+        new_index = np.cumsum(node_keep) - 1
+        edge_keep = node_keep[self.edges[:, 0]] if len(self.edges) else np.zeros(0, bool)
+        return GraphFeatures(
+            self.node_features[node_keep], new_index[self.edges[edge_keep]].reshape(-1, 2), self.edge_features[edge_keep],
+            np.concatenate([[0], np.cumsum(sizes[keep])]).astype(np.int64), self.labels[node_keep],
+            None if self.confidence is None else self.confidence[node_keep], self.unary_names, self.pairwise_names,
+            self.class_names)
+
 
 class FeatureExtractor:
     """Computes a domain's features for scene batches; which features comes from a feature set in the ontology.

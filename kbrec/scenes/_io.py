@@ -148,6 +148,8 @@ class _ChunkBuilder:
         if label is None:
             return -1
         name = self.resolve_label(label)
+        if name is None:  # a label map may say "ignore this label": the object stays, unlabelled
+            return -1
         if name in self.classes:
             return self.classes.index(name)
         if self.dynamic:
@@ -384,7 +386,8 @@ def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str]
     skip_invalid : bool, default=False
         Skip scenes with problems (recorded in ``report.skipped``) instead of raising.
     resolve_label : callable, optional
-        Maps a label (name or IRI) to a class name, e.g. ``lambda l: domain.resolve_class(l).name``.
+        Maps a label (name or IRI) to a class name, e.g. ``lambda l: domain.resolve_class(l).name``; returning None
+        keeps the object unlabelled.
 
     Raises
     ------

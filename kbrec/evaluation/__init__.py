@@ -1,0 +1,8 @@
+"""Evaluation: the published metrics, reports as text, JSON and PNG, model evaluation and cross-validation."""
+
+from kbrec.evaluation._evaluate import cross_validate, evaluate_model, feature_set_of, label_resolver, load_label_map
+from kbrec.evaluation._metrics import EvaluationReport, confusion_matrix, evaluate_labels
+from kbrec.evaluation._plots import write_plots
+
+__all__ = ["EvaluationReport", "confusion_matrix", "cross_validate", "evaluate_labels", "evaluate_model", "feature_set_of",
+           "label_resolver", "load_label_map", "write_plots"]
