@@ -1,14 +1,14 @@
 # kbrec: two commands on a fresh machine.
 #   make demo   set everything up (virtual environment, packages, Debian's libusb for open3d) and run the main job
 #   make test   set everything up and run the whole test suite
-# Other targets: make setup, make bench, make clean.
+# Other targets: make setup, make bench, make experiments (the published experiments on synthetic data), make clean.
 
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.kbrec-installed
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench experiments clean
 
 setup: $(STAMP)
 
@@ -27,7 +27,10 @@ test: $(STAMP)
 	$(BIN)/python -m pytest --junitxml=.reports/junit.xml
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_domain_load.py
+	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval; do ../$(BIN)/python $$b.py || exit 1; done
+
+experiments: $(STAMP)
+	$(BIN)/python experiments/run_all.py
 
 clean:
 	rm -rf $(VENV) .reports .pytest_cache
