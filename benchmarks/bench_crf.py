@@ -90,7 +90,7 @@ def main() -> None:
         ("ICM, one scene", lambda: crf.predict(single, inference="icm"), "<= 0.1 ms"),
         ("BP marginals, one scene", lambda: crf.predict_proba(single), "<= 1 ms"),
     ]:
-        print(f"  {label:<28} {median_seconds(fn, 200, warmup=5) * 1000:8.3f} ms   (target {target})")
+        print(f"  {label:<28} {median_seconds(fn, 2000, warmup=200) * 1000:8.3f} ms   (target {target})")
     n_scenes = test.node_ptr.size - 1
     for label, fn, target in [
         ("ICM, batched", lambda: crf.predict(test, inference="icm"), ">= 100,000 scenes/s"),

@@ -109,24 +109,28 @@ class CRFRecognizer:
             return theta * mask
         return theta
 
-    def _design(self, graphs: GraphFeatures) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    def _design(self, graphs: GraphFeatures) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+        """Standardised unary and pairwise features, and the confidence term (None when no object has one)."""
         xu = self.unary_scaler_.transform(graphs.node_features)
         xp = self.pairwise_scaler_.transform(graphs.edge_features)
+        if graphs.confidence is None or self.confidence == "ignore":
+            return xu, xp, None
         k = len(self.classes_)
         conf = np.ones((len(xu), k))
-        if graphs.confidence is not None and self.confidence != "ignore":
-            has = np.all(np.isfinite(graphs.confidence), axis=1)
-            c = np.clip(graphs.confidence[has], 0.0, None)
-            total = c.sum(axis=1, keepdims=True)
-            conf[has] = np.where(total > 0, c / np.where(total > 0, total, 1.0), 1.0 / k)
-            if self.confidence == "log":
-                log_conf = np.zeros((len(xu), k))
-                log_conf[has] = np.log(conf[has] + _EPS)
-                return xu, xp, log_conf
+        has = np.all(np.isfinite(graphs.confidence), axis=1)
+        c = np.clip(graphs.confidence[has], 0.0, None)
+        total = c.sum(axis=1, keepdims=True)
+        conf[has] = np.where(total > 0, c / np.where(total > 0, total, 1.0), 1.0 / k)
+        if self.confidence == "log":
+            log_conf = np.zeros((len(xu), k))
+            log_conf[has] = np.log(conf[has] + _EPS)
+            return xu, xp, log_conf
         return xu, xp, conf
 
-    def _unary_scores(self, xu: NDArray, conf: NDArray, w: NDArray, b: NDArray) -> NDArray:
+    def _unary_scores(self, xu: NDArray, conf: NDArray | None, w: NDArray, b: NDArray) -> NDArray:
         base = xu @ w.T + b
+        if conf is None:
+            return base
         return base + conf if self.confidence == "log" else base * conf
 
     def potentials(self, graphs: GraphFeatures, dtype: type = np.float64) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
@@ -197,7 +201,7 @@ class CRFRecognizer:
             log_z = logsumexp(cond, axis=1)
             loss = float(np.sum(log_z - cond[np.arange(n), y])) / n
             r = (np.exp(cond - log_z[:, None]) - onehot) / n
-            r_unary = r if self.confidence == "log" else r * conf
+            r_unary = r if conf is None or self.confidence == "log" else r * conf
             gw = r_unary.T @ xu + self.l2_unary * w
             gb = r_unary.sum(axis=0)
             gt = np.zeros((k, k, fp))

@@ -123,8 +123,9 @@ def _accumulator(rows: Ints, n_rows: int, dtype: type):
     return add
 
 
-def _greedy_classes_small(n: int, edges: Ints) -> list[Ints]:
-    """Colour classes of one small graph by greedy colouring in plain Python (cheaper than arrays at this size)."""
+def _greedy_classes_small(n: int, edges: Ints) -> tuple[list[Ints], list[list[int]]]:
+    """Colour classes of one small graph by greedy colouring in plain Python (cheaper than arrays at this size),
+    with the graph's neighbour lists."""
     neighbours: list[list[int]] = [[] for _ in range(n)]
     for a, b in edges.tolist():
         neighbours[a].append(b)
@@ -140,7 +141,7 @@ def _greedy_classes_small(n: int, edges: Ints) -> list[Ints]:
         if c == len(classes):
             classes.append([])
         classes[c].append(v)
-    return [np.array(c, dtype=np.int64) for c in classes]
+    return [np.array(c, dtype=np.int64) for c in classes], neighbours
 
 
 def _greedy_coloring_by_position(node_ptr: Ints, edges: Ints) -> Ints:
@@ -182,7 +183,7 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
     n_scenes = len(node_ptr) - 1
     ei, ej = (edges[:, 0], edges[:, 1]) if len(edges) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
     if n_scenes == 1 and n <= _SMALL_SCENE:
-        run = _dense_icm(unary, pairwise, ei, ej, _greedy_classes_small(n, edges), max_iter)
+        run = _dense_icm(unary, pairwise, ei, ej, *_greedy_classes_small(n, edges), max_iter)
         scene_of = np.zeros(n, dtype=np.int64)
     else:
         sizes = np.diff(node_ptr)
@@ -212,32 +213,33 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
     return best, n_iter
 
 
-def _dense_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[Ints], max_iter: int):
+def _dense_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[Ints], neighbours: list[list[int]],
+               max_iter: int):
     """ICM sweeps for one small graph on a dense (n, n, k, k) table of edge scores (zero where there is no edge):
-    each colour class is a couple of array operations."""
+    each colour class is a few array operations, and the bookkeeping is plain Python, cheaper at this size."""
     n, k = unary.shape
     table = np.zeros((n, n, k, k), dtype=unary.dtype)
     table[ei, ej] = pairwise
     table[ej, ei] = np.swapaxes(pairwise, 1, 2)
     everyone = np.arange(n)
-    adjacent = np.zeros((n, n), bool)
-    adjacent[ei, ej] = adjacent[ej, ei] = True
-    parts = [(nodes, unary[nodes], table[nodes]) for nodes in classes]
+    parts = [(nodes.tolist(), unary[nodes], table[nodes]) for nodes in classes]
 
     def run(labels: Ints) -> tuple[Ints, int]:
         # Only nodes with a neighbour that moved since their last update ("stale") need another look.
-        stale = np.ones(n, bool)
+        stale = [True] * n
         for sweep in range(1, max_iter + 1):
-            for nodes, own, rows in parts:
-                if not stale[nodes].any():
+            for members, own, rows in parts:
+                if not any(stale[v] for v in members):
                     continue
-                stale[nodes] = False
-                new = np.argmax(own + rows[:, everyone, :, labels].sum(axis=0), axis=1)
-                moved = new != labels[nodes]
-                if moved.any():
-                    labels[nodes] = new
-                    stale |= adjacent[nodes[moved]].any(axis=0)
-            if not stale.any():
+                for v in members:
+                    stale[v] = False
+                best = np.argmax(own + rows[:, everyone, :, labels].sum(axis=0), axis=1).tolist()
+                for v, c in zip(members, best):
+                    if labels[v] != c:
+                        labels[v] = c
+                        for u in neighbours[v]:
+                            stale[u] = True
+            if not any(stale):
                 return labels, sweep
         return labels, max_iter
 

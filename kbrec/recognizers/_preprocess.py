@@ -42,7 +42,10 @@ class Standardizer:
 
     def transform(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         z = (x - self.mean) / self.scale
-        missing = ~np.isfinite(z)
+        finite = np.isfinite(z)
+        if finite.all() and not len(self.indicators):
+            return z
+        missing = ~finite
         z[missing] = 0.0
         if len(self.indicators):
             z = np.concatenate([z, missing[:, self.indicators].astype(float)], axis=1)
