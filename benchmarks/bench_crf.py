@@ -97,7 +97,7 @@ def main() -> None:
         ("BP marginals, batched", lambda: crf.predict_proba(test), ">= 20,000 scenes/s"),
         ("BP max-product, batched", lambda: crf.predict(test, inference="bp"), ""),
     ]:
-        seconds = median_seconds(fn, 3)
+        seconds = median_seconds(fn, 7)
         print(f"  {label:<28} {n_scenes / seconds:10,.0f} scenes/s   (target {target})")
     for n, targets in ((1000, ("<= 5 ms", "<= 50 ms")), (10_000, ("<= 50 ms", ""))):
         g = big_graph(test, n, rng)
