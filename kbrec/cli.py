@@ -212,7 +212,7 @@ def _report_out(args: argparse.Namespace, report, command: str) -> None:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from kbrec.evaluation import evaluate_model, load_label_map
     from kbrec.recognizers import load_model, train
-    from kbrec.recognizers._model_io import load_model_file
+    from kbrec.recognizers._model_io import load_model_file  # the metadata names the ontology to load
 
     try:
         label_map = load_label_map(args.label_map) if args.label_map else None
@@ -247,12 +247,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _cmd_cv(args: argparse.Namespace) -> int:
     from kbrec.evaluation import cross_validate, load_label_map
-    from kbrec.scenes._io import _open_records
+    from kbrec.scenes import read_header
 
     try:
         label_map = load_label_map(args.label_map) if args.label_map else None
-        header, _ = _open_records(Path(args.scenes)) if Path(args.scenes).is_file() else ({}, None)
-        domain = _domain_for(args, header.get("domain") if isinstance(header, dict) else None)
+        domain = _domain_for(args, None if args.ontology else read_header(args.scenes).get("domain"))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by, feature_set=args.features,

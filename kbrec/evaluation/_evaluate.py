@@ -64,12 +64,10 @@ def feature_set_of(model: Recognizer, domain: DomainModel) -> str:
                      "was the model trained for another ontology?")
 
 
-def _graphs(domain: DomainModel, scenes: str | Path, feature_set: str | None, label_map: dict[str, str | None] | None,
-            skip_invalid: bool, report: ReadReport, chunk_size: int = 2000):
-    extractor = FeatureExtractor(domain, feature_set)
-    for batch in iter_scene_batches(scenes, classes=domain.class_names, skip_invalid=skip_invalid, report=report,
-                                    resolve_label=label_resolver(domain, label_map), chunk_size=chunk_size):
-        yield batch, extractor.transform(batch)
+def _batches(domain: DomainModel, scenes: str | Path, label_map: dict[str, str | None] | None, skip_invalid: bool,
+             report: ReadReport, chunk_size: int = 2000):
+    return iter_scene_batches(scenes, classes=domain.class_names, skip_invalid=skip_invalid, report=report,
+                              resolve_label=label_resolver(domain, label_map), chunk_size=chunk_size)
 
 
 def evaluate_model(model: Recognizer, domain: DomainModel, scenes: str | Path, *, label_map: dict[str, str | None] | None = None,
@@ -80,10 +78,12 @@ def evaluate_model(model: Recognizer, domain: DomainModel, scenes: str | Path, *
     if tuple(getattr(model, "classes_", ())) != domain.class_names:
         raise KbrecError(f"the model's classes {list(getattr(model, 'classes_', ()))} are not domain {domain.name}'s")
     feature_set = feature_set_of(model, domain)
+    extractor = FeatureExtractor(domain, feature_set)
     report = ReadReport()
     truth, predicted = [], []
     n_scenes = 0
-    for batch, graphs in _graphs(domain, scenes, feature_set, label_map, skip_invalid, report):
+    for batch in _batches(domain, scenes, label_map, skip_invalid, report):
+        graphs = extractor.transform(batch)
         truth.append(graphs.labels)
         predicted.append(model.predict(graphs))
         n_scenes += batch.n_scenes
@@ -115,11 +115,12 @@ def cross_validate(domain: DomainModel, scenes: str | Path, *, folds: int = 5, g
     if folds < 2:
         raise ValueError(f"folds must be at least 2, got {folds}")
     report = ReadReport()
-    parts = list(_graphs(domain, scenes, feature_set, label_map, skip_invalid, report))
+    parts = list(_batches(domain, scenes, label_map, skip_invalid, report))
     if not parts:
         raise KbrecError(f"{scenes}: no scenes to cross-validate")
-    batch = SceneBatch.concatenate([b for b, _ in parts]) if len(parts) > 1 else parts[0][0]
-    graphs = FeatureExtractor(domain, feature_set).transform(batch)
+    batch = SceneBatch.concatenate(parts) if len(parts) > 1 else parts[0]
+    extractor = FeatureExtractor(domain, feature_set)
+    graphs = extractor.transform(batch)
     groups = _group_keys(batch, group_by)
     if len(np.unique(groups)) < folds:
         raise KbrecError(f"{len(np.unique(groups))} groups of scenes cannot fill {folds} folds; use fewer folds")
@@ -136,7 +137,7 @@ def cross_validate(domain: DomainModel, scenes: str | Path, *, folds: int = 5, g
         predicted[node_test] = model.predict(test_graphs)
         per_fold.append(float(np.mean(predicted[node_test][test_graphs.labels >= 0] == test_graphs.labels[test_graphs.labels >= 0])))
     return evaluate_labels(graphs.labels, predicted, domain.class_names, ontology=domain.ontology_iri,
-                           ontology_version=domain.version_iri, feature_set=FeatureExtractor(domain, feature_set).feature_set.notation,
+                           ontology_version=domain.version_iri, feature_set=extractor.feature_set.notation,
                            scenes_file=str(scenes), n_scenes=batch.n_scenes, protocol=f"{folds}-fold cross-validation",
                            group_by=group_by, fold_accuracy=[round(a, 6) for a in per_fold], skipped=report.skipped)
 

@@ -25,7 +25,7 @@ from kbrec.geometry import Primitives, Supports
 from kbrec.scenes._batch import SceneBatch
 
 __all__ = ["FORMAT", "VERSION", "SceneFileError", "ReadReport", "schema", "iter_scene_batches", "read_scenes",
-           "write_scenes", "scene_dicts", "make_header"]
+           "read_header", "write_scenes", "scene_dicts", "make_header"]
 
 FORMAT, VERSION = "kbrec-scenes", 1
 _SCHEMA_PATH = Path(__file__).with_name("scene-file.schema.json")
@@ -437,6 +437,24 @@ def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str]
         raise SceneFileError(str(path), errors)
     if builder.scene_ids:
         yield builder.build()
+
+
+def read_header(path: str | Path) -> dict[str, Any]:
+    """The header of a scene file (format, version, domain, classes, ...), validated."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneFileError(str(path), ["no such file"])
+    with open(path, encoding="utf-8") as fh:
+        try:
+            header = json.loads(fh.readline())
+        except json.JSONDecodeError:
+            header = None
+    if not (isinstance(header, dict) and "format" in header):
+        header, _ = _open_records(path)  # a single JSON document: its "header" member
+    problems = _schema_problems(header, "header", "header")
+    if problems:
+        raise SceneFileError(str(path), problems)
+    return header
 
 
 def read_scenes(path: str | Path, **kwargs: Any) -> SceneBatch:
