@@ -37,6 +37,14 @@ def _rowmax(x: Array) -> Array:
     return out
 
 
+def _softmax_rows(x: Array) -> Array:
+    """Normalised exponentials of each row (log-beliefs to probabilities), without SciPy's slow narrow-axis
+    reductions: the row sums are a matrix product."""
+    e = np.exp(x - _rowmax(x)[:, None])
+    e /= (e @ np.ones(x.shape[1], dtype=x.dtype))[:, None]
+    return e
+
+
 def _rowargmax(x: Array) -> Ints:
     """Index of each row's maximum (the first one on ties), by the same column sweep."""
     if len(x) < 2048:
@@ -343,7 +351,7 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
     iterations, delta = _propagate(unary, pairwise, edges, edge_scene, to_j, to_i, mode, damping, tol, max_iter)
     src, dst = _incidence(n, edges, dtype)
     belief = unary + src @ to_i + dst @ to_j
-    beliefs = np.exp(belief - logsumexp(belief, axis=1, keepdims=True))
+    beliefs = _softmax_rows(belief)
     converged = delta < tol
     if not converged and warn:
         warnings.warn(ConvergenceWarning(f"loopy BP ({mode}-product) did not converge in {max_iter} iterations "
@@ -389,9 +397,13 @@ def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_
         new_i = to_i_of(belief[ej] - to_j)
         new_j -= _rowmax(new_j)[:, None]
         new_i -= _rowmax(new_i)[:, None]
-        change = np.maximum(_rowmax(np.abs(new_j - to_j)), _rowmax(np.abs(new_i - to_i)))
-        step_j = (1.0 - damping) * (new_j - to_j)
-        step_i = (1.0 - damping) * (new_i - to_i)
+        new_j -= to_j  # from here on: the change of each message
+        new_i -= to_i
+        change = np.maximum(_rowmax(np.abs(new_j)), _rowmax(np.abs(new_i)))
+        step_j = new_j
+        step_j *= 1.0 - damping
+        step_i = new_i
+        step_i *= 1.0 - damping
         to_j += step_j
         to_i += step_i
         belief += src @ step_i + dst @ step_j
