@@ -223,16 +223,21 @@ def icm(unary: Array, pairwise: Array, edges: Ints, *, node_ptr: Ints | None = N
 
 def _dense_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[Ints], neighbours: list[list[int]],
                max_iter: int):
-    """ICM sweeps for one small graph on a dense (n, n, k, k) table of edge scores (zero where there is no edge):
-    each colour class is a few array operations, and the bookkeeping is plain Python, cheaper at this size."""
+    """ICM sweeps for one small graph on a dense table of edge scores (zero where there is no edge): each colour
+    class is one matrix-vector product, and the bookkeeping is plain Python, cheaper at this size."""
     n, k = unary.shape
-    table = np.zeros((n, n, k, k), dtype=unary.dtype)
-    table[ei, ej] = pairwise
-    table[ej, ei] = np.swapaxes(pairwise, 1, 2)
-    everyone = np.arange(n)
-    parts = [(nodes.tolist(), unary[nodes], table[nodes]) for nodes in classes]
+    # table[i, a, j, b]: the score of node i in class a next to node j in class b (0 without an edge). Per class,
+    # its rows form a (class size * k, n * k) matrix, so the scores given everyone's labels are one product with
+    # the labels' one-hot vector.
+    table = np.zeros((n, k, n, k), dtype=unary.dtype)
+    table[ei, :, ej, :] = pairwise
+    table[ej, :, ei, :] = np.swapaxes(pairwise, 1, 2)
+    rows_of = table.reshape(n, k, n * k)
+    parts = [(nodes.tolist(), unary[nodes], rows_of[nodes].reshape(-1, n * k)) for nodes in classes]
 
     def run(labels: Ints) -> tuple[Ints, int]:
+        onehot = np.zeros(n * k, dtype=unary.dtype)
+        onehot[np.arange(n) * k + labels] = 1.0
         # Only nodes with a neighbour that moved since their last update ("stale") need another look.
         stale = [True] * n
         for sweep in range(1, max_iter + 1):
@@ -241,9 +246,12 @@ def _dense_icm(unary: Array, pairwise: Array, ei: Ints, ej: Ints, classes: list[
                     continue
                 for v in members:
                     stale[v] = False
-                best = np.argmax(own + rows[:, everyone, :, labels].sum(axis=0), axis=1).tolist()
+                best = np.argmax(own + (rows @ onehot).reshape(-1, k), axis=1).tolist()
                 for v, c in zip(members, best):
-                    if labels[v] != c:
+                    old = int(labels[v])
+                    if old != c:
+                        onehot[v * k + old] = 0.0
+                        onehot[v * k + c] = 1.0
                         labels[v] = c
                         for u in neighbours[v]:
                             stale[u] = True
