@@ -168,7 +168,8 @@ class _Builder:
                     repetition = r.occurrence_probability if r else 0.0
             out.append(ObjectClass(iri, local_name(iri), str(row["label"] or local_name(iri)),
                                    tuple(parents[iri]),
-                                   str(row["comment"] or ""), leaf, occurrence, probability, max_instances, repetition))
+                                   str(row["comment"] or ""), leaf, occurrence, probability, max_instances, repetition,
+                                   local_name(str(row["shape"])) if row["shape"] else "boxShape"))
         return out
 
     def typical_values(self, known: set[str], props: dict[str, TypicalProperty], table: dict[str, QualitativeValue]) -> list[TypicalValue]:

@@ -120,6 +120,7 @@ class ObjectClass:
     occurrence_probability: float = 0.0
     max_instances: int = 1
     repetition_probability: float = 0.0
+    shape_model: str = "boxShape"
 
 
 @dataclass(frozen=True, slots=True)

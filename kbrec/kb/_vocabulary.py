@@ -35,11 +35,13 @@ class KBREC(DefinedNamespace):
     Observation: URIRef
     Scene: URIRef
     Robot: URIRef
+    ShapeModel: URIRef
     # annotation properties
     variability: URIRef
     frequency: URIRef
     frequencyOfOccurrence: URIRef
     maxInstances: URIRef
+    hasShapeModel: URIRef
     frequencyOfRepetition: URIRef
     unit: URIRef
     deviationScale: URIRef
@@ -97,6 +99,11 @@ class KBREC(DefinedNamespace):
     veryHigh: URIRef
     planarPatch: URIRef
     orientedBox: URIRef
+    boxShape: URIRef
+    cylinderShape: URIRef
+    bowlShape: URIRef
+    mugShape: URIRef
+    cutleryShape: URIRef
     centroidHeight: URIRef
     orientation: URIRef
     boundingBoxArea: URIRef
