@@ -1,5 +1,6 @@
 """Geometric primitives (oriented boxes, planar patches), pair quantities and support surfaces, as arrays."""
 
+from kbrec.geometry._camera import Camera
 from kbrec.geometry._pairs import box_gap, footprint_contains, gap_axes, gap_from_axes, is_on, is_under, pair_radius_cutoff
 from kbrec.geometry._primitives import (
     Primitives,
@@ -21,6 +22,7 @@ from kbrec.geometry._primitives import (
 from kbrec.geometry._support import Supports, border_distance, border_frame, centre_distance, rectangle_polygon
 
 __all__ = [
+    "Camera",
     "Primitives",
     "Supports",
     "border_distance",

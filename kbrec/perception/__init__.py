@@ -1,0 +1,47 @@
+"""Perception: point clouds (open3d) into the primitives of the scene format, synthetic depth frames rendered from
+generated scenes, and a local recogniser on point descriptors whose confidences feed the CRF."""
+
+from kbrec.perception._cloud import Cloud, CloudError, read_cloud, read_rgbd, write_cloud
+from kbrec.perception._descriptors import DESCRIPTOR_NAMES, describe_segments, descriptor_graphs
+from kbrec.perception._local import PointCloudRecognizer, RenderedObjects, rendered_objects
+from kbrec.perception._measure import MEASUREMENTS, hue_variation, planarity
+from kbrec.perception._params import SegmentationParams, default_params
+from kbrec.perception._prepare import CloudWarning, PreparedCloud, find_floor, prepare
+from kbrec.perception._render import SHAPE_MODELS, RenderedFrame, render_scene, scene_camera, shape_mesh
+from kbrec.perception._segment import Segmentation, min_area_rectangle, segment, segment_prepared
+from kbrec.perception._truth import SegmentationQuality, label_segments, match_truth
+
+__all__ = [
+    "DESCRIPTOR_NAMES",
+    "PointCloudRecognizer",
+    "RenderedObjects",
+    "Cloud",
+    "CloudError",
+    "CloudWarning",
+    "MEASUREMENTS",
+    "PreparedCloud",
+    "RenderedFrame",
+    "SHAPE_MODELS",
+    "SegmentationParams",
+    "Segmentation",
+    "SegmentationQuality",
+    "default_params",
+    "describe_segments",
+    "descriptor_graphs",
+    "find_floor",
+    "hue_variation",
+    "label_segments",
+    "match_truth",
+    "min_area_rectangle",
+    "planarity",
+    "prepare",
+    "read_cloud",
+    "read_rgbd",
+    "render_scene",
+    "rendered_objects",
+    "scene_camera",
+    "segment",
+    "segment_prepared",
+    "shape_mesh",
+    "write_cloud",
+]

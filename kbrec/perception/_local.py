@@ -1,0 +1,258 @@
+"""The local (per-object, context-free) point recogniser: a scikit-learn MLP on segment descriptors with
+temperature-scaled probabilities, and the rendered synthetic data it is trained on.
+
+Its confidence vectors are what the CRF's unary uses (Eq. 6 of the online method) and what the scene file's
+``confidence`` field holds. It follows the recogniser contract on GraphFeatures whose node features are
+:data:`DESCRIPTOR_NAMES`, and registers as the ``points`` plugin.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+from sklearn.exceptions import ConvergenceWarning as SklearnConvergenceWarning
+from sklearn.neural_network import MLPClassifier
+
+from kbrec._errors import ConvergenceWarning, ModelFileError, NotFittedError
+from kbrec._random import RandomState, check_random_state
+from kbrec.domain import DomainModel
+from kbrec.features import GraphFeatures
+from kbrec.perception._descriptors import DESCRIPTOR_NAMES, describe_segments, descriptor_graphs
+from kbrec.perception._params import SegmentationParams, default_params
+from kbrec.perception._render import render_scene, scene_camera
+from kbrec.perception._segment import segment
+from kbrec.perception._cloud import CloudError
+from kbrec.perception._truth import match_truth
+from kbrec.recognizers._model_io import check_domain, load_model_file, save_model_file
+from kbrec.recognizers._preprocess import Standardizer
+from kbrec.recognizers._validation import check_graphs, check_params
+
+__all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects"]
+
+
+def _softmax(z: NDArray[np.float64]) -> NDArray[np.float64]:
+    z = z - z.max(axis=1, keepdims=True)
+    p = np.exp(z)
+    return p / p.sum(axis=1, keepdims=True)
+
+
+class PointCloudRecognizer:
+    """Classifies each segment from its point descriptors alone and gives calibrated class probabilities.
+
+    A multi-layer perceptron (scikit-learn) on standardised descriptors; a share of the training objects is held
+    out to fit one softmax temperature (Guo et al. 2017) so that the probabilities are calibrated.
+
+    Parameters
+    ----------
+    hidden : tuple of int, default=(96,)
+        Hidden layer sizes.
+    alpha : float, default=1e-3
+        L2 penalty.
+    max_iter : int, default=400
+    calibration_fraction : float, default=0.2
+        Share of the training objects held out for the temperature (0 keeps the temperature at 1).
+    random_state : int, Generator or None, default=None
+
+    Attributes
+    ----------
+    classes_, unary_names_ : tuple of str
+    temperature_ : float
+    n_iter_ : int
+    """
+
+    _parameter_constraints = {"alpha": (0.0, None), "max_iter": (1, None), "calibration_fraction": (0.0, 0.5)}
+
+    def __init__(self, *, hidden: tuple[int, ...] = (96,), alpha: float = 1e-3, max_iter: int = 400,
+                 calibration_fraction: float = 0.2, random_state: RandomState = None) -> None:
+        self.hidden = hidden
+        self.alpha = alpha
+        self.max_iter = max_iter
+        self.calibration_fraction = calibration_fraction
+        self.random_state = random_state
+
+    def get_params(self) -> dict[str, Any]:
+        return {"hidden": list(self.hidden), "alpha": self.alpha, "max_iter": self.max_iter,
+                "calibration_fraction": self.calibration_fraction}
+
+    # ------------------------------------------------------------- fitting
+    def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> PointCloudRecognizer:
+        check_params(self)
+        if not (isinstance(self.hidden, (tuple, list)) and self.hidden and all(isinstance(h, int) and h > 0 for h in self.hidden)):
+            raise ValueError(f"The 'hidden' parameter of PointCloudRecognizer must be a non-empty tuple of positive ints. Got {self.hidden!r}.")
+        y = np.asarray(graphs.labels if labels is None else labels, dtype=np.int64)
+        keep = y >= 0
+        if keep.sum() < 2 or len(np.unique(y[keep])) < 2:
+            raise ValueError("PointCloudRecognizer needs labelled objects of at least two classes to fit")
+        rng = check_random_state(self.random_state)
+        self.classes_ = tuple(graphs.class_names)
+        self.unary_names_ = tuple(graphs.unary_names)
+        x_all, y_all = graphs.node_features[keep], y[keep]
+        self.scaler_ = Standardizer.fit(x_all)
+        x_all = self.scaler_.transform(x_all)
+        order = rng.permutation(len(y_all))
+        n_cal = int(round(self.calibration_fraction * len(y_all)))
+        cal, train = order[:n_cal], order[n_cal:]
+        model = MLPClassifier(hidden_layer_sizes=tuple(self.hidden), alpha=self.alpha, max_iter=self.max_iter,
+                              random_state=int(rng.integers(2**31)))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SklearnConvergenceWarning)
+            model.fit(x_all[train], y_all[train])
+        if any(issubclass(w.category, SklearnConvergenceWarning) for w in caught):
+            warnings.warn(ConvergenceWarning(f"the point recogniser's MLP did not converge in {self.max_iter} iterations; "
+                                             "raise max_iter or alpha"), stacklevel=2)
+        k = len(self.classes_)
+        self.weights_ = [np.asarray(w, float) for w in model.coefs_]
+        self.biases_ = [np.asarray(b, float) for b in model.intercepts_]
+        # Map scikit-learn's output columns (the classes it saw) onto all classes; unseen classes are never predicted.
+        w_out, b_out = np.zeros((self.weights_[-1].shape[0], k)), np.full(k, -1e3)
+        seen = model.classes_
+        if len(seen) == 2:  # binary: one logistic output
+            w_out[:, seen[1]], b_out[seen[1]] = self.weights_[-1][:, 0], self.biases_[-1][0]
+            b_out[seen[0]] = 0.0
+        else:
+            w_out[:, seen], b_out[seen] = self.weights_[-1], self.biases_[-1]
+        self.weights_[-1], self.biases_[-1] = w_out, b_out
+        self.temperature_ = 1.0
+        if n_cal >= 10:
+            z = self._logits(x_all[cal])
+            yc = y_all[cal]
+
+            def nll(log_t: float) -> float:
+                p = _softmax(z / np.exp(log_t))
+                return float(-np.mean(np.log(np.maximum(p[np.arange(len(yc)), yc], 1e-12))))
+
+            self.temperature_ = float(np.exp(minimize_scalar(nll, bounds=(-3.0, 3.0), method="bounded").x))
+        self.n_iter_ = int(model.n_iter_)
+        return self
+
+    def _logits(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        for w, b in zip(self.weights_[:-1], self.biases_[:-1]):
+            z = np.maximum(z @ w + b, 0.0)
+        return z @ self.weights_[-1] + self.biases_[-1]
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "weights_"):
+            raise NotFittedError("This PointCloudRecognizer is not fitted yet; call 'fit' (or 'PointCloudRecognizer.load') first")
+
+    def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
+        self._check_fitted()
+        check_graphs(self, graphs)
+        if len(graphs.node_features) == 0:
+            return np.zeros((0, len(self.classes_)))
+        return _softmax(self._logits(self.scaler_.transform(graphs.node_features.copy())) / self.temperature_)
+
+    def predict(self, graphs: GraphFeatures) -> NDArray[np.int64]:
+        return np.argmax(self.predict_proba(graphs), axis=1)
+
+    # ------------------------------------------------------------- model files
+    def save(self, path: str | Path, *, domain: Any = None, segmentation: SegmentationParams | None = None) -> Path:
+        """Save as a kbrec model file (.npz arrays + JSON header, no pickle), with the segmentation it was trained on."""
+        self._check_fitted()
+        meta = {"recognizer": "points", "params": self.get_params(), "classes": list(self.classes_),
+                "unary_names": list(self.unary_names_), "pairwise_names": [], "n_layers": len(self.weights_),
+                "temperature": self.temperature_,
+                "segmentation": None if segmentation is None else {"mode": segmentation.mode, "voxel_size": segmentation.voxel_size},
+                "ontology_iri": getattr(domain, "ontology_iri", None), "version_iri": getattr(domain, "version_iri", None)}
+        arrays = {**{f"w{i}": w for i, w in enumerate(self.weights_)}, **{f"b{i}": b for i, b in enumerate(self.biases_)},
+                  **self.scaler_.to_arrays("unary")}
+        return save_model_file(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path: str | Path, *, domain: Any = None) -> PointCloudRecognizer:
+        meta, arrays = load_model_file(path)
+        if meta.get("recognizer") != "points":
+            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not a point recogniser; load it with kbrec.load_model")
+        if domain is not None:
+            check_domain(meta, domain, str(path))
+        try:
+            params = dict(meta["params"])
+            params["hidden"] = tuple(params["hidden"])
+            model = cls(**params)
+            model.classes_, model.unary_names_ = tuple(meta["classes"]), tuple(meta["unary_names"])
+            model.temperature_ = float(meta["temperature"])
+            n = int(meta["n_layers"])
+            model.weights_ = [np.asarray(arrays[f"w{i}"], float) for i in range(n)]
+            model.biases_ = [np.asarray(arrays[f"b{i}"], float) for i in range(n)]
+            model.scaler_ = Standardizer.from_arrays(arrays, "unary")
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{path}: incomplete point-recogniser model file ({exc}); train it again") from None
+        shapes_ok = model.weights_[0].shape[0] == model.scaler_.n_out and model.weights_[-1].shape[1] == len(model.classes_) \
+            and all(a.shape[1] == b.shape[0] for a, b in zip(model.weights_[:-1], model.weights_[1:])) \
+            and all(w.shape[1] == len(b) for w, b in zip(model.weights_, model.biases_))
+        if not shapes_ok or not (model.temperature_ > 0):
+            raise ModelFileError(f"{path}: point-recogniser arrays have inconsistent shapes; the file is corrupt: train it again")
+        model.segmentation_ = meta.get("segmentation")
+        model.n_iter_ = 0
+        return model
+
+
+# ---------------------------------------------------------------- rendered training data
+@dataclass(frozen=True)
+class RenderedObjects:
+    """Descriptors of segments recovered from rendered synthetic frames, labelled with their true class.
+
+    Attributes
+    ----------
+    graphs : GraphFeatures
+        Descriptors (one node per matched segment), labels and class names; ``node_ptr`` groups them by frame.
+    scene_of : ndarray of int, shape (n_objects,)
+        The synthetic scene each object came from (for grouped splits).
+    visible_points : ndarray of int, shape (n_objects,)
+        Sensor returns of the object the segment matched.
+    frames, failed_frames : int
+    """
+
+    graphs: GraphFeatures
+    scene_of: NDArray[np.int64]
+    visible_points: NDArray[np.int64]
+    frames: int
+    failed_frames: int
+
+
+def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, params: SegmentationParams | None = None,
+                     random_state: RandomState = None, progress: Any = None) -> RenderedObjects:
+    """Generate ``n_scenes`` synthetic scenes, render each from ``views`` directions, segment the clouds, and keep
+    the segments that match a true object (IoU >= 0.5) with that object's class.
+
+    ``progress`` is called with the number of frames done (e.g. a tqdm bar's ``update``).
+    """
+    from kbrec.synth import SceneGenerator
+
+    rng = check_random_state(random_state)
+    params = default_params(domain) if params is None else params
+    batch = SceneGenerator(domain, random_state=rng).sample(n_scenes)
+    rows, labels, scene_of, visible, ptr = [], [], [], [], [0]
+    failed = 0
+    for s in range(batch.n_scenes):
+        start = rng.uniform(0, 2 * np.pi)
+        for v in range(views):
+            camera = scene_camera(batch, s, azimuth=start + 2 * np.pi * v / views)
+            frame = render_scene(batch, domain, camera, scene=s, random_state=rng)
+            try:
+                seg = segment(frame.cloud, params, transform=np.eye(4), random_state=rng)
+            except CloudError:
+                failed += 1
+                continue
+            quality = match_truth(seg, frame.visible_points)
+            ok = quality.segment_object >= 0
+            if ok.any():
+                desc = describe_segments(seg, voxel_size=params.voxel_size, viewpoint=camera.position)
+                obj = quality.segment_object[ok]
+                rows.append(desc[ok])
+                labels.append(batch.labels[batch.node_ptr[s] + obj])
+                scene_of.append(np.full(int(ok.sum()), s))
+                visible.append(frame.visible_points[obj])
+                ptr.append(ptr[-1] + int(ok.sum()))
+            if progress is not None:
+                progress(1)
+    x = np.concatenate(rows) if rows else np.zeros((0, len(DESCRIPTOR_NAMES)))
+    y = np.concatenate(labels) if labels else np.zeros(0, np.int64)
+    graphs = descriptor_graphs(x, y, class_names=batch.class_names, node_ptr=np.array(ptr, np.int64))
+    return RenderedObjects(graphs, np.concatenate(scene_of) if scene_of else np.zeros(0, np.int64),
+                           np.concatenate(visible) if visible else np.zeros(0, np.int64), n_scenes * views, failed)

@@ -1,0 +1,456 @@
+"""Segmentation: a levelled cloud becomes primitives in the scene format.
+
+- ``patches``: iterative RANSAC planes (open3d), each plane's inliers split into connected patches on a grid in
+  the plane; each patch has a centre, normal, minimum-area rectangle, convex-hull polygon and area.
+- ``objects``: large planes (floor, walls) become thin boxes; horizontal surfaces above the floor are found, and
+  the points standing on them are clustered (Euclidean clustering, with a hue condition when the cloud has colours) apart from the rest, so a bottle on a table is its own box.
+- ``tabletop``: the table top is the largest horizontal plane above the floor; what stands on it is clustered into
+  upright boxes, and the top's polygon and centre become the scene's support.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import open3d as o3d
+from numpy.typing import NDArray
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from kbrec._random import RandomState, check_random_state
+from kbrec.geometry import Primitives, Supports, rotation_z
+from kbrec.perception._cloud import Cloud, CloudError
+from kbrec.perception._measure import MEASUREMENTS, hue
+from kbrec.perception._params import SegmentationParams
+from kbrec.perception._prepare import PreparedCloud, fit_plane, prepare, voxel_down_sample
+from kbrec.scenes import SceneBatch
+
+__all__ = ["Segmentation", "segment", "segment_prepared", "min_area_rectangle"]
+
+Array = NDArray[np.float64]
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """The primitives found in one cloud, and which points made each.
+
+    Attributes
+    ----------
+    scene : SceneBatch
+        One unlabelled scene: ``seg-0``, ``seg-1``, ... with geometry, measured attributes and the support.
+    cloud : Cloud
+        The prepared points (down-sampled, levelled), with ground truth when the input had it.
+    segment_of : ndarray of int, shape (n_points,)
+        Segment of each prepared point, -1 for points in none (support, noise).
+    transform : ndarray of shape (4, 4)
+        Input-to-world transform that was applied.
+    notes : tuple of str
+        Corrections made to the input.
+    seconds : float
+        Wall time of preparation and segmentation.
+    """
+
+    scene: SceneBatch
+    cloud: Cloud
+    segment_of: NDArray[np.int64]
+    transform: Array
+    notes: tuple[str, ...]
+    seconds: float
+
+    @property
+    def n_segments(self) -> int:
+        return self.scene.n_nodes
+
+    def points_of(self, i: int) -> Array:
+        return self.cloud.points[self.segment_of == i]
+
+
+# ---------------------------------------------------------------- 2-D helpers
+def _hull(xy: Array) -> NDArray[np.intp] | None:
+    try:
+        return ConvexHull(xy).vertices
+    except (QhullError, ValueError):
+        return None
+
+
+def min_area_rectangle(xy: Array) -> tuple[Array, Array, float, Array]:
+    """Minimum-area bounding rectangle of 2-D points: (centre, (length, width), angle of the length side, hull).
+
+    Rotating calipers over the convex hull's edge directions, vectorised; degenerate inputs fall back to the
+    principal axes.
+    """
+    vertices = _hull(xy)
+    if vertices is None or len(vertices) < 3:
+        centred = xy - xy.mean(axis=0)
+        _, _, vt = np.linalg.svd(centred, full_matrices=False) if len(xy) > 1 else (None, None, np.eye(2))
+        angles = np.array([np.arctan2(vt[0, 1], vt[0, 0])])
+        hull = xy[[0]] if len(xy) else np.zeros((1, 2))
+        pts = xy
+    else:
+        hull = xy[vertices]
+        edges = np.roll(hull, -1, axis=0) - hull
+        angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
+        pts = hull
+    c, s = np.cos(angles), np.sin(angles)
+    u = pts[:, 0:1] * c + pts[:, 1:2] * s          # (m, a): coordinate along each candidate axis
+    v = -pts[:, 0:1] * s + pts[:, 1:2] * c
+    du, dv = u.max(axis=0) - u.min(axis=0), v.max(axis=0) - v.min(axis=0)
+    k = int(np.argmin(du * dv))
+    a, size = angles[k], np.array([du[k], dv[k]])
+    mid_u, mid_v = (u[:, k].max() + u[:, k].min()) / 2, (v[:, k].max() + v[:, k].min()) / 2
+    centre = np.array([mid_u * c[k] - mid_v * s[k], mid_u * s[k] + mid_v * c[k]])
+    if size[1] > size[0]:
+        size, a = size[::-1], a + np.pi / 2
+    return centre, size, float(np.mod(a, np.pi)), hull
+
+
+def _polygon_area(poly: Array) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _grid_components(uv: Array, cell: float) -> NDArray[np.int64]:
+    """Connected components of 2-D points on an occupancy grid (8-connected cells of side ``cell``)."""
+    lo = uv.min(axis=0)
+    span = uv.max(axis=0) - lo
+    cell = max(cell, float(span.max()) / 4000.0)  # bound the grid's memory
+    ij = np.floor((uv - lo) / cell).astype(np.int64)
+    shape = tuple(ij.max(axis=0) + 1)
+    grid = np.zeros(shape, dtype=bool)
+    grid[ij[:, 0], ij[:, 1]] = True
+    labels, _ = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    return labels[ij[:, 0], ij[:, 1]].astype(np.int64) - 1
+
+
+def _plane_basis(normal: Array) -> tuple[Array, Array]:
+    """Two in-plane unit axes; the first is horizontal unless the plane is horizontal."""
+    a = np.cross(_UP, normal)
+    if np.linalg.norm(a) < 1e-6:
+        a = np.array([1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    return a, np.cross(normal, a)
+
+
+# ---------------------------------------------------------------- planes
+@dataclass
+class _Plane:
+    normal: Array
+    offset: float
+    index: NDArray[np.intp]  # point indices of one connected component
+
+
+def _extract_planes(points: Array, params: SegmentationParams, pool: NDArray[np.intp], *, max_planes: int,
+                    rng: np.random.Generator, accept: object = None) -> tuple[list[_Plane], NDArray[np.intp]]:
+    """Iterative RANSAC on ``points[pool]``; each plane's inliers split into grid-connected components of at least
+    ``min_points``. ``accept(normal)`` may reject a plane's orientation (its points stay in the pool).
+    Returns the components and the points left over."""
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    planes: list[_Plane] = []
+    remaining = pool.copy()
+    rejected = np.zeros(0, np.intp)
+    for _ in range(max_planes + 4):
+        if len(planes) >= max_planes or len(remaining) < max(params.min_points, 3):
+            break
+        sub = pc.select_by_index(remaining)
+        o3d.utility.random.seed(int(rng.integers(2**31)))
+        model, inliers = sub.segment_plane(params.ransac_distance, 3, params.ransac_iterations, probability=0.9999)
+        inliers = np.asarray(inliers, dtype=np.intp)
+        if len(inliers) < params.min_points:
+            break
+        n, d = fit_plane(points[remaining[inliers]])
+        if n[2] < 0 or (abs(n[2]) < 1e-9 and (n[0] < 0 or (n[0] == 0 and n[1] < 0))):
+            n, d = -n, -d
+        idx = remaining[inliers]
+        mask = np.ones(len(remaining), bool)
+        mask[inliers] = False
+        if accept is not None and not accept(n):
+            rejected = np.concatenate([rejected, idx])
+            remaining = remaining[mask]
+            continue
+        a1, a2 = _plane_basis(n)
+        uv = np.stack([points[idx] @ a1, points[idx] @ a2], axis=1)
+        comp = _grid_components(uv, params.cluster_eps)
+        sizes = np.bincount(comp)
+        big = np.flatnonzero(sizes >= params.min_points)
+        for c in big[np.argsort(-sizes[big])]:
+            planes.append(_Plane(n, d, idx[comp == c]))
+        taken = np.isin(comp, big)
+        # Points of small components go back to the pool, unless nothing was taken (then drop them to progress).
+        if taken.any():
+            mask[inliers[~taken]] = True
+        remaining = remaining[mask]
+    return planes, np.concatenate([remaining, rejected])
+
+
+def _patch(points: Array, plane: _Plane) -> tuple[Array, Array, Array, float, Array]:
+    """(centre, axes (3, 3), in-plane extents, polygon area, polygon (k, 3)) of a planar patch."""
+    n = plane.normal
+    a1, a2 = _plane_basis(n)
+    p = points[plane.index]
+    p = p - np.outer(p @ n + plane.offset, n)  # project onto the plane
+    uv = np.stack([p @ a1, p @ a2], axis=1)
+    centre2, size, angle, hull = min_area_rectangle(uv)
+    along = np.cos(angle) * a1 + np.sin(angle) * a2
+    axes = np.stack([along, np.cross(n, along), n], axis=1)
+    origin = -plane.offset * n
+    centre = origin + centre2[0] * a1 + centre2[1] * a2
+    polygon = origin + hull[:, 0:1] * a1 + hull[:, 1:2] * a2
+    area = _polygon_area(hull) if len(hull) >= 3 else 0.0
+    return centre, axes, size, area, polygon
+
+
+# ---------------------------------------------------------------- boxes
+def _upright_box(p: Array, bottom: float | None) -> tuple[Array, Array, Array]:
+    """(centre, axes, extents) of the upright (yaw-only) box around points; ``bottom`` extends it down to a support."""
+    centre2, size, angle, _ = min_area_rectangle(p[:, :2])
+    z0, z1 = float(p[:, 2].min()), float(p[:, 2].max())
+    if bottom is not None:
+        z0 = min(z0, bottom)
+    centre = np.array([centre2[0], centre2[1], (z0 + z1) / 2])
+    return centre, rotation_z(np.array(angle)), np.array([size[0], size[1], max(z1 - z0, 1e-3)])
+
+
+def _plane_box(points: Array, plane: _Plane, thickness: float) -> tuple[Array, Array, Array]:
+    """A thin box for a structural plane (floor, wall): the patch rectangle with a small thickness."""
+    centre, axes, size, _, _ = _patch(points, plane)
+    return centre, axes, np.array([size[0], size[1], thickness])
+
+
+def _clusters(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams) -> list[NDArray[np.intp]]:
+    """Euclidean clustering (DBSCAN with one-point cores) of ``cloud.points[index]``: points closer than
+    ``cluster_eps`` join, and with colours and a ``color_threshold`` only when their hues also differ by less
+    than it, so touching objects of different colour come apart (colour-based region growing)."""
+    if len(index) < params.min_points:
+        return []
+    pts = cloud.points[index]
+    pairs = cKDTree(pts).query_pairs(params.cluster_eps, output_type="ndarray")
+    if params.color_threshold > 0 and cloud.colors is not None and len(pairs):
+        rgb = cloud.colors[index]
+        h = hue(rgb)
+        grey = (rgb.max(axis=1) - rgb.min(axis=1)) < 0.08
+        dh = np.abs(h[pairs[:, 0]] - h[pairs[:, 1]])
+        dh = np.minimum(dh, 1.0 - dh)
+        pairs = pairs[(dh < params.color_threshold) | grey[pairs[:, 0]] | grey[pairs[:, 1]]]
+    n = len(pts)
+    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else coo_matrix((n, n))
+    _, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels)
+    return [index[labels == c] for c in np.flatnonzero(sizes >= params.min_points)]
+
+
+def _inside(xy: Array, polygon: Array, margin: float = 0.0) -> NDArray[np.bool_]:
+    """Points inside a counter-clockwise convex polygon grown by ``margin``."""
+    start, end = polygon, np.roll(polygon, -1, axis=0)
+    edge = end - start
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise order
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    inside = np.ones(len(xy), bool)
+    for (sx, sy), (nx, ny) in zip(start, normal):  # one sweep per edge: a handful of edges, many points
+        inside &= (xy[:, 0] - sx) * nx + (xy[:, 1] - sy) * ny <= margin
+    return inside
+
+
+def _ccw(poly: Array) -> Array:
+    area2 = np.dot(poly[:, 0], np.roll(poly[:, 1], -1)) - np.dot(poly[:, 1], np.roll(poly[:, 0], -1))
+    return poly if area2 >= 0 else poly[::-1]
+
+
+@dataclass
+class _Support:
+    height: float
+    polygon: Array  # (k, 2) counter-clockwise
+    index: NDArray[np.intp]
+
+
+def _horizontal(params: SegmentationParams) -> object:
+    return lambda n: abs(n[2]) >= np.cos(np.radians(10))
+
+
+def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp], rng: np.random.Generator, *,
+              min_height: float, min_area: float, max_planes: int) -> tuple[list[_Support], NDArray[np.intp]]:
+    """Horizontal planes at least ``min_height`` above the floor and ``min_area`` large (table tops, counters)."""
+    high = points[pool, 2] >= min_height - params.ransac_distance
+    planes, rest = _extract_planes(points, params, pool[high], max_planes=max_planes, rng=rng, accept=_horizontal(params))
+    supports, back = [], [rest, pool[~high]]
+    for pl in planes:
+        p = points[pl.index]
+        height = float(np.median(p[:, 2]))
+        vertices = _hull(p[:, :2])
+        if height < min_height or vertices is None:
+            back.append(pl.index)
+            continue
+        polygon = _ccw(p[vertices, :2])
+        if _polygon_area(polygon) < min_area:
+            back.append(pl.index)
+            continue
+        supports.append(_Support(height, polygon, pl.index))
+    return supports, np.concatenate(back) if back else np.zeros(0, np.intp)
+
+
+def _on_support(points: Array, index: NDArray[np.intp], s: _Support, params: SegmentationParams,
+                reach: float) -> NDArray[np.bool_]:
+    p = points[index]
+    above = (p[:, 2] > s.height + params.ransac_distance) & (p[:, 2] < s.height + reach)
+    out = np.zeros(len(index), bool)
+    if above.any():
+        out[above] = _inside(p[above, :2], s.polygon, margin=params.cluster_eps)
+    return out
+
+
+# ---------------------------------------------------------------- the three modes
+@dataclass
+class _Parts:
+    centre: list[Array]
+    axes: list[Array]
+    extents: list[Array]
+    is_patch: list[bool]
+    area: list[float]
+    index: list[NDArray[np.intp]]
+
+    @classmethod
+    def empty(cls) -> _Parts:
+        return cls([], [], [], [], [], [])
+
+    def add(self, centre: Array, axes: Array, extents: Array, index: NDArray[np.intp], *, patch: bool = False,
+            area: float = np.nan) -> None:
+        self.centre.append(centre)
+        self.axes.append(axes)
+        self.extents.append(extents)
+        self.is_patch.append(patch)
+        self.area.append(area)
+        self.index.append(index)
+
+
+def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.Generator) -> _Parts:
+    planes, _ = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng)
+    parts = _Parts.empty()
+    for pl in planes:
+        centre, axes, size, area, _ = _patch(points, pl)
+        parts.add(centre, axes, np.array([size[0], size[1], 0.0]), pl.index, patch=True, area=area)
+    return parts
+
+
+def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Generator) -> _Parts:
+    points = cloud.points
+    parts = _Parts.empty()
+    planes, rest = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng)
+    keep_back = [rest]
+    for pl in planes:  # large planes are structure (floor, walls, ceiling), the rest goes on to clustering
+        _, _, size, area, _ = _patch(points, pl)
+        if area >= params.structure_area:
+            centre, axes, ext = _plane_box(points, pl, 2 * params.ransac_distance)
+            parts.add(centre, axes, ext, pl.index)
+        else:
+            keep_back.append(pl.index)
+    pool = np.concatenate(keep_back)
+    supports, _ = _supports(points, params, pool, rng, min_height=0.15, min_area=0.04, max_planes=6)
+    on = np.zeros(len(pool), bool)
+    for s in supports:
+        on |= _on_support(points, pool, s, params, reach=0.6)
+    for cluster in _clusters(cloud, pool[~on], params) + _clusters(cloud, pool[on], params):
+        centre, axes, ext = _upright_box(points[cluster], None)
+        parts.add(centre, axes, ext, cluster)
+    return parts
+
+
+def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
+                      rng: np.random.Generator) -> tuple[Cloud, _Parts, Supports]:
+    """Find the table top on the coarse cloud, re-sample its surroundings finely, cluster what stands on it."""
+    coarse = prepared.cloud
+    table_params = replace(params, ransac_distance=max(params.ransac_distance, 0.6 * params.support_voxel_size),
+                           cluster_eps=max(params.cluster_eps, 2.5 * params.support_voxel_size))
+    supports, _ = _supports(coarse.points, table_params, np.arange(len(coarse)), rng, min_height=0.3, min_area=0.1, max_planes=4)
+    if not supports:
+        raise CloudError(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m above "
+                         "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
+    table = max(supports, key=lambda s: _polygon_area(s.polygon))
+    full = prepared.full
+    z = full.points[:, 2]
+    near = (z > table.height - 2 * table_params.ransac_distance) & (z < table.height + 0.5)
+    near[near] = _inside(full.points[near, :2], table.polygon, margin=params.cluster_eps)
+    band = near & (np.abs(z - table.height) < 2 * table_params.ransac_distance)
+    if band.sum() >= 10:  # refine the top's height on the full-resolution points
+        table = _Support(float(np.median(z[band])), table.polygon, table.index)
+    above = near & (z > table.height + params.ransac_distance) & (z < table.height + 0.5)
+    fine = voxel_down_sample(full.take(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
+        if above.any() else Cloud(np.zeros((0, 3)), None, None, full.source)
+    parts = _Parts.empty()
+    for cluster in _clusters(fine, np.arange(len(fine)), params):
+        centre, axes, ext = _upright_box(fine.points[cluster], table.height)
+        parts.add(centre, axes, ext, cluster)
+    centre = np.array([*table.polygon.mean(axis=0), table.height])
+    return fine, parts, Supports(centre[None, :], table.polygon[None, :, :])
+
+
+# ---------------------------------------------------------------- public entry points
+def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, measured: dict[str, str] | None = None,
+                     scene_id: str = "scene-0", class_names: tuple[str, ...] = (), random_state: RandomState = 0,
+                     started: float | None = None) -> Segmentation:
+    """Segment a cloud that :func:`prepare` has cleaned and levelled (see :func:`segment`)."""
+    started = time.perf_counter() if started is None else started
+    measured = measured or {}
+    rng = check_random_state(random_state)
+    cloud = prepared.cloud
+    points = cloud.points
+    support = Supports.none(1)
+    if params.mode == "patches":
+        parts = _segment_patches(points, params, rng)
+    elif params.mode == "objects":
+        parts = _segment_objects(cloud, params, rng)
+    else:
+        cloud, parts, support = _segment_tabletop(prepared, params, rng)
+        points = cloud.points
+    n = len(parts.index)
+    segment_of = np.full(len(points), -1, dtype=np.int64)
+    for i, idx in enumerate(parts.index):
+        segment_of[idx] = i
+    if n:
+        prims = Primitives(np.array(parts.centre), np.array(parts.axes), np.array(parts.extents),
+                           np.array(parts.is_patch), np.array(parts.area, dtype=float))
+    else:
+        prims = Primitives(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(0))
+    values = {}
+    for name, quantity in measured.items():
+        fn = MEASUREMENTS.get(quantity)
+        values[name] = np.array([fn(cloud, idx, params) for idx in parts.index]) if fn else np.full(n, np.nan)
+    scene = SceneBatch(
+        np.array([scene_id]), np.array([0, n], dtype=np.int64), np.array([f"seg-{i}" for i in range(n)], dtype=str),
+        np.full(n, -1, dtype=np.int64), prims, values, None, np.full(n, "", dtype=str), support, None,
+        tuple(class_names), ({"source": cloud.source, "segmentation": params.mode},))
+    return Segmentation(scene, cloud, segment_of, prepared.transform, prepared.notes, time.perf_counter() - started)
+
+
+def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None = None,
+            measured: dict[str, str] | None = None, scene_id: str = "scene-0", class_names: tuple[str, ...] = (),
+            random_state: RandomState = 0) -> Segmentation:
+    """Segment a point cloud into the primitives of ``params.mode``.
+
+    Parameters
+    ----------
+    cloud : Cloud
+    params : SegmentationParams
+        See :func:`default_params` for the per-domain defaults.
+    transform : ndarray of shape (4, 4), optional
+        Sensor-to-world transform; when given the floor is not searched for.
+    measured : dict of str to str, optional
+        Measured features to compute per segment: feature name -> quantity (the property's local name,
+        ``hasPlanarity`` or ``hasColorVariation``, see :data:`MEASUREMENTS`); unknown quantities give NaN.
+    random_state : int, Generator or None, default=0
+        RANSAC's sampling.
+
+    Raises
+    ------
+    CloudError
+        See :func:`prepare`; also when the tabletop mode finds no table.
+    """
+    started = time.perf_counter()
+    rng = check_random_state(random_state)
+    coarse = params.support_voxel_size if params.mode == "tabletop" else None
+    prepared = prepare(cloud, params, transform=transform, random_state=rng, voxel_size=coarse)
+    return segment_prepared(prepared, params, measured=measured, scene_id=scene_id, class_names=class_names,
+                            random_state=rng, started=started)
