@@ -38,6 +38,9 @@ examples:
   kbrec scenes office.jsonl --domain office   validate a scene file and count its objects per class
   kbrec train office -n 1500 -o office.npz    train the CRF on 1500 synthetic scenes
   kbrec eval office.npz --scenes test.jsonl   precision, recall, F-measure, confusion matrix (--plots DIR)
+  kbrec render tabletop -o table.ply          a synthetic depth frame of a table, with ground truth
+  kbrec segment table.ply -o segments.jsonl   point cloud -> primitives (patches, boxes, the table top)
+  kbrec recognize model.npz --cloud table.ply segment and recognise, with labels and probabilities
   kbrec demo                                  the main job: validate and describe every shipped domain
 
 Run 'kbrec COMMAND --help' for a command's options.
@@ -160,6 +163,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from kbrec.domain import load_domain
     from kbrec.recognizers import train
 
+    if args.recognizer == "points":
+        from kbrec._cli_perception import train_points
+
+        try:
+            return train_points(args, load_domain(args.ontology))
+        except KbrecError as exc:
+            print(f"kbrec train: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     params = {}
     if args.recognizer == "crf":
         params = {"inference": args.inference, "tying": args.tying}
@@ -342,14 +353,18 @@ def build_parser() -> argparse.ArgumentParser:
                                    "model file is .npz arrays plus JSON metadata (no pickle) naming the ontology, classes and features.",
                        epilog="examples:\n  kbrec train office -n 1500 --seed 0 -o office.npz\n"
                               "  kbrec train office --features '#1' -o office-unary.npz\n"
-                              "  kbrec train tabletop --scenes labelled.jsonl --recognizer local -o local.npz")
+                              "  kbrec train tabletop --scenes labelled.jsonl --recognizer local -o local.npz\n"
+                              "  kbrec train tabletop --recognizer points -n 120 -o points.npz")
     p.add_argument("ontology", metavar="ONTOLOGY", help="ontology file or shipped domain name")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--scenes", metavar="FILE", help="labelled scene file to train on (instead of synthetic scenes)")
     source.add_argument("-n", type=int, default=1500, help="number of synthetic training scenes (default: 1500)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--features", metavar="SET", help="feature set: notation (#2), name or IRI (default: the domain's)")
-    p.add_argument("--recognizer", default="crf", help="crf (default), local, or an installed plugin's name")
+    p.add_argument("--recognizer", default="crf",
+                   help="crf (default), local, points (the point-cloud recogniser, trained on rendered synthetic frames), "
+                        "or an installed plugin's name")
+    p.add_argument("--views", type=int, default=2, help="points: camera views rendered per synthetic scene (default: 2)")
     p.add_argument("--inference", choices=["bp", "icm", "exact"], default="bp", help="CRF MAP inference (default: bp)")
     p.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
     p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
@@ -392,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plots", metavar="DIR", help="write confusion.png and per_class.png into DIR")
     p.set_defaults(func=_cmd_cv)
+
+    from kbrec._cli_perception import add_perception_commands
+
+    add_perception_commands(sub)
 
     p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
                        description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"

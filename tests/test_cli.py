@@ -24,7 +24,8 @@ def test_help_lists_commands_and_examples(capsys) -> None:
         assert word in out
 
 
-@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "train", "eval", "cv", "demo"])
+@pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "train", "eval", "cv", "demo", "render", "segment",
+                                     "recognize"])
 def test_each_subcommand_has_help(command: str, capsys) -> None:
     with pytest.raises(SystemExit):
         main([command, "--help"])

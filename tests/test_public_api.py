@@ -5,7 +5,7 @@ import importlib
 import pytest
 
 PACKAGES = ["kbrec", "kbrec.kb", "kbrec.domain", "kbrec.validation", "kbrec.geometry", "kbrec.scenes", "kbrec.features",
-            "kbrec.synth", "kbrec.recognizers", "kbrec.evaluation"]
+            "kbrec.synth", "kbrec.recognizers", "kbrec.evaluation", "kbrec.perception"]
 
 
 @pytest.mark.parametrize("package", PACKAGES)

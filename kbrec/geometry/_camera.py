@@ -104,11 +104,11 @@ class Camera:
         return local @ self.rotation.T
 
     @classmethod
-    def around(cls, centre: Array, *, distance: float, height: float, azimuth: float, target_height: float | None = None,
+    def around(cls, centre: Array, *, distance: float, eye_height: float, azimuth: float, target_height: float | None = None,
                **kwargs: float) -> Camera:
-        """A camera ``distance`` metres from ``centre`` (horizontally) at ``azimuth`` radians, ``height`` above the
-        floor, looking at ``centre`` (at ``target_height`` when given)."""
+        """A camera ``distance`` metres from ``centre`` (horizontally) at ``azimuth`` radians, ``eye_height`` above the
+        floor, looking at ``centre`` (at ``target_height`` when given); ``kwargs`` go to the constructor."""
         c = np.asarray(centre, float)
-        pos = (c[0] + distance * np.cos(azimuth), c[1] + distance * np.sin(azimuth), height)
+        pos = (c[0] + distance * np.cos(azimuth), c[1] + distance * np.sin(azimuth), eye_height)
         tgt = (c[0], c[1], c[2] if target_height is None else target_height)
         return cls(pos, tgt, **kwargs)

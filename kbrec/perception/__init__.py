@@ -3,7 +3,7 @@ generated scenes, and a local recogniser on point descriptors whose confidences 
 
 from kbrec.perception._cloud import Cloud, CloudError, read_cloud, read_rgbd, write_cloud
 from kbrec.perception._descriptors import DESCRIPTOR_NAMES, describe_segments, descriptor_graphs
-from kbrec.perception._local import PointCloudRecognizer, RenderedObjects, rendered_objects
+from kbrec.perception._local import PointCloudRecognizer, RenderedObjects, rendered_objects, train_point_recognizer
 from kbrec.perception._measure import MEASUREMENTS, hue_variation, planarity
 from kbrec.perception._params import SegmentationParams, default_params
 from kbrec.perception._prepare import CloudWarning, PreparedCloud, find_floor, prepare
@@ -43,5 +43,6 @@ __all__ = [
     "segment",
     "segment_prepared",
     "shape_mesh",
+    "train_point_recognizer",
     "write_cloud",
 ]

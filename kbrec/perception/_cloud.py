@@ -65,7 +65,7 @@ class Cloud:
 
 @contextlib.contextmanager
 def _quiet_open3d() -> object:
-    level = o3d.utility.get_verbosity()
+    level = o3d.utility.get_verbosity_level()
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     try:
         yield

@@ -8,6 +8,7 @@ Its confidence vectors are what the CRF's unary uses (Eq. 6 of the online method
 
 from __future__ import annotations
 
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,9 +32,10 @@ from kbrec.perception._cloud import CloudError
 from kbrec.perception._truth import match_truth
 from kbrec.recognizers._model_io import check_domain, load_model_file, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
+from kbrec.recognizers._train import TrainingReport
 from kbrec.recognizers._validation import check_graphs, check_params
 
-__all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects"]
+__all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects", "train_point_recognizer"]
 
 
 def _softmax(z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -50,11 +52,12 @@ class PointCloudRecognizer:
 
     Parameters
     ----------
-    hidden : tuple of int, default=(96,)
+    hidden : tuple of int, default=(64,)
         Hidden layer sizes.
-    alpha : float, default=1e-3
-        L2 penalty.
-    max_iter : int, default=400
+    alpha : float, default=1.0
+        L2 penalty; strong, because rendered training objects are many views of few shapes (it also keeps the
+        probabilities close to calibrated before the temperature).
+    max_iter : int, default=1000
     calibration_fraction : float, default=0.2
         Share of the training objects held out for the temperature (0 keeps the temperature at 1).
     random_state : int, Generator or None, default=None
@@ -68,7 +71,7 @@ class PointCloudRecognizer:
 
     _parameter_constraints = {"alpha": (0.0, None), "max_iter": (1, None), "calibration_fraction": (0.0, 0.5)}
 
-    def __init__(self, *, hidden: tuple[int, ...] = (96,), alpha: float = 1e-3, max_iter: int = 400,
+    def __init__(self, *, hidden: tuple[int, ...] = (64,), alpha: float = 1.0, max_iter: int = 1000,
                  calibration_fraction: float = 0.2, random_state: RandomState = None) -> None:
         self.hidden = hidden
         self.alpha = alpha
@@ -169,7 +172,7 @@ class PointCloudRecognizer:
         if meta.get("recognizer") != "points":
             raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not a point recogniser; load it with kbrec.load_model")
         if domain is not None:
-            check_domain(meta, domain, str(path))
+            check_domain(meta, domain, str(path), ontology_features=False)
         try:
             params = dict(meta["params"])
             params["hidden"] = tuple(params["hidden"])
@@ -256,3 +259,26 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
     graphs = descriptor_graphs(x, y, class_names=batch.class_names, node_ptr=np.array(ptr, np.int64))
     return RenderedObjects(graphs, np.concatenate(scene_of) if scene_of else np.zeros(0, np.int64),
                            np.concatenate(visible) if visible else np.zeros(0, np.int64), n_scenes * views, failed)
+
+
+def train_point_recognizer(domain: DomainModel, *, n_scenes: int = 120, views: int = 2,
+                           params: SegmentationParams | None = None, random_state: RandomState = 0,
+                           progress: Any = None, **model_params: Any) -> tuple[PointCloudRecognizer, TrainingReport]:
+    """Render ``n_scenes`` synthetic scenes from ``views`` directions, segment them, and fit a
+    :class:`PointCloudRecognizer` on the segments that match a true object. Returns the model and a report."""
+    rng = check_random_state(random_state)
+    start = time.perf_counter()
+    data = rendered_objects(domain, n_scenes, views=views, params=params, random_state=rng, progress=progress)
+    seconds_data = time.perf_counter() - start
+    if len(data.graphs.labels) == 0:
+        raise CloudError(f"no segment of {data.frames} rendered frames matched an object; check the segmentation parameters")
+    model = PointCloudRecognizer(random_state=int(rng.integers(2**31)), **model_params)
+    start = time.perf_counter()
+    model.fit(data.graphs)
+    seconds_fit = time.perf_counter() - start
+    accuracy = float(np.mean(model.predict(data.graphs) == data.graphs.labels))
+    report = TrainingReport(f"{data.frames} frames rendered from {n_scenes} synthetic scenes of {domain.name} "
+                            f"({data.failed_frames} unusable)", n_scenes, len(data.graphs.labels), 0, "point descriptors",
+                            DESCRIPTOR_NAMES[:1] + ("...",) + DESCRIPTOR_NAMES[-1:], (), seconds_data, seconds_fit,
+                            model.n_iter_, accuracy)
+    return model, report

@@ -7,11 +7,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 
 from kbrec.perception._cloud import Cloud
 from kbrec.perception._params import SegmentationParams
+from kbrec.perception._prepare import ransac_plane
 
 __all__ = ["MEASUREMENTS", "planarity", "hue_variation", "hue"]
 
@@ -20,10 +20,8 @@ def planarity(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams)
     """Fraction of the points within RANSAC distance of the segment's best plane: 1 = all on one plane."""
     if len(index) < 10:
         return float("nan")
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points[index]))
-    o3d.utility.random.seed(0)
-    _, inliers = pc.segment_plane(params.ransac_distance, 3, 100)
-    return len(inliers) / len(index)
+    found = ransac_plane(cloud.points[index], params.ransac_distance, 100, np.random.default_rng(0))
+    return float(found[2].mean()) if found is not None else float("nan")
 
 
 def hue(rgb: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -15,7 +15,7 @@ from kbrec._random import RandomState, check_random_state
 from kbrec.perception._cloud import Cloud, CloudError
 from kbrec.perception._params import SegmentationParams
 
-__all__ = ["PreparedCloud", "prepare", "voxel_down_sample", "fit_plane", "find_floor", "level_transform", "apply_transform", "CloudWarning"]
+__all__ = ["PreparedCloud", "prepare", "voxel_down_sample", "fit_plane", "ransac_plane", "find_floor", "level_transform", "apply_transform", "CloudWarning"]
 
 Array = NDArray[np.float64]
 
@@ -78,6 +78,47 @@ def fit_plane(points: Array) -> tuple[Array, float]:
     return n, float(-n @ centre)
 
 
+def ransac_plane(points: Array, distance: float, iterations: int, rng: np.random.Generator, *,
+                 min_normal_z: float | None = None, sample_size: int = 2500) -> tuple[Array, float, NDArray[np.bool_]] | None:
+    """The plane with the most points within ``distance``: (unit normal, d, inlier mask over ``points``) or None.
+
+    Vectorised RANSAC: ``iterations`` candidate planes through a random point and two of its 24 nearest neighbours
+    (local triples are far likelier to lie on one surface), scored at once on a subsample of ``sample_size``
+    points, the best refined by least squares on all its inliers (twice). ``min_normal_z`` keeps only planes
+    with |n_z| at least that (horizontal surfaces). Deterministic for a given ``rng``.
+    """
+    n_points = len(points)
+    if n_points < 3:
+        return None
+    sub = points if n_points <= sample_size else points[rng.choice(n_points, sample_size, replace=False)]
+    k = min(24, len(sub) - 1)
+    _, neighbours = cKDTree(sub).query(sub, k=k + 1)
+    first = rng.integers(0, len(sub), iterations)
+    pick = rng.integers(1, k + 1, (iterations, 2))
+    a, b, c = sub[first], sub[neighbours[first, pick[:, 0]]], sub[neighbours[first, pick[:, 1]]]
+    normal = np.cross(b - a, c - a)
+    length = np.linalg.norm(normal, axis=1)
+    ok = length > 1e-12
+    normal, a = normal[ok] / length[ok, None], a[ok]
+    if min_normal_z is not None:
+        keep = np.abs(normal[:, 2]) >= min_normal_z
+        normal, a = normal[keep], a[keep]
+    if not len(normal):
+        return None
+    offset = -np.einsum("ij,ij->i", normal, a)
+    score = (np.abs(sub @ normal.T + offset) < distance).sum(axis=0)
+    best = int(np.argmax(score))
+    n, d = normal[best], float(offset[best])
+    for _ in range(2):
+        inliers = np.abs(points @ n + d) < distance
+        if inliers.sum() < 3:
+            return None
+        n, d = fit_plane(points[inliers])
+        if min_normal_z is not None and abs(n[2]) < min_normal_z:
+            return None
+    return n, d, np.abs(points @ n + d) < distance
+
+
 def find_floor(points: Array, params: SegmentationParams, *, random_state: RandomState = 0) -> tuple[Array, float] | None:
     """The floor: of the large planes whose normal is within 25 degrees of ``params.up``, the lowest one with
     (almost) nothing below it. Returns (unit normal pointing up, offset d with n·p + d = 0) or None."""
@@ -85,20 +126,16 @@ def find_floor(points: Array, params: SegmentationParams, *, random_state: Rando
     sample = points if len(points) <= 30_000 else points[rng.choice(len(points), 30_000, replace=False)]
     up = np.asarray(params.up, float) / np.linalg.norm(params.up)
     distance = max(params.ransac_distance, 0.015)  # the floor is far from the sensor, where depth noise is large
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
     remaining = np.arange(len(sample))
     best: tuple[Array, float] | None = None
     best_height = np.inf
     for _ in range(6):
         if len(remaining) < max(50, 0.02 * len(sample)):
             break
-        sub = pc.select_by_index(remaining)
-        model, inliers = sub.segment_plane(distance, 3, params.ransac_iterations,
-                                           probability=0.9999)
-        inliers = np.asarray(inliers)
-        if len(inliers) < max(50, 0.02 * len(sample)):
+        found = ransac_plane(sample[remaining], distance, params.ransac_iterations, rng)
+        if found is None or found[2].sum() < max(50, 0.02 * len(sample)):
             break
-        n, d = fit_plane(sample[remaining[inliers]])
+        n, d, inliers = found
         if np.dot(n, up) < 0:
             n, d = -n, -d
         if np.dot(n, up) >= np.cos(np.radians(25)):
@@ -107,7 +144,7 @@ def find_floor(points: Array, params: SegmentationParams, *, random_state: Rando
             plane_height = -d  # height of the plane along n, relative to the origin
             if below < 0.02 and plane_height < best_height:
                 best, best_height = (n, d), plane_height
-        remaining = remaining[np.setdiff1d(np.arange(len(remaining)), inliers, assume_unique=True)]
+        remaining = remaining[~inliers]
     return best
 
 

@@ -109,19 +109,20 @@ def _table(centre: Array, polygon: Array) -> list[tuple[Array, NDArray[np.int32]
 
 # ---------------------------------------------------------------- camera placement
 def scene_camera(batch: SceneBatch, scene: int = 0, *, azimuth: float = 0.0, distance: float | None = None,
-                 height: float | None = None, **camera: float) -> Camera:
+                 eye_height: float | None = None, **camera: float) -> Camera:
     """A camera looking at a scene from ``azimuth`` (radians about its centre): a robot's head at a table
-    (0.55 m above and 0.5 m back from its border) or at a room (1.5 m high, 3 m back)."""
+    (0.55 m above and 0.5 m back from its border) or at a room (1.5 m high, 3 m back). ``camera`` keywords
+    (fov_deg, width, height, max_range) go to :class:`Camera`."""
     lo, hi = int(batch.node_ptr[scene]), int(batch.node_ptr[scene + 1])
     if batch.supports.present[scene]:
         centre = batch.supports.centre[scene]
         reach = float(np.max(np.linalg.norm(batch.supports.polygon[scene] - centre[:2], axis=1)))
         return Camera.around(centre, distance=reach + 0.5 if distance is None else distance,
-                             height=centre[2] + 0.55 if height is None else height, azimuth=azimuth, **camera)
+                             eye_height=centre[2] + 0.55 if eye_height is None else eye_height, azimuth=azimuth, **camera)
     pts = batch.primitives.centroid[lo:hi]
     centre = pts.mean(axis=0) if len(pts) else np.zeros(3)
     return Camera.around(np.array([centre[0], centre[1], 0.6]), distance=3.0 if distance is None else distance,
-                         height=1.5 if height is None else height, azimuth=azimuth, **{"max_range": 6.0, **camera})
+                         eye_height=1.5 if eye_height is None else eye_height, azimuth=azimuth, **{"max_range": 6.0, **camera})
 
 
 # ---------------------------------------------------------------- rendering

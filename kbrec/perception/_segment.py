@@ -26,7 +26,7 @@ from kbrec.geometry import Primitives, Supports, rotation_z
 from kbrec.perception._cloud import Cloud, CloudError
 from kbrec.perception._measure import MEASUREMENTS, hue
 from kbrec.perception._params import SegmentationParams
-from kbrec.perception._prepare import PreparedCloud, fit_plane, prepare, voxel_down_sample
+from kbrec.perception._prepare import PreparedCloud, fit_plane, prepare, ransac_plane, voxel_down_sample
 from kbrec.scenes import SceneBatch
 
 __all__ = ["Segmentation", "segment", "segment_prepared", "min_area_rectangle"]
@@ -145,33 +145,24 @@ class _Plane:
 
 
 def _extract_planes(points: Array, params: SegmentationParams, pool: NDArray[np.intp], *, max_planes: int,
-                    rng: np.random.Generator, accept: object = None) -> tuple[list[_Plane], NDArray[np.intp]]:
+                    rng: np.random.Generator, min_normal_z: float | None = None) -> tuple[list[_Plane], NDArray[np.intp]]:
     """Iterative RANSAC on ``points[pool]``; each plane's inliers split into grid-connected components of at least
-    ``min_points``. ``accept(normal)`` may reject a plane's orientation (its points stay in the pool).
-    Returns the components and the points left over."""
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    ``min_points`` (``min_normal_z`` keeps to horizontal planes). Returns the components and the points left over."""
     planes: list[_Plane] = []
     remaining = pool.copy()
-    rejected = np.zeros(0, np.intp)
     for _ in range(max_planes + 4):
         if len(planes) >= max_planes or len(remaining) < max(params.min_points, 3):
             break
-        sub = pc.select_by_index(remaining)
-        o3d.utility.random.seed(int(rng.integers(2**31)))
-        model, inliers = sub.segment_plane(params.ransac_distance, 3, params.ransac_iterations, probability=0.9999)
-        inliers = np.asarray(inliers, dtype=np.intp)
-        if len(inliers) < params.min_points:
+        found = ransac_plane(points[remaining], params.ransac_distance, params.ransac_iterations, rng,
+                             min_normal_z=min_normal_z)
+        if found is None or found[2].sum() < params.min_points:
             break
-        n, d = fit_plane(points[remaining[inliers]])
+        n, d, inlier_mask = found
         if n[2] < 0 or (abs(n[2]) < 1e-9 and (n[0] < 0 or (n[0] == 0 and n[1] < 0))):
             n, d = -n, -d
+        inliers = np.flatnonzero(inlier_mask)
         idx = remaining[inliers]
-        mask = np.ones(len(remaining), bool)
-        mask[inliers] = False
-        if accept is not None and not accept(n):
-            rejected = np.concatenate([rejected, idx])
-            remaining = remaining[mask]
-            continue
+        mask = ~inlier_mask
         a1, a2 = _plane_basis(n)
         uv = np.stack([points[idx] @ a1, points[idx] @ a2], axis=1)
         comp = _grid_components(uv, params.cluster_eps)
@@ -184,7 +175,7 @@ def _extract_planes(points: Array, params: SegmentationParams, pool: NDArray[np.
         if taken.any():
             mask[inliers[~taken]] = True
         remaining = remaining[mask]
-    return planes, np.concatenate([remaining, rejected])
+    return planes, remaining
 
 
 def _patch(points: Array, plane: _Plane) -> tuple[Array, Array, Array, float, Array]:
@@ -265,17 +256,22 @@ class _Support:
     height: float
     polygon: Array  # (k, 2) counter-clockwise
     index: NDArray[np.intp]
+    normal: Array
+    offset: float
+
+    def above(self, points: Array) -> Array:
+        """Signed distance of points above the support's plane (robust to a slightly tilted levelling)."""
+        return points @ self.normal + self.offset
 
 
-def _horizontal(params: SegmentationParams) -> object:
-    return lambda n: abs(n[2]) >= np.cos(np.radians(10))
+_HORIZONTAL = float(np.cos(np.radians(10)))  # |n_z| of a plane within 10 degrees of horizontal
 
 
 def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp], rng: np.random.Generator, *,
               min_height: float, min_area: float, max_planes: int) -> tuple[list[_Support], NDArray[np.intp]]:
     """Horizontal planes at least ``min_height`` above the floor and ``min_area`` large (table tops, counters)."""
     high = points[pool, 2] >= min_height - params.ransac_distance
-    planes, rest = _extract_planes(points, params, pool[high], max_planes=max_planes, rng=rng, accept=_horizontal(params))
+    planes, rest = _extract_planes(points, params, pool[high], max_planes=max_planes, rng=rng, min_normal_z=_HORIZONTAL)
     supports, back = [], [rest, pool[~high]]
     for pl in planes:
         p = points[pl.index]
@@ -288,14 +284,15 @@ def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp],
         if _polygon_area(polygon) < min_area:
             back.append(pl.index)
             continue
-        supports.append(_Support(height, polygon, pl.index))
+        supports.append(_Support(height, polygon, pl.index, pl.normal, pl.offset))
     return supports, np.concatenate(back) if back else np.zeros(0, np.intp)
 
 
 def _on_support(points: Array, index: NDArray[np.intp], s: _Support, params: SegmentationParams,
                 reach: float) -> NDArray[np.bool_]:
     p = points[index]
-    above = (p[:, 2] > s.height + params.ransac_distance) & (p[:, 2] < s.height + reach)
+    h = s.above(p)
+    above = (h > params.ransac_distance) & (h < reach)
     out = np.zeros(len(index), bool)
     if above.any():
         out[above] = _inside(p[above, :2], s.polygon, margin=params.cluster_eps)
@@ -370,13 +367,16 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
                          "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
     full = prepared.full
-    z = full.points[:, 2]
-    near = (z > table.height - 2 * table_params.ransac_distance) & (z < table.height + 0.5)
+    h = table.above(full.points)
+    near = (h > -2 * table_params.ransac_distance) & (h < 0.5)
     near[near] = _inside(full.points[near, :2], table.polygon, margin=params.cluster_eps)
-    band = near & (np.abs(z - table.height) < 2 * table_params.ransac_distance)
-    if band.sum() >= 10:  # refine the top's height on the full-resolution points
-        table = _Support(float(np.median(z[band])), table.polygon, table.index)
-    above = near & (z > table.height + params.ransac_distance) & (z < table.height + 0.5)
+    band = near & (np.abs(h) < 2 * table_params.ransac_distance)
+    if band.sum() >= 10:  # refine the top's plane on the full-resolution points
+        n, d = fit_plane(full.points[band])
+        n, d = (n, d) if n[2] > 0 else (-n, -d)
+        table = _Support(float(np.median(full.points[band, 2])), table.polygon, table.index, n, d)
+        h = table.above(full.points)
+    above = near & (h > params.ransac_distance) & (h < 0.5)
     fine = voxel_down_sample(full.take(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
         if above.any() else Cloud(np.zeros((0, 3)), None, None, full.source)
     parts = _Parts.empty()

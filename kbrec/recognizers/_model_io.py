@@ -46,8 +46,9 @@ def load_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
     return meta, arrays
 
 
-def check_domain(meta: dict[str, Any], domain: Any, path: str) -> None:
-    """Raise ModelFileError when a model was trained for another ontology, classes or feature set than ``domain``'s."""
+def check_domain(meta: dict[str, Any], domain: Any, path: str, *, ontology_features: bool = True) -> None:
+    """Raise ModelFileError when a model was trained for another ontology, classes or feature set than ``domain``'s
+    (``ontology_features=False`` for models whose inputs are not ontology features, such as point descriptors)."""
     problems = []
     if meta.get("ontology_iri") != domain.ontology_iri:
         problems.append(f"trained for ontology {meta.get('ontology_iri')}, not {domain.ontology_iri}")
@@ -56,7 +57,8 @@ def check_domain(meta: dict[str, Any], domain: Any, path: str) -> None:
     if tuple(meta.get("classes", ())) != domain.class_names:
         problems.append(f"classes {meta.get('classes')} differ from the ontology's {list(domain.class_names)}")
     names = {f.name for f in domain.features}
-    missing = [n for n in meta.get("unary_names", []) + meta.get("pairwise_names", []) if n not in names]
+    used = meta.get("unary_names", []) + meta.get("pairwise_names", []) if ontology_features else []
+    missing = [n for n in used if n not in names]
     if missing:
         problems.append(f"features {missing} are no longer in the ontology")
     if problems:

@@ -13,6 +13,7 @@ from kbrec.scenes._io import (
     read_scenes,
     scene_dicts,
     schema,
+    write_scene_dicts,
     write_scenes,
 )
 
@@ -29,5 +30,6 @@ __all__ = [
     "scene_dicts",
     "schema",
     "summarise_scene_file",
+    "write_scene_dicts",
     "write_scenes",
 ]

@@ -516,8 +516,8 @@ def scene_dicts(batch: SceneBatch) -> Iterator[dict[str, Any]]:
         yield scene
 
 
-def write_scenes(path: str | Path, batches: Iterable[SceneBatch], header: dict[str, object]) -> int:
-    """Write batches as a JSON Lines scene file, atomically (temporary file, then rename). Returns the scene count."""
+def write_scene_dicts(path: str | Path, scenes: Iterable[dict[str, Any]], header: dict[str, object]) -> int:
+    """Write scene dictionaries as a JSON Lines scene file, atomically (temporary file, then rename). Returns the count."""
     path = Path(path)
     problems = _schema_problems(header, "header", "header")
     if problems:
@@ -525,8 +525,12 @@ def write_scenes(path: str | Path, batches: Iterable[SceneBatch], header: dict[s
     count = 0
     with atomic_write(path, "w", encoding="utf-8") as fh:
         fh.write(json.dumps(header, separators=(",", ":")) + "\n")
-        for batch in batches:
-            for scene in scene_dicts(batch):
-                fh.write(json.dumps(scene, separators=(",", ":"), allow_nan=False) + "\n")
-                count += 1
+        for scene in scenes:
+            fh.write(json.dumps(scene, separators=(",", ":"), allow_nan=False) + "\n")
+            count += 1
     return count
+
+
+def write_scenes(path: str | Path, batches: Iterable[SceneBatch], header: dict[str, object]) -> int:
+    """Write batches as a JSON Lines scene file, atomically (temporary file, then rename). Returns the scene count."""
+    return write_scene_dicts(path, (scene for batch in batches for scene in scene_dicts(batch)), header)

@@ -1,0 +1,140 @@
+"""From sensor data to recognised objects: segmentation -> (local point recogniser) -> features -> recogniser.
+
+This sits on top of perception, features and recognisers; the command line's ``kbrec recognize`` and the demo call
+it. Results are scene-file scenes whose objects carry the predicted label and the class probabilities.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kbrec._errors import KbrecError
+from kbrec.domain import DomainModel, local_name
+from kbrec.evaluation import feature_set_of
+from kbrec.features import FeatureExtractor
+from kbrec.perception import (
+    Cloud,
+    PointCloudRecognizer,
+    Segmentation,
+    SegmentationParams,
+    default_params,
+    describe_segments,
+    descriptor_graphs,
+    segment,
+)
+from kbrec.recognizers import Recognizer
+from kbrec.scenes import SceneBatch, make_header, scene_dicts, write_scene_dicts
+
+__all__ = ["Recognition", "recognize_scenes", "recognize_cloud", "measured_quantities", "write_recognition"]
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """Recognised objects of one or more scenes.
+
+    Attributes
+    ----------
+    scene : SceneBatch
+        The scenes with ``labels`` set to the predicted classes and ``confidence`` to the local recogniser's
+        confidences (None without one).
+    probabilities : ndarray of shape (n_objects, n_classes)
+        The recogniser's class probabilities (marginals for the CRF).
+    segmentation : Segmentation or None
+        How the cloud was segmented (None when the input was a scene file).
+    """
+
+    scene: SceneBatch
+    probabilities: NDArray[np.float64]
+    segmentation: Segmentation | None = None
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return self.scene.class_names
+
+    def scene_dicts(self) -> Iterator[dict[str, Any]]:
+        """Scene-file dictionaries whose objects also carry ``probabilities`` (class name -> probability)."""
+        offset = 0
+        for scene in scene_dicts(self.scene):
+            for obj in scene["objects"]:
+                obj["probabilities"] = {c: round(float(p), 6) for c, p in zip(self.class_names, self.probabilities[offset])}
+                offset += 1
+            yield scene
+
+
+def measured_quantities(domain: DomainModel) -> dict[str, str]:
+    """The domain's measured features as feature name -> measured quantity (the property's local name)."""
+    return {f.name: local_name(f.property_iri) for f in domain.features if f.measured and f.property_iri}
+
+
+def _check_classes(model: Any, domain: DomainModel, what: str) -> None:
+    if tuple(model.classes_) != domain.class_names:
+        raise KbrecError(f"the {what} knows the classes {list(model.classes_)}, but the domain {domain.name} has "
+                         f"{list(domain.class_names)}; train it on this domain's ontology")
+
+
+def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer) -> Recognition:
+    """Run a recogniser on scenes whose objects have geometry (and optionally confidences, measured features)."""
+    if isinstance(model, PointCloudRecognizer):
+        raise KbrecError("a point recogniser needs point clouds (recognize_cloud); scenes without points need a CRF "
+                         "or local model trained on the ontology's features")
+    _check_classes(model, domain, "model")
+    graphs = FeatureExtractor(domain, feature_set_of(model, domain)).transform(batch)
+    proba = model.predict_proba(graphs) if len(batch.object_ids) else np.zeros((0, len(domain.class_names)))
+    labelled = replace(batch, labels=np.argmax(proba, axis=1).astype(np.int64) if len(proba) else batch.labels)
+    return Recognition(labelled, proba)
+
+
+def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, local: PointCloudRecognizer | None = None,
+                    params: SegmentationParams | None = None, transform: NDArray[np.float64] | None = None,
+                    viewpoint: tuple[float, float, float] | None = None, scene_id: str = "scene-0",
+                    random_state: int | None = 0) -> Recognition:
+    """Segment ``cloud`` and recognise its segments.
+
+    Parameters
+    ----------
+    cloud : Cloud
+    domain : DomainModel
+    model : Recognizer
+        A CRF (or local) model on the ontology's features, or a :class:`PointCloudRecognizer` for local-only results.
+    local : PointCloudRecognizer, optional
+        Gives each segment a confidence vector first (what a CRF trained with confidences needs).
+    params : SegmentationParams, optional
+        Defaults to :func:`kbrec.perception.default_params` for the domain.
+    transform : ndarray of shape (4, 4), optional
+        Sensor-to-world transform (else the floor is found).
+    viewpoint : tuple of 3 floats, optional
+        Sensor position in the world frame, to orient normals for the point descriptors.
+    """
+    params = default_params(domain) if params is None else params
+    seg = segment(cloud, params, transform=transform, measured=measured_quantities(domain), scene_id=scene_id,
+                  class_names=domain.class_names, random_state=random_state)
+    scene = seg.scene
+    points_model = model if isinstance(model, PointCloudRecognizer) else local
+    confidence = None
+    if points_model is not None:
+        _check_classes(points_model, domain, "point recogniser")
+        if scene.n_nodes:
+            desc = describe_segments(seg, voxel_size=params.voxel_size, viewpoint=viewpoint)
+            confidence = points_model.predict_proba(descriptor_graphs(desc, class_names=domain.class_names))
+        else:
+            confidence = np.zeros((0, len(domain.class_names)))
+        scene = replace(scene, confidence=confidence)
+    if isinstance(model, PointCloudRecognizer):
+        labelled = replace(scene, labels=np.argmax(confidence, axis=1).astype(np.int64) if len(confidence) else scene.labels)
+        return Recognition(labelled, confidence, seg)
+    result = recognize_scenes(scene, domain, model)
+    return replace(result, segmentation=seg)
+
+
+def write_recognition(path: str | Path, recognition: Recognition, domain: DomainModel, **header: object) -> Path:
+    """Write recognised scenes as a scene file (labels = predictions, plus ``probabilities`` per object)."""
+    path = Path(path)
+    head = make_header(domain.ontology_iri or domain.name, domain.class_names, source="kbrec recognize", **header)
+    write_scene_dicts(path, recognition.scene_dicts(), head)
+    return path

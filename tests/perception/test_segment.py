@@ -1,0 +1,129 @@
+"""Segmentation on rendered frames whose ground truth is known: objects recovered, the table top, patches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kbrec.geometry import horizontal_extents
+from kbrec.perception import (
+    Cloud,
+    CloudError,
+    default_params,
+    match_truth,
+    min_area_rectangle,
+    render_scene,
+    scene_camera,
+    segment,
+)
+from kbrec.synth import SceneGenerator
+
+
+def test_table_objects_are_recovered_as_one_primitive_each(table_frames, tabletop) -> None:
+    found = total = 0
+    for frame in table_frames:
+        seg = segment(frame.cloud, default_params(tabletop))
+        f, t = match_truth(seg, frame.visible_points).recovered(200)
+        found, total = found + f, total + t
+    assert total >= 40
+    # Over many frames the benchmark measures ~90 %; these six cluttered tables are harder than average.
+    assert found / total >= 0.75, f"{found}/{total} recovered"
+
+
+def test_boxes_measure_the_objects_they_recover(table_frames, table_scenes, tabletop) -> None:
+    frame = table_frames[1]
+    seg = segment(frame.cloud, default_params(tabletop))
+    q = match_truth(seg, frame.visible_points)
+    lo = int(table_scenes.node_ptr[1])
+    matched = np.flatnonzero(q.segment_object >= 0)
+    assert len(matched) >= 5
+    _, _, h_seg = horizontal_extents(seg.scene.primitives.take(matched))
+    _, _, h_true = horizontal_extents(table_scenes.primitives.take(lo + q.segment_object[matched]))
+    # Heights are measured from the table top to the highest return: within a few millimetres for the objects seen.
+    assert np.median(np.abs(h_seg - h_true)) < 0.006
+
+
+def test_the_table_top_becomes_the_scene_support(table_frames, table_scenes, tabletop) -> None:
+    for s, frame in enumerate(table_frames[:3]):
+        seg = segment(frame.cloud, default_params(tabletop))
+        centre = seg.scene.supports.centre[0]
+        true_centre = table_scenes.supports.centre[s]
+        assert abs(centre[2] - true_centre[2]) < 0.01
+        # Only part of the table is in view, so its polygon lies within the true one, near the camera.
+        true_area = _area(table_scenes.supports.polygon[s])
+        assert 0.3 * true_area < _area(seg.scene.supports.polygon[0]) < 1.05 * true_area
+
+
+def _area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_segmentation_is_deterministic(table_frames, tabletop) -> None:
+    a = segment(table_frames[2].cloud, default_params(tabletop))
+    b = segment(table_frames[2].cloud, default_params(tabletop))
+    np.testing.assert_array_equal(a.segment_of, b.segment_of)
+    np.testing.assert_allclose(a.scene.primitives.centroid, b.scene.primitives.centroid)
+
+
+def test_office_frames_become_planar_patches(office) -> None:
+    batch = SceneGenerator(office, random_state=3).sample(6)
+    found = total = 0
+    for s in range(batch.n_scenes):
+        frame = render_scene(batch, office, scene=s, random_state=s)
+        seg = segment(frame.cloud, default_params(office), transform=np.eye(4))
+        assert seg.scene.primitives.is_patch.all()
+        q = match_truth(seg, frame.visible_points)
+        f, t = q.recovered(200)
+        found, total = found + f, total + t
+        lo = int(batch.node_ptr[s])
+        for i in np.flatnonzero(q.segment_object >= 0):  # matched patches have the true plane's orientation
+            n_seg = seg.scene.primitives.axes[i, :, 2]
+            n_true = batch.primitives.axes[lo + q.segment_object[i], :, 2]
+            assert abs(n_seg @ n_true) > np.cos(np.radians(10))
+    assert found / total >= 0.8, f"{found}/{total} recovered"
+
+
+def test_home_segments_carry_measured_planarity_and_hue_variation(home) -> None:
+    from kbrec._pipeline import measured_quantities
+
+    batch = SceneGenerator(home, random_state=5).sample(2)
+    frame = render_scene(batch, home, scene=1, random_state=0)
+    seg = segment(frame.cloud, default_params(home), transform=np.eye(4), measured=measured_quantities(home))
+    assert seg.n_segments >= 3
+    for name in ("planarity", "colorHueVariation"):
+        values = seg.scene.measured[name]
+        assert np.isfinite(values).mean() > 0.8
+        assert np.nanmin(values) >= 0 and np.nanmax(values) <= 1
+
+
+def test_no_table_in_view_is_a_clear_error(tabletop) -> None:
+    rng = np.random.default_rng(0)
+    floor = np.c_[rng.uniform(-2, 2, (30000, 2)), rng.normal(0, 0.002, 30000)]
+    with pytest.raises(CloudError, match=r"floor.ply: no table top found"):
+        segment(Cloud(floor, source="floor.ply"), default_params(tabletop))
+
+
+def test_a_table_with_nothing_on_it_gives_an_empty_scene(tabletop, table_scenes) -> None:
+    empty = table_scenes.scene(0)
+    from dataclasses import replace
+
+    from kbrec.geometry import Primitives
+
+    none = replace(empty, node_ptr=np.array([0, 0]), object_ids=empty.object_ids[:0], labels=empty.labels[:0],
+                   primitives=Primitives.concatenate([empty.primitives.take(np.arange(0))]), measured={},
+                   track_ids=empty.track_ids[:0])
+    frame = render_scene(none, tabletop, scene_camera(none, 0), random_state=0)
+    seg = segment(frame.cloud, default_params(tabletop))
+    assert seg.n_segments == 0 and seg.scene.supports.present[0]
+
+
+def test_min_area_rectangle_of_a_rotated_rectangle() -> None:
+    rng = np.random.default_rng(0)
+    local = rng.uniform([-0.5, -0.2], [0.5, 0.2], (2000, 2))
+    a = np.radians(30)
+    xy = local @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]]) + [2.0, -1.0]
+    centre, size, angle, hull = min_area_rectangle(xy)
+    np.testing.assert_allclose(size, [1.0, 0.4], atol=0.01)
+    np.testing.assert_allclose(centre, [2.0, -1.0], atol=0.01)
+    assert abs(np.mod(angle - a + np.pi / 2, np.pi) - np.pi / 2) < 0.01
