@@ -10,6 +10,18 @@ from kbrec.domain import DomainModel, describe, load_domain
 from kbrec.kb import KnowledgeBase, check_consistency, load_ontology
 from kbrec.validation import ValidationReport, validate
 
+_LAZY = {"Recognition": "kbrec._pipeline", "recognize_cloud": "kbrec._pipeline", "recognize_scenes": "kbrec._pipeline"}
+
+
+def __getattr__(name: str) -> object:
+    """The recognition pipeline loads open3d, so it is imported on first use, keeping ``import kbrec`` light."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'kbrec' has no attribute {name!r}")
+
+
 try:
     __version__ = version("kbrec")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without installing
@@ -22,11 +34,14 @@ __all__ = [
     "OntologyInconsistentError",
     "OntologyLoadError",
     "ReasonerUnavailableWarning",
+    "Recognition",
     "ValidationReport",
     "__version__",
     "check_consistency",
     "describe",
     "load_domain",
     "load_ontology",
+    "recognize_cloud",
+    "recognize_scenes",
     "validate",
 ]

@@ -104,7 +104,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from kbrec._pipeline import measured_quantities
     from kbrec.domain import load_domain
     from kbrec.perception import match_truth, segment
-    from kbrec.scenes import make_header, write_scenes
+    from kbrec.scenes import make_header, write_scene_dicts
 
     try:
         domain = load_domain(args.domain)
@@ -116,8 +116,8 @@ def _cmd_segment(args: argparse.Namespace) -> int:
                           scene_id=Path(args.cloud).stem, class_names=domain.class_names)
         for w in caught:
             print(f"kbrec segment: warning: {w.message}", file=sys.stderr)
-        write_scenes(args.output, [seg.scene], make_header(domain.ontology_iri or domain.name, domain.class_names,
-                                                           source=f"kbrec segment {args.cloud}"))
+        write_scene_dicts(args.output, seg.scene_dicts(), make_header(domain.ontology_iri or domain.name, domain.class_names,
+                                                                      source=f"kbrec segment {args.cloud}"))
     except (KbrecError, ValueError) as exc:
         return _fail("segment", exc)
     for note in seg.notes:

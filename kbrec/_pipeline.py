@@ -60,9 +60,12 @@ class Recognition:
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
         """Scene-file dictionaries whose objects also carry ``probabilities`` (class name -> probability)."""
         offset = 0
+        polygons = self.segmentation.polygons if self.segmentation is not None else ()
         for scene in scene_dicts(self.scene):
             for obj in scene["objects"]:
                 obj["probabilities"] = {c: round(float(p), 6) for c, p in zip(self.class_names, self.probabilities[offset])}
+                if offset < len(polygons) and polygons[offset] is not None and obj["geometry"]["type"] == "patch":
+                    obj["geometry"]["polygon"] = np.round(polygons[offset], 6).tolist()
                 offset += 1
             yield scene
 

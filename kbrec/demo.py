@@ -1,4 +1,5 @@
-"""``kbrec demo``: the main job. For now: load, validate and describe every shipped domain ontology."""
+"""``kbrec demo``: the main job. For now: load, validate and describe every shipped domain ontology, sample synthetic
+scenes, and render and segment one synthetic depth frame per domain."""
 
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ def run_demo(domains: list[str], *, reasoner: str = "auto") -> int:
             print(describe(report.domain))
             print()
             print(_synthesis(report.domain))
+            print(_perception(report.domain))
             print()
         if not report.conforms:
             status = max(status, 1)
@@ -62,3 +64,21 @@ def _synthesis(domain: DomainModel, n_scenes: int = 1500) -> str:
     return (f"Synthetic scenes: {n_scenes} scenes, {batch.n_nodes} objects, {len(graph.edges)} edges, "
             f"{graph.node_features.shape[1]} unary + {graph.edge_features.shape[1]} pairwise features "
             f"(feature set {FeatureExtractor(domain).feature_set.notation}) in {seconds:.2f} s\n  objects: {top}")
+
+
+def _perception(domain: DomainModel) -> str:
+    """Render one synthetic scene as a depth frame, segment it, and score the segments against the ground truth."""
+    import numpy as np
+
+    from kbrec.perception import default_params, match_truth, render_scene, scene_camera, segment
+
+    batch = SceneGenerator(domain, random_state=1).sample(1)
+    start = time.perf_counter()
+    frame = render_scene(batch, domain, scene_camera(batch, 0), random_state=0)
+    render_s = time.perf_counter() - start
+    params = default_params(domain)
+    seg = segment(frame.cloud, params, transform=np.eye(4))
+    found, total = match_truth(seg, frame.visible_points).recovered(200)
+    return (f"Perception: rendered a {len(frame.cloud)}-point depth frame of one synthetic scene in {render_s:.2f} s; "
+            f"segmented it ({params.mode}) into {seg.n_segments} primitives in {seg.seconds:.2f} s; {found} of {total} "
+            f"objects with >= 200 visible points came out as one primitive")

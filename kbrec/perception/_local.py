@@ -279,6 +279,6 @@ def train_point_recognizer(domain: DomainModel, *, n_scenes: int = 120, views: i
     accuracy = float(np.mean(model.predict(data.graphs) == data.graphs.labels))
     report = TrainingReport(f"{data.frames} frames rendered from {n_scenes} synthetic scenes of {domain.name} "
                             f"({data.failed_frames} unusable)", n_scenes, len(data.graphs.labels), 0, "point descriptors",
-                            DESCRIPTOR_NAMES[:1] + ("...",) + DESCRIPTOR_NAMES[-1:], (), seconds_data, seconds_fit,
+                            DESCRIPTOR_NAMES, (), seconds_data, seconds_fit,
                             model.n_iter_, accuracy)
     return model, report

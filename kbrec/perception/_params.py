@@ -109,7 +109,7 @@ class SegmentationParams:
 _DEFAULTS: dict[str, dict[str, Any]] = {
     # Offices: surfaces are large, so a 3 cm grid keeps a 300k-point frame to ~40k points; a 5 cm plane band
     # because walls 4-5 m away carry 3-4 cm of depth noise.
-    "patches": {"voxel_size": 0.03, "ransac_distance": 0.05, "cluster_eps": 0.12, "min_points": 25},
+    "patches": {"voxel_size": 0.03, "ransac_distance": 0.05, "cluster_eps": 0.12, "min_points": 25, "max_planes": 20},
     # Rooms: furniture and items down to bottles; 2 cm keeps a bottle at a few dozen points, and walls several
     # metres away need a wide plane band.
     "objects": {"voxel_size": 0.02, "ransac_distance": 0.05, "cluster_eps": 0.05, "min_points": 20, "structure_area": 1.0},

@@ -11,7 +11,9 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import open3d as o3d
@@ -27,7 +29,7 @@ from kbrec.perception._cloud import Cloud, CloudError
 from kbrec.perception._measure import MEASUREMENTS, hue
 from kbrec.perception._params import SegmentationParams
 from kbrec.perception._prepare import PreparedCloud, fit_plane, prepare, ransac_plane, voxel_down_sample
-from kbrec.scenes import SceneBatch
+from kbrec.scenes import SceneBatch, scene_dicts
 
 __all__ = ["Segmentation", "segment", "segment_prepared", "min_area_rectangle"]
 
@@ -53,6 +55,8 @@ class Segmentation:
         Corrections made to the input.
     seconds : float
         Wall time of preparation and segmentation.
+    polygons : tuple of ndarray or None
+        Convex-hull polygon (k, 3) of each planar patch in world coordinates; None for boxes.
     """
 
     scene: SceneBatch
@@ -61,6 +65,15 @@ class Segmentation:
     transform: Array
     notes: tuple[str, ...]
     seconds: float
+    polygons: tuple[Array | None, ...] = ()
+
+    def scene_dicts(self) -> Iterator[dict[str, Any]]:
+        """The scene in the file format, with each patch's polygon added to its geometry."""
+        for scene in scene_dicts(self.scene):
+            for obj, poly in zip(scene["objects"], self.polygons):
+                if poly is not None and obj["geometry"]["type"] == "patch":
+                    obj["geometry"]["polygon"] = np.round(poly, 6).tolist()
+            yield scene
 
     @property
     def n_segments(self) -> int:
@@ -308,13 +321,15 @@ class _Parts:
     is_patch: list[bool]
     area: list[float]
     index: list[NDArray[np.intp]]
+    polygon: list[Array | None]
 
     @classmethod
     def empty(cls) -> _Parts:
-        return cls([], [], [], [], [], [])
+        return cls([], [], [], [], [], [], [])
 
     def add(self, centre: Array, axes: Array, extents: Array, index: NDArray[np.intp], *, patch: bool = False,
-            area: float = np.nan) -> None:
+            area: float = np.nan, polygon: Array | None = None) -> None:
+        self.polygon.append(polygon)
         self.centre.append(centre)
         self.axes.append(axes)
         self.extents.append(extents)
@@ -327,8 +342,8 @@ def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.G
     planes, _ = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng)
     parts = _Parts.empty()
     for pl in planes:
-        centre, axes, size, area, _ = _patch(points, pl)
-        parts.add(centre, axes, np.array([size[0], size[1], 0.0]), pl.index, patch=True, area=area)
+        centre, axes, size, area, polygon = _patch(points, pl)
+        parts.add(centre, axes, np.array([size[0], size[1], 0.0]), pl.index, patch=True, area=area, polygon=polygon)
     return parts
 
 
@@ -422,7 +437,8 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
         np.array([scene_id]), np.array([0, n], dtype=np.int64), np.array([f"seg-{i}" for i in range(n)], dtype=str),
         np.full(n, -1, dtype=np.int64), prims, values, None, np.full(n, "", dtype=str), support, None,
         tuple(class_names), ({"source": cloud.source, "segmentation": params.mode},))
-    return Segmentation(scene, cloud, segment_of, prepared.transform, prepared.notes, time.perf_counter() - started)
+    return Segmentation(scene, cloud, segment_of, prepared.transform, prepared.notes, time.perf_counter() - started,
+                        tuple(parts.polygon))
 
 
 def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None = None,

@@ -36,9 +36,12 @@ class TrainingReport:
     training_accuracy: float
 
     def format(self) -> str:
+        def names(items: tuple[str, ...]) -> str:
+            return ", ".join(items) if len(items) <= 12 else f"{items[0]}, {items[1]}, ..., {items[-1]}"
+
         return (f"trained on {self.n_scenes} scenes ({self.n_nodes} objects, {self.n_edges} edges) from {self.source}\n"
-                f"  features {self.feature_set}: {len(self.unary_names)} unary ({', '.join(self.unary_names)}), "
-                f"{len(self.pairwise_names)} pairwise ({', '.join(self.pairwise_names) or 'none'})\n"
+                f"  features {self.feature_set}: {len(self.unary_names)} unary ({names(self.unary_names)}), "
+                f"{len(self.pairwise_names)} pairwise ({names(self.pairwise_names) or 'none'})\n"
                 f"  data {self.seconds_data:.2f} s, fit {self.seconds_fit:.2f} s ({self.n_iter} iterations), "
                 f"training accuracy {100 * self.training_accuracy:.1f} %")
 

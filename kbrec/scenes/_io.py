@@ -281,7 +281,7 @@ def _geometry(g: dict[str, Any], where: str, problems: list[str]) -> tuple[bool,
         problems.append(f"{where}.normal: the zero vector is not a normal")
         return True, centroid, _IDENTITY, [0.0] * 3, math.nan
     normal /= norm
-    if "polygon" in g:
+    if "polygon" in g and "extents" not in g:  # extents and axis, when given, say the patch's rectangle exactly
         pts = np.asarray(g["polygon"], dtype=float)
         flat = pts - pts.mean(axis=0)
         flat -= np.outer(flat @ normal, normal)
@@ -304,6 +304,10 @@ def _geometry(g: dict[str, Any], where: str, problems: list[str]) -> tuple[bool,
         v = np.cross(normal, u)
         extents = list(map(float, g["extents"]))
         area = float(g.get("area", math.nan))
+        if "polygon" in g and "area" not in g:
+            pts = np.asarray(g["polygon"], dtype=float)
+            xy = np.stack([(pts - pts.mean(axis=0)) @ u, (pts - pts.mean(axis=0)) @ v], axis=1)
+            area = float(0.5 * abs(np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])))
     return True, centroid, np.stack([u, v, normal], axis=1), [extents[0], extents[1], 0.0], area
 
 

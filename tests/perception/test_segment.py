@@ -84,6 +84,20 @@ def test_office_frames_become_planar_patches(office) -> None:
     assert found / total >= 0.8, f"{found}/{total} recovered"
 
 
+def test_patches_are_written_with_their_polygon_and_read_back(office, tmp_path) -> None:
+    from kbrec.scenes import make_header, read_scenes, write_scene_dicts
+
+    batch = SceneGenerator(office, random_state=3).sample(1)
+    seg = segment(render_scene(batch, office, random_state=0).cloud, default_params(office), transform=np.eye(4))
+    write_scene_dicts(tmp_path / "s.jsonl", seg.scene_dicts(), make_header("office", office.class_names))
+    back = read_scenes(tmp_path / "s.jsonl")
+    np.testing.assert_allclose(back.primitives.extents, seg.scene.primitives.extents, atol=1e-5)
+    np.testing.assert_allclose(back.primitives.area, seg.scene.primitives.area, rtol=1e-4)
+    for poly, i in zip(seg.polygons, range(seg.n_segments)):
+        n = seg.scene.primitives.axes[i, :, 2]
+        assert poly.shape[0] >= 3 and np.allclose((poly - seg.scene.primitives.centroid[i]) @ n, 0, atol=1e-6)
+
+
 def test_home_segments_carry_measured_planarity_and_hue_variation(home) -> None:
     from kbrec._pipeline import measured_quantities
 
