@@ -219,12 +219,6 @@ def _upright_box(p: Array, bottom: float | None) -> tuple[Array, Array, Array]:
     return centre, rotation_z(np.array(angle)), np.array([size[0], size[1], max(z1 - z0, 1e-3)])
 
 
-def _plane_box(points: Array, plane: _Plane, thickness: float) -> tuple[Array, Array, Array]:
-    """A thin box for a structural plane (floor, wall): the patch rectangle with a small thickness."""
-    centre, axes, size, _, _ = _patch(points, plane)
-    return centre, axes, np.array([size[0], size[1], thickness])
-
-
 def _clusters(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams) -> list[NDArray[np.intp]]:
     """Euclidean clustering (DBSCAN with one-point cores) of ``cloud.points[index]``: points closer than
     ``cluster_eps`` join, and with colours and a ``color_threshold`` only when their hues also differ by less
@@ -353,10 +347,9 @@ def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Ge
     planes, rest = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng)
     keep_back = [rest]
     for pl in planes:  # large planes are structure (floor, walls, ceiling), the rest goes on to clustering
-        _, _, size, area, _ = _patch(points, pl)
-        if area >= params.structure_area:
-            centre, axes, ext = _plane_box(points, pl, 2 * params.ransac_distance)
-            parts.add(centre, axes, ext, pl.index)
+        centre, axes, size, area, _ = _patch(points, pl)
+        if area >= params.structure_area:  # a thin box: the patch rectangle with the plane band's thickness
+            parts.add(centre, axes, np.array([size[0], size[1], 2 * params.ransac_distance]), pl.index)
         else:
             keep_back.append(pl.index)
     pool = np.concatenate(keep_back)
