@@ -150,23 +150,10 @@ class CRFRecognizer:
         return unary, pairwise.reshape(-1, k, k)
 
     # ------------------------------------------------------------------ training
-    def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> CRFRecognizer:
-        """Fit on labelled scene graphs (``labels`` default to ``graphs.labels``; every node must be labelled)."""
-        check_params(self)
-        y = np.asarray(graphs.labels if labels is None else labels, dtype=np.int64)
-        if y.shape != (len(graphs.node_features),):
-            raise ValueError(f"labels has shape {y.shape}, but the graphs have {len(graphs.node_features)} nodes")
-        if np.any(y < 0):
-            raise ValueError(f"{int(np.sum(y < 0))} of {len(y)} nodes have no label; pseudo-likelihood training needs "
-                             "every node labelled (drop unlabelled scenes or label them)")
-        k = len(graphs.class_names)
-        if len(y) == 0 or k < 2:
-            raise ValueError("fit needs at least one labelled node and two classes")
-        self.classes_ = tuple(graphs.class_names)
-        self.unary_names_ = tuple(graphs.unary_names)
-        self.pairwise_names_ = tuple(graphs.pairwise_names)
-        self.unary_scaler_ = Standardizer.fit(graphs.node_features)
-        self.pairwise_scaler_ = Standardizer.fit(graphs.edge_features)
+    def _pseudo_likelihood(self, graphs: GraphFeatures, y: NDArray[np.int64]) -> tuple[Any, Any, list[int]]:
+        """(objective(x) -> (loss, gradient), unpack(x) -> weights, sizes) of the penalised negative pseudo-log-
+        likelihood on standardised features (the scalers must be fitted)."""
+        k = len(self.classes_)
         xu, xp, conf = self._design(graphs)
         fu, fp, n, e = xu.shape[1], xp.shape[1], len(y), len(graphs.edges)
         ei, ej = graphs.edges[:, 0], graphs.edges[:, 1]
@@ -222,7 +209,26 @@ class CRFRecognizer:
             loss += 0.5 * self.l2_unary * float(np.sum(w * w)) + 0.5 * self.l2_pairwise * float(np.sum(t_free * t_free) + np.sum(bb_free * bb_free))
             return loss, np.concatenate([gw.ravel(), gb, gt.ravel(), gbb.ravel()])
 
-        self._objective = objective  # kept for the gradient check; not saved
+        return objective, unpack, sizes
+
+    def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> CRFRecognizer:
+        """Fit on labelled scene graphs (``labels`` default to ``graphs.labels``; every node must be labelled)."""
+        check_params(self)
+        y = np.asarray(graphs.labels if labels is None else labels, dtype=np.int64)
+        if y.shape != (len(graphs.node_features),):
+            raise ValueError(f"labels has shape {y.shape}, but the graphs have {len(graphs.node_features)} nodes")
+        if np.any(y < 0):
+            raise ValueError(f"{int(np.sum(y < 0))} of {len(y)} nodes have no label; pseudo-likelihood training needs "
+                             "every node labelled (drop unlabelled scenes or label them)")
+        k = len(graphs.class_names)
+        if len(y) == 0 or k < 2:
+            raise ValueError("fit needs at least one labelled node and two classes")
+        self.classes_ = tuple(graphs.class_names)
+        self.unary_names_ = tuple(graphs.unary_names)
+        self.pairwise_names_ = tuple(graphs.pairwise_names)
+        self.unary_scaler_ = Standardizer.fit(graphs.node_features)
+        self.pairwise_scaler_ = Standardizer.fit(graphs.edge_features)
+        objective, unpack, sizes = self._pseudo_likelihood(graphs, y)
         x0 = np.zeros(int(np.sum(sizes)))
         res = minimize(objective, x0, jac=True, method="L-BFGS-B", options={"maxiter": self.max_iter})
         if res.status != 0:

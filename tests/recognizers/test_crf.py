@@ -32,9 +32,10 @@ def test_gradient_matches_finite_differences(rng, tying: str, confidence: str) -
         warnings.simplefilter("ignore")
         crf.fit(graphs)
     x = rng.normal(size=k * 3 + k + k * k * 2 + k * k)  # unary weights and biases, pairwise weights and biases
-    _, g = crf._objective(x)
+    objective, _, _ = crf._pseudo_likelihood(graphs, labels)
+    _, g = objective(x)
     h = 1e-6
-    numeric = np.array([(crf._objective(x + h * np.eye(len(x))[i])[0] - crf._objective(x - h * np.eye(len(x))[i])[0]) / (2 * h)
+    numeric = np.array([(objective(x + h * np.eye(len(x))[i])[0] - objective(x - h * np.eye(len(x))[i])[0]) / (2 * h)
                         for i in range(len(x))])
     assert np.allclose(g, numeric, rtol=1e-4, atol=1e-7)
 

@@ -1,0 +1,182 @@
+"""The anchoring similarity: an SVM (scikit-learn, with Platt-scaled probabilities) on the distance, size difference and
+confidence-vector difference of a detection and an anchor, trained on simulated observation pairs.
+
+Prediction is re-implemented in NumPy from the fitted support vectors (checked against scikit-learn at fit time),
+so the model file holds arrays only, never a pickle.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.linear_model import LogisticRegression
+from sklearn.model_selection import StratifiedKFold, cross_val_predict
+from sklearn.svm import SVC
+
+from kbrec._errors import ModelFileError, NotFittedError
+from kbrec._random import RandomState, check_random_state
+from kbrec.anchoring._confidence import ConfidenceBank
+from kbrec.recognizers._model_io import load_model_file, save_model_file
+
+__all__ = ["AnchorMatcher", "pair_features", "simulated_pairs", "PAIR_FEATURES"]
+
+PAIR_FEATURES = ("distance", "size_difference", "confidence_difference")
+
+
+def pair_features(c1: NDArray, e1: NDArray, p1: NDArray | None, c2: NDArray, e2: NDArray, p2: NDArray | None) -> NDArray:
+    """Rows of (centroid distance, norm of the sorted-extents difference, half the L1 distance of the confidence
+    vectors) for paired arrays; a missing confidence (None or NaN row) gives 0.5, "don't know"."""
+    d = np.linalg.norm(c1 - c2, axis=1)
+    s = np.linalg.norm(-np.sort(-e1, axis=1) + np.sort(-e2, axis=1), axis=1)
+    if p1 is None or p2 is None:
+        q = np.full(len(d), 0.5)
+    else:
+        q = 0.5 * np.abs(p1 - p2).sum(axis=1)
+        q = np.where(np.isfinite(q), q, 0.5)
+    return np.stack([d, s, q], axis=1)
+
+
+def simulated_pairs(centroid: NDArray, extents: NDArray, labels: NDArray[np.int64], scene_of: NDArray[np.int64],
+                    bank: ConfidenceBank | None, *, gate: float = 0.3, position_noise: float = 0.015,
+                    partial_view: float = 0.25, random_state: RandomState = None) -> tuple[NDArray, NDArray[np.int64]]:
+    """Pair features and targets (1 = same object) from objects of synthetic scenes, each observed twice.
+
+    An observation moves the centroid by ``position_noise`` plus up to ``partial_view`` of the object's extents (a
+    partial view's box is off-centre) and shrinks its extents by up to that share; its confidence vector comes from
+    ``bank`` for the object's true class. Positives pair an object's two observations; negatives pair observations
+    of different objects of the same scene closer than ``gate``.
+    """
+    rng = check_random_state(random_state)
+    n = len(centroid)
+
+    def observe() -> tuple[NDArray, NDArray, NDArray | None]:
+        shrink = 1.0 - partial_view * rng.random((n, 3)) ** 2
+        offset = (rng.random((n, 3)) - 0.5) * partial_view * extents + rng.normal(0, position_noise, (n, 3))
+        conf = bank.sample(labels, rng) if bank is not None else None
+        return centroid + offset, extents * shrink, conf
+
+    (c1, e1, p1), (c2, e2, p2) = observe(), observe()
+    pos = pair_features(c1, e1, p1, c2, e2, p2)
+    neg_i, neg_j = [], []
+    for s in np.unique(scene_of):
+        idx = np.flatnonzero(scene_of == s)
+        if len(idx) < 2:
+            continue
+        a, b = np.triu_indices(len(idx), k=1)
+        a, b = idx[a], idx[b]
+        near = np.linalg.norm(centroid[a] - centroid[b], axis=1) < gate
+        neg_i.append(a[near])
+        neg_j.append(b[near])
+    ni, nj = (np.concatenate(neg_i), np.concatenate(neg_j)) if neg_i else (np.zeros(0, int), np.zeros(0, int))
+    neg = pair_features(c1[ni], e1[ni], None if p1 is None else p1[ni], c2[nj], e2[nj], None if p2 is None else p2[nj])
+    x = np.concatenate([pos, neg])
+    y = np.concatenate([np.ones(len(pos), np.int64), np.zeros(len(neg), np.int64)])
+    return x, y
+
+
+class AnchorMatcher:
+    """Probability that a detection and an anchor are the same object.
+
+    Parameters
+    ----------
+    C : float, default=1.0
+        SVM regularisation.
+    gamma : float or "scale", default="scale"
+        RBF kernel width on standardised features.
+    max_pairs : int, default=4000
+        Training pairs kept (stratified subsample), which bounds the number of support vectors and so the cost
+        of every frame.
+    random_state : int, Generator or None
+
+    Attributes
+    ----------
+    support_vectors_, dual_coef_ : ndarray
+    intercept_, gamma_ : float
+    platt_coef_, platt_intercept_ : float
+        The sigmoid that turns decision values into probabilities.
+    mean_, scale_ : ndarray of shape (3,)
+    """
+
+    def __init__(self, *, C: float = 1.0, gamma: float | str = "scale", max_pairs: int = 4000,  # noqa: N803
+                 random_state: RandomState = None) -> None:
+        self.C = C
+        self.gamma = gamma
+        self.max_pairs = max_pairs
+        self.random_state = random_state
+
+    def fit(self, x: NDArray, y: NDArray[np.int64]) -> AnchorMatcher:
+        x, y = np.asarray(x, float), np.asarray(y, np.int64)
+        if x.ndim != 2 or x.shape[1] != len(PAIR_FEATURES) or len(y) != len(x):
+            raise ValueError(f"X must have shape (n, {len(PAIR_FEATURES)}) with one target per row; got {x.shape}, {y.shape}")
+        if set(np.unique(y)) != {0, 1}:
+            raise ValueError("the matcher needs both same-object (1) and different-object (0) pairs")
+        if not (isinstance(self.C, (int, float)) and self.C > 0):
+            raise ValueError(f"The 'C' parameter of AnchorMatcher must be a number > 0. Got {self.C!r}.")
+        rng = check_random_state(self.random_state)
+        if len(y) > self.max_pairs:
+            keep = np.concatenate([rng.choice(np.flatnonzero(y == c), min(int((y == c).sum()), self.max_pairs // 2),
+                                              replace=False) for c in (0, 1)])
+            x, y = x[keep], y[keep]
+        self.mean_, self.scale_ = x.mean(axis=0), np.where(x.std(axis=0) > 1e-12, x.std(axis=0), 1.0)
+        z = (x - self.mean_) / self.scale_
+        self.gamma_ = float(1.0 / (z.shape[1] * z.var())) if self.gamma == "scale" else float(self.gamma)
+        svm = SVC(C=self.C, kernel="rbf", gamma=self.gamma_)
+        # Platt scaling: a sigmoid on decision values the SVM gives pairs it was not trained on (3-fold).
+        folds = StratifiedKFold(3, shuffle=True, random_state=int(rng.integers(2**31)))
+        held_out = cross_val_predict(svm, z, y, cv=folds, method="decision_function")
+        platt = LogisticRegression(C=1e4).fit(held_out[:, None], y)
+        self.platt_coef_, self.platt_intercept_ = float(platt.coef_[0, 0]), float(platt.intercept_[0])
+        svm.fit(z, y)
+        self.support_vectors_ = svm.support_vectors_.astype(float)
+        self.dual_coef_ = svm.dual_coef_.ravel().astype(float)
+        self.intercept_ = float(svm.intercept_[0])
+        if not np.allclose(self.decision_function(x[:200]), svm.decision_function(z[:200]), atol=1e-8):  # pragma: no cover
+            raise RuntimeError("the NumPy SVM decision function does not reproduce scikit-learn's; report your versions")
+        self.n_support_ = len(self.dual_coef_)
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "support_vectors_"):
+            raise NotFittedError("This AnchorMatcher is not fitted yet; call 'fit' (or 'train_matcher', 'AnchorMatcher.load') first")
+
+    def decision_function(self, x: NDArray) -> NDArray:
+        self._check_fitted()
+        z = (np.asarray(x, float) - self.mean_) / self.scale_
+        d2 = (z * z).sum(1)[:, None] + (self.support_vectors_**2).sum(1)[None, :] - 2.0 * z @ self.support_vectors_.T
+        return np.exp(-self.gamma_ * np.maximum(d2, 0.0)) @ self.dual_coef_ + self.intercept_
+
+    def predict_proba(self, x: NDArray) -> NDArray:
+        """Probability of "same object" for each row of pair features, shape (n,)."""
+        f = self.decision_function(x)
+        return 1.0 / (1.0 + np.exp(-np.clip(self.platt_coef_ * f + self.platt_intercept_, -500, 500)))
+
+    def save(self, path: str | Path) -> Path:
+        self._check_fitted()
+        meta: dict[str, Any] = {"recognizer": "anchor-matcher", "params": {"C": self.C, "max_pairs": self.max_pairs,
+                                "gamma": self.gamma}, "features": list(PAIR_FEATURES), "intercept": self.intercept_,
+                                "gamma_value": self.gamma_, "platt": [self.platt_coef_, self.platt_intercept_]}
+        return save_model_file(path, meta, {"support_vectors": self.support_vectors_, "dual_coef": self.dual_coef_,
+                                            "mean": self.mean_, "scale": self.scale_})
+
+    @classmethod
+    def load(cls, path: str | Path) -> AnchorMatcher:
+        meta, arrays = load_model_file(path)
+        if meta.get("recognizer") != "anchor-matcher":
+            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not an anchor matcher")
+        try:
+            m = cls(**meta["params"])
+            m.support_vectors_ = np.asarray(arrays["support_vectors"], float)
+            m.dual_coef_ = np.asarray(arrays["dual_coef"], float)
+            m.mean_, m.scale_ = np.asarray(arrays["mean"], float), np.asarray(arrays["scale"], float)
+            m.intercept_, m.gamma_ = float(meta["intercept"]), float(meta["gamma_value"])
+            m.platt_coef_, m.platt_intercept_ = (float(v) for v in meta["platt"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{path}: incomplete anchor-matcher file ({exc}); train it again") from None
+        if m.support_vectors_.ndim != 2 or m.support_vectors_.shape[1] != len(PAIR_FEATURES) \
+                or len(m.dual_coef_) != len(m.support_vectors_) or m.mean_.shape != (len(PAIR_FEATURES),):
+            raise ModelFileError(f"{path}: anchor-matcher arrays have inconsistent shapes; the file is corrupt: train it again")
+        m.n_support_ = len(m.dual_coef_)
+        return m

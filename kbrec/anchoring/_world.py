@@ -1,0 +1,486 @@
+"""The world model: persistent anchors for the objects a robot has seen, and online recognition over them.
+
+Each frame (published method, Sec. IV-B): (1) match detections to nearby anchors with the SVM similarity and the
+Hungarian method, or by track id, creating anchors for the unmatched; (2) build the scene graph: the frame's
+anchors, then recursively every anchor within the context range of one already in the graph, in view or not;
+(3) recognise the graph jointly with the CRF (local confidences in the unary) and store the result in the anchors.
+Anchors that should be visible but are not detected, or that are not seen for long, are retired.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from kbrec.anchoring._detections import DetectionError, Detections, check_detections
+from kbrec.anchoring._matcher import AnchorMatcher, pair_features
+from kbrec.domain import DomainModel
+from kbrec.evaluation import feature_set_of
+from kbrec.features import FeatureExtractor
+from kbrec.geometry import Camera, Primitives, Supports, box_gap, pair_radius_cutoff
+from kbrec.scenes import SceneBatch
+
+__all__ = ["World", "WorldParams", "Anchor", "RecognisedObject", "FrameResult"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    """Anchoring thresholds (documented defaults; see the README's anchoring section).
+
+    Parameters
+    ----------
+    gate : float, default=0.25
+        Metres: a detection is compared only with anchors whose centroid is this close.
+    min_similarity : float, default=0.5
+        A detection assigned to an anchor with a lower matcher probability starts a new anchor instead.
+    fusion_window : int, default=10
+        Geometry and local confidences are running means over about this many observations (older ones fade).
+    miss_limit : int, default=3
+        Frames in a row an anchor may be in view (centroid inside the image, within range) without a matching
+        detection before it is retired; each miss halves its ``existence``.
+    max_unseen : float, default=600.0
+        Seconds since an anchor was last seen after which it is retired.
+    view_margin : float, default=25.0
+        Pixels: an anchor this close to the image border is not expected to be seen (it may be cut off).
+    use_context : bool, default=True
+        Put out-of-view anchors within the context range into the scene graph (the published "A").
+    use_confidence : bool, default=True
+        Give the CRF the anchors' local confidences (the published "Loc").
+    """
+
+    gate: float = 0.25
+    min_similarity: float = 0.5
+    fusion_window: int = 10
+    miss_limit: int = 3
+    max_unseen: float = 600.0
+    view_margin: float = 25.0
+    use_context: bool = True
+    use_confidence: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("gate", "max_unseen"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"The {name!r} world parameter must be > 0. Got {getattr(self, name)!r}.")
+        if not 0.0 <= self.min_similarity <= 1.0:
+            raise ValueError(f"The 'min_similarity' world parameter must be in [0, 1]. Got {self.min_similarity!r}.")
+        if self.fusion_window < 1 or self.miss_limit < 1:
+            raise ValueError("The 'fusion_window' and 'miss_limit' world parameters must be >= 1.")
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """A persistent object of the world model (a snapshot; the world keeps updating its own copy)."""
+
+    id: str
+    class_name: str
+    probability: float
+    distribution: dict[str, float]
+    centroid: tuple[float, float, float]
+    extents: tuple[float, float, float]
+    axes: tuple[tuple[float, float, float], ...]
+    confidence: dict[str, float] | None
+    track: str
+    first_seen: float
+    last_seen: float
+    observations: int
+    misses: int
+
+    @property
+    def existence(self) -> float:
+        """Belief that the object is still there: halves with every frame it should have been seen and was not."""
+        return 0.5 ** self.misses
+
+
+@dataclass(frozen=True)
+class RecognisedObject:
+    """One detection of a frame, anchored and recognised."""
+
+    detection: int
+    anchor_id: str
+    class_name: str
+    probability: float
+    distribution: tuple[float, ...]
+    new: bool
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What one call of :meth:`World.observe` did.
+
+    ``objects`` are the frame's detections in input order (after dropping unusable ones, see ``kept``);
+    ``context`` the ids of anchors out of view that the scene graph used; ``edges`` its edges as anchor-id pairs.
+    """
+
+    timestamp: float
+    objects: tuple[RecognisedObject, ...]
+    context: tuple[str, ...]
+    edges: tuple[tuple[str, str], ...]
+    created: tuple[str, ...]
+    retired: tuple[str, ...]
+    kept: NDArray[np.intp]
+    notes: tuple[str, ...]
+    seconds: float
+    class_names: tuple[str, ...] = field(repr=False, default=())
+
+    @property
+    def graph(self) -> Any:
+        """The frame's scene graph as a networkx Graph (nodes are anchor ids, attribute ``in_view``)."""
+        import networkx as nx
+
+        g = nx.Graph()
+        g.add_nodes_from((o.anchor_id for o in self.objects), in_view=True)
+        g.add_nodes_from(self.context, in_view=False)
+        g.add_edges_from(self.edges)
+        return g
+
+
+class _Arrays:
+    """The anchors as growable arrays (struct of arrays), compacted when many are retired."""
+
+    def __init__(self, k: int, measured: tuple[str, ...]) -> None:
+        self.k, self.size, self.capacity = k, 0, 0
+        self.names = measured
+        self._fields: dict[str, tuple[tuple[int, ...], Any, Any]] = {
+            "centroid": ((3,), float, 0.0), "axes": ((3, 3), float, 0.0), "extents": ((3,), float, 0.0),
+            "confidence": ((k,), float, np.nan), "distribution": ((k,), float, 1.0 / k), "label": ((), np.int64, -1),
+            "first_seen": ((), float, 0.0), "last_seen": ((), float, 0.0), "n_obs": ((), np.int64, 0),
+            "n_conf": ((), np.int64, 0), "misses": ((), np.int64, 0), "alive": ((), bool, False),
+            "serial": ((), np.int64, -1), "track": ((), object, ""),
+            **{f"m:{n}": ((), float, np.nan) for n in measured}}
+        for name, (shape, dtype, fill) in self._fields.items():
+            setattr(self, name.replace("m:", "measured_"), np.full((0, *shape), fill, dtype=dtype))
+        self.grow(64)
+
+    def _attr(self, name: str) -> str:
+        return name.replace("m:", "measured_")
+
+    def grow(self, need: int) -> None:
+        if need <= self.capacity:
+            return
+        cap = max(need, 2 * self.capacity, 64)
+        for name, (shape, dtype, fill) in self._fields.items():
+            old = getattr(self, self._attr(name))
+            new = np.full((cap, *shape), fill, dtype=dtype)
+            new[: self.size] = old[: self.size]
+            setattr(self, self._attr(name), new)
+        self.capacity = cap
+
+    def compact(self) -> None:
+        keep = np.flatnonzero(self.alive[: self.size])
+        for name in self._fields:
+            arr = getattr(self, self._attr(name))
+            arr[: len(keep)] = arr[keep]
+            arr[len(keep): self.size] = self._fields[name][2]
+        self.size = len(keep)
+
+    def measured(self, name: str) -> NDArray[np.float64]:
+        return getattr(self, f"measured_{name}")
+
+
+class World:
+    """A robot's world model with online, context-based recognition (the published online method).
+
+    Parameters
+    ----------
+    domain : DomainModel
+    model : recogniser, optional
+        A fitted CRF (or other recogniser on the domain's features) for joint recognition; None uses the local
+        confidences alone (the published "Loc" baseline).
+    matcher : AnchorMatcher, optional
+        The similarity of detections and anchors; by default one trained on simulated pairs of the domain's
+        synthetic scenes (about a second).
+    params : WorldParams, optional
+
+    Examples
+    --------
+    >>> world = World(domain, crf, matcher=matcher)              # doctest: +SKIP
+    >>> result = world.observe(detections, camera, timestamp=3.0)  # doctest: +SKIP
+    >>> [(o.anchor_id, o.class_name) for o in result.objects]    # doctest: +SKIP
+    """
+
+    def __init__(self, domain: DomainModel, model: Any = None, *, matcher: AnchorMatcher | None = None,
+                 params: WorldParams | None = None) -> None:
+        self.domain = domain
+        self.model = model
+        self.params = params or WorldParams()
+        self.class_names = domain.class_names
+        if model is not None and tuple(model.classes_) != self.class_names:
+            raise DetectionError(f"the model knows the classes {list(model.classes_)}, but the domain {domain.name} has "
+                                 f"{list(self.class_names)}")
+        if matcher is None:
+            from kbrec.anchoring._train import train_matcher
+
+            matcher = train_matcher(domain, random_state=0)
+        self.matcher = matcher
+        self._extractor = FeatureExtractor(domain, feature_set_of(model, domain)) if model is not None else None
+        measured = tuple(f.name for f in domain.features if f.measured)
+        self._a = _Arrays(len(self.class_names), measured)
+        self._serial = 0
+        self._time: float | None = None
+        self._support_points = np.zeros((0, 2))
+        self._support_height = np.nan
+        self._support_polygon: Array | None = None
+        self._tracks: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ queries
+    def __len__(self) -> int:
+        return int(self._a.alive[: self._a.size].sum())
+
+    def _ids(self, index: NDArray[np.intp]) -> list[str]:
+        return [f"anchor-{s:06d}" for s in self._a.serial[index]]
+
+    def _snapshot(self, i: int) -> Anchor:
+        a, names = self._a, self.class_names
+        dist = a.distribution[i]
+        conf = None if a.n_conf[i] == 0 else {c: float(v) for c, v in zip(names, a.confidence[i])}
+        label = int(a.label[i]) if a.label[i] >= 0 else int(np.argmax(dist))
+        return Anchor(f"anchor-{a.serial[i]:06d}", names[label], float(dist[label]),
+                      {c: float(v) for c, v in zip(names, dist)}, tuple(map(float, a.centroid[i])),
+                      tuple(map(float, a.extents[i])), tuple(tuple(map(float, r)) for r in a.axes[i]), conf,
+                      str(a.track[i]), float(a.first_seen[i]), float(a.last_seen[i]), int(a.n_obs[i]), int(a.misses[i]))
+
+    def anchors(self) -> list[Anchor]:
+        """Every anchor the world holds (not retired), oldest first."""
+        return [self._snapshot(int(i)) for i in np.flatnonzero(self._a.alive[: self._a.size])]
+
+    def anchor(self, anchor_id: str) -> Anchor:
+        try:
+            serial = int(anchor_id.rsplit("-", 1)[1])
+        except (IndexError, ValueError):
+            raise KeyError(f"no anchor {anchor_id!r}") from None
+        hit = np.flatnonzero((self._a.serial[: self._a.size] == serial) & self._a.alive[: self._a.size])
+        if not len(hit):
+            raise KeyError(f"no anchor {anchor_id!r} (never created, or retired)")
+        return self._snapshot(int(hit[0]))
+
+    @property
+    def support(self) -> Supports:
+        """The support surface fused over all frames (convex hull of every polygon seen), or none."""
+        if self._support_polygon is None:
+            return Supports.none(1)
+        poly = self._support_polygon
+        return Supports(np.array([[*poly.mean(axis=0), self._support_height]]), poly[None])
+
+    # ------------------------------------------------------------------ one frame
+    def observe(self, detections: Detections, camera: Camera, timestamp: float | None = None) -> FrameResult:
+        """Anchor, relate and recognise one frame of detections seen from ``camera``.
+
+        Raises
+        ------
+        DetectionError
+            The frame is malformed (shapes, confidence length) or its timestamp is before the previous frame's;
+            the world is left exactly as it was.
+        """
+        start = time.perf_counter()
+        det, notes = check_detections(detections, len(self.class_names))
+        kept = np.arange(len(detections)) if len(det) == len(detections) else self._kept(detections, det)
+        t = (0.0 if self._time is None else self._time + 1.0) if timestamp is None else float(timestamp)
+        if not np.isfinite(t):
+            raise DetectionError(f"timestamp {timestamp!r} is not a finite number")
+        if self._time is not None and t < self._time:
+            raise DetectionError(f"timestamp {t} is before the previous frame's {self._time}; frames must come in time order "
+                                 "(the world is unchanged)")
+        self._time = t
+        self._fuse_support(det)
+        a = self._a
+        match, new = self._match(det)
+        self._update(det, match, t)
+        retired = self._forget(camera, match, t)
+        nodes = match.copy()
+        context = self._expand(nodes) if self.params.use_context else np.zeros(0, np.intp)
+        graph_nodes = np.concatenate([nodes, context])
+        proba, labels, edges = self._recognise(graph_nodes)
+        a.distribution[graph_nodes] = proba
+        a.label[graph_nodes] = labels
+        ids = self._ids(graph_nodes)
+        objects = tuple(RecognisedObject(int(kept[i]), ids[i], self.class_names[labels[i]], float(proba[i, labels[i]]),
+                                         tuple(map(float, proba[i])), bool(new[i])) for i in range(len(nodes)))
+        result = FrameResult(t, objects, tuple(ids[len(nodes):]), tuple((ids[i], ids[j]) for i, j in edges),
+                             tuple(ids[i] for i in range(len(nodes)) if new[i]), tuple(retired), kept, tuple(notes),
+                             time.perf_counter() - start, self.class_names)
+        if a.size > 1024 and (~a.alive[: a.size]).sum() > a.size // 2:
+            a.compact()
+            self._tracks = {str(a.track[i]): int(i) for i in np.flatnonzero(a.alive[: a.size]) if a.track[i]}
+        return result
+
+    @staticmethod
+    def _kept(original: Detections, clean: Detections) -> NDArray[np.intp]:
+        c = np.asarray(original.centroid, float).reshape(-1, 3)
+        e = np.asarray(original.extents, float).reshape(-1, 3)
+        ax = np.asarray(original.axes, float).reshape(-1, 3, 3)
+        ok = np.isfinite(c).all(1) & np.isfinite(e).all(1) & np.isfinite(ax).all(axis=(1, 2)) & (e >= 0).all(1)
+        with np.errstate(invalid="ignore"):
+            ok &= np.abs(np.einsum("nji,njk->nik", ax, ax) - np.eye(3)).max(axis=(1, 2)) < 1e-3
+        return np.flatnonzero(ok)
+
+    def _fuse_support(self, det: Detections) -> None:
+        if det.support_polygon is None:
+            return
+        pts = np.concatenate([self._support_points, det.support_polygon])
+        try:
+            hull = ConvexHull(pts)
+        except (QhullError, ValueError):
+            return
+        self._support_points = pts[hull.vertices]
+        self._support_polygon = self._support_points  # ConvexHull gives 2-D vertices counter-clockwise
+        h = float(det.support_centre[2])
+        self._support_height = h if not np.isfinite(self._support_height) else 0.8 * self._support_height + 0.2 * h
+
+    def _match(self, det: Detections) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+        """Anchor index for every detection (existing or newly created) and which are new."""
+        a, n = self._a, len(det)
+        match = np.full(n, -1, dtype=np.intp)
+        if det.track_ids is not None:
+            for i, tr in enumerate(det.track_ids):
+                j = self._tracks.get(str(tr)) if tr else None
+                if j is not None and a.alive[j] and j not in match:
+                    match[i] = j
+        pending = np.flatnonzero(match < 0)
+        alive = np.flatnonzero(a.alive[: a.size])
+        alive = alive[~np.isin(alive, match)]
+        if len(pending) and len(alive):
+            tree = cKDTree(a.centroid[alive])
+            lists = tree.query_ball_point(det.centroid[pending], r=self.params.gate)
+            rows = np.repeat(np.arange(len(pending)), [len(x) for x in lists])
+            if len(rows):
+                cand = alive[np.concatenate([np.asarray(x, dtype=np.intp) for x in lists])]
+                conf_a = np.where(a.n_conf[cand, None] > 0, a.confidence[cand], np.nan)
+                conf_d = None if det.confidence is None else det.confidence[pending[rows]]
+                feats = pair_features(det.centroid[pending[rows]], det.extents[pending[rows]], conf_d,
+                                      a.centroid[cand], a.extents[cand], conf_a)
+                similarity = self.matcher.predict_proba(feats)
+                cols, col_of = np.unique(cand, return_inverse=True)
+                cost = np.full((len(pending), len(cols)), 2.0)
+                cost[rows, col_of] = 1.0 - similarity
+                r, c = linear_sum_assignment(cost)
+                good = cost[r, c] <= 1.0 - self.params.min_similarity
+                match[pending[r[good]]] = cols[c[good]]
+        new = match < 0
+        n_new = int(new.sum())
+        if n_new:
+            a.grow(a.size + n_new)
+            idx = np.arange(a.size, a.size + n_new)
+            a.size += n_new
+            a.serial[idx] = np.arange(self._serial, self._serial + n_new)
+            self._serial += n_new
+            a.alive[idx] = True
+            a.first_seen[idx] = self._time
+            a.n_obs[idx] = 0
+            match[new] = idx
+        return match, new
+
+    def _update(self, det: Detections, match: NDArray[np.intp], t: float) -> None:
+        """Fuse each detection into its anchor: running means over ``fusion_window`` observations."""
+        a = self._a
+        a.n_obs[match] += 1
+        w = 1.0 / np.minimum(a.n_obs[match], self.params.fusion_window)
+        a.centroid[match] += w[:, None] * (det.centroid - a.centroid[match])
+        a.extents[match] += w[:, None] * (det.extents - a.extents[match])
+        a.axes[match] = det.axes
+        if det.confidence is not None:
+            has = np.isfinite(det.confidence).all(axis=1)
+            j = match[has]
+            a.n_conf[j] += 1
+            wc = 1.0 / np.minimum(a.n_conf[j], self.params.fusion_window)
+            old = np.where(a.n_conf[j, None] > 1, a.confidence[j], 0.0)
+            a.confidence[j] = old + wc[:, None] * (det.confidence[has] - old)
+        for name, values in det.measured.items():
+            if name in a.names:
+                col = a.measured(name)
+                ok = np.isfinite(values)
+                j = match[ok]
+                old = np.where(np.isfinite(col[j]), col[j], values[ok])
+                col[j] = old + w[ok] * (values[ok] - old)
+        a.last_seen[match] = t
+        a.misses[match] = 0
+        if det.track_ids is not None:
+            for i, tr in zip(match, det.track_ids):
+                if tr:
+                    a.track[i] = str(tr)
+                    self._tracks[str(tr)] = int(i)
+
+    def _forget(self, camera: Camera, match: NDArray[np.intp], t: float) -> list[str]:
+        """Count misses of anchors that should have been seen; retire the missed and the long unseen."""
+        a = self._a
+        alive = np.flatnonzero(a.alive[: a.size])
+        unseen = alive[~np.isin(alive, match)]
+        if len(unseen):
+            expected = camera.in_view(a.centroid[unseen], margin=self.params.view_margin)
+            a.misses[unseen[expected]] += 1
+        gone = alive[(a.misses[alive] >= self.params.miss_limit) | (t - a.last_seen[alive] > self.params.max_unseen)]
+        if not len(gone):
+            return []
+        a.alive[gone] = False
+        for i in gone:
+            if a.track[i] and self._tracks.get(str(a.track[i])) == int(i):
+                del self._tracks[str(a.track[i])]
+        return self._ids(gone)
+
+    def _primitives(self) -> Primitives:
+        a, n = self._a, self._a.size
+        return Primitives(a.centroid[:n], a.axes[:n], a.extents[:n], np.zeros(n, bool), np.full(n, np.nan))
+
+    def _expand(self, nodes: NDArray[np.intp]) -> NDArray[np.intp]:
+        """Anchors reachable from ``nodes`` through steps of at most the context range (box gap), in or out of view."""
+        a = self._a
+        alive = np.flatnonzero(a.alive[: a.size])
+        if not len(nodes) or len(alive) <= len(nodes):
+            return np.zeros(0, np.intp)
+        prims = self._primitives()
+        reach = pair_radius_cutoff(prims.take(alive))
+        radius = self.domain.context_range + 2.0 * float(reach.max())
+        tree = cKDTree(a.centroid[alive])
+        in_graph = np.zeros(a.size, bool)
+        in_graph[nodes] = True
+        frontier, found = nodes, []
+        while len(frontier):
+            lists = tree.query_ball_point(a.centroid[frontier], r=radius)
+            rows = np.repeat(frontier, [len(x) for x in lists])
+            if not len(rows):
+                break
+            cand = alive[np.concatenate([np.asarray(x, dtype=np.intp) for x in lists])]
+            fresh = ~in_graph[cand]
+            rows, cand = rows[fresh], cand[fresh]
+            if not len(cand):
+                break
+            close = box_gap(prims, rows, cand) <= self.domain.context_range
+            new = np.unique(cand[close])
+            in_graph[new] = True
+            found.append(new)
+            frontier = new
+        return np.concatenate(found) if found else np.zeros(0, np.intp)
+
+    def _recognise(self, nodes: NDArray[np.intp]) -> tuple[Array, NDArray[np.int64], NDArray[np.int64]]:
+        """(marginals, MAP labels, edges as local index pairs) of the scene graph over ``nodes``."""
+        a, k, m = self._a, len(self.class_names), len(nodes)
+        if m == 0:
+            return np.zeros((0, k)), np.zeros(0, np.int64), np.zeros((0, 2), np.int64)
+        conf = np.where(a.n_conf[nodes, None] > 0, a.confidence[nodes], np.nan)
+        if self.model is None:
+            proba = np.where(np.isfinite(conf), conf, 1.0 / k)
+            proba /= proba.sum(axis=1, keepdims=True)
+            from kbrec.features import context_edges
+
+            edges = context_edges(np.array([0, m]), self._primitives().take(nodes), self.domain.context_range)
+            return proba, np.argmax(proba, axis=1), edges
+        batch = SceneBatch(np.array(["frame"]), np.array([0, m], np.int64), np.array(self._ids(nodes), dtype=str),
+                           np.full(m, -1, np.int64), self._primitives().take(nodes),
+                           {name: a.measured(name)[nodes] for name in a.names},
+                           conf if self.params.use_confidence and bool(np.isfinite(conf).any()) else None,
+                           np.asarray(a.track[nodes], dtype=str), self.support, None, self.class_names)
+        graphs = self._extractor.transform(batch)
+        proba = self.model.predict_proba(graphs)
+        labels = np.asarray(self.model.predict(graphs), np.int64)
+        return proba, labels, graphs.edges
+
+    def with_params(self, **changes: Any) -> World:
+        """A new, empty world with the same domain, model and matcher and changed parameters."""
+        return World(self.domain, self.model, matcher=self.matcher, params=replace(self.params, **changes))

@@ -1,0 +1,16 @@
+"""The simulated waiter robot: rendered frames around restaurant tables, fed to world models configured as in the
+published ablation, with a top-down picture of a frame."""
+
+from kbrec.simulation._plot import plot_frame
+from kbrec.simulation._waiter import (
+    CONFIGS,
+    SMALL_CLASSES,
+    SimulationReport,
+    WaiterModels,
+    simulate_waiter,
+    train_waiter_models,
+    waiter_cameras,
+)
+
+__all__ = ["CONFIGS", "SMALL_CLASSES", "SimulationReport", "WaiterModels", "plot_frame", "simulate_waiter",
+           "train_waiter_models", "waiter_cameras"]
