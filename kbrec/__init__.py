@@ -10,11 +10,13 @@ from kbrec.domain import DomainModel, describe, load_domain
 from kbrec.kb import KnowledgeBase, check_consistency, load_ontology
 from kbrec.validation import ValidationReport, validate
 
-_LAZY = {"Recognition": "kbrec._pipeline", "recognize_cloud": "kbrec._pipeline", "recognize_scenes": "kbrec._pipeline"}
+_LAZY = {"Recognition": "kbrec._pipeline", "recognize_cloud": "kbrec._pipeline", "recognize_scenes": "kbrec._pipeline",
+         "World": "kbrec.anchoring", "Detections": "kbrec.anchoring"}
 
 
 def __getattr__(name: str) -> object:
-    """The recognition pipeline loads open3d, so it is imported on first use, keeping ``import kbrec`` light."""
+    """The recognition pipeline and the world model load open3d and scikit-learn, so they are imported on first use,
+    keeping ``import kbrec`` (and every CLI command) light."""
     if name in _LAZY:
         import importlib
 
@@ -28,6 +30,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
     __version__ = "0.0.0"
 
 __all__ = [
+    "Detections",
     "DomainModel",
     "KbrecError",
     "KnowledgeBase",
@@ -36,6 +39,7 @@ __all__ = [
     "ReasonerUnavailableWarning",
     "Recognition",
     "ValidationReport",
+    "World",
     "__version__",
     "check_consistency",
     "describe",

@@ -41,6 +41,7 @@ examples:
   kbrec render tabletop -o table.ply          a synthetic depth frame of a table, with ground truth
   kbrec segment table.ply -o segments.jsonl   point cloud -> primitives (patches, boxes, the table top)
   kbrec recognize model.npz --cloud table.ply segment and recognise, with labels and probabilities
+  kbrec simulate --plot frame.png             the waiter robot: anchoring, context beyond the view, Table I
   kbrec demo                                  the main job: validate and describe every shipped domain
 
 Run 'kbrec COMMAND --help' for a command's options.
@@ -411,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
     from kbrec._cli_perception import add_perception_commands
 
     add_perception_commands(sub)
+    from kbrec._cli_simulate import add_simulate_command
+
+    add_simulate_command(sub)
 
     p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
                        description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"

@@ -1,19 +1,19 @@
 """Anchoring and online recognition: a persistent world model of anchors, detection matching (SVM + Hungarian),
 scene graphs that reach beyond the camera's view, and joint recognition with the CRF."""
 
-from kbrec.anchoring._confidence import ConfidenceBank
+from kbrec.anchoring._observations import ObservationBank
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import PAIR_FEATURES, AnchorMatcher, pair_features, simulated_pairs
-from kbrec.anchoring._train import train_crf, train_matcher, with_confidences
+from kbrec.anchoring._train import train_crf, train_matcher
 from kbrec.anchoring._world import Anchor, FrameResult, RecognisedObject, World, WorldParams
 
 __all__ = [
     "Anchor",
     "AnchorMatcher",
-    "ConfidenceBank",
     "DetectionError",
     "Detections",
     "FrameResult",
+    "ObservationBank",
     "PAIR_FEATURES",
     "RecognisedObject",
     "World",
@@ -23,5 +23,4 @@ __all__ = [
     "simulated_pairs",
     "train_crf",
     "train_matcher",
-    "with_confidences",
 ]

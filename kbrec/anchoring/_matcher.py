@@ -18,7 +18,7 @@ from sklearn.svm import SVC
 
 from kbrec._errors import ModelFileError, NotFittedError
 from kbrec._random import RandomState, check_random_state
-from kbrec.anchoring._confidence import ConfidenceBank
+from kbrec.anchoring._observations import ObservationBank
 from kbrec.recognizers._model_io import load_model_file, save_model_file
 
 __all__ = ["AnchorMatcher", "pair_features", "simulated_pairs", "PAIR_FEATURES"]
@@ -40,12 +40,13 @@ def pair_features(c1: NDArray, e1: NDArray, p1: NDArray | None, c2: NDArray, e2:
 
 
 def simulated_pairs(centroid: NDArray, extents: NDArray, labels: NDArray[np.int64], scene_of: NDArray[np.int64],
-                    bank: ConfidenceBank | None, *, gate: float = 0.3, position_noise: float = 0.015,
-                    partial_view: float = 0.25, random_state: RandomState = None) -> tuple[NDArray, NDArray[np.int64]]:
+                    bank: ObservationBank | None, *, gate: float = 0.3, position_noise: float = 0.015,
+                    partial_view: float = 0.5, random_state: RandomState = None) -> tuple[NDArray, NDArray[np.int64]]:
     """Pair features and targets (1 = same object) from objects of synthetic scenes, each observed twice.
 
-    An observation moves the centroid by ``position_noise`` plus up to ``partial_view`` of the object's extents (a
-    partial view's box is off-centre) and shrinks its extents by up to that share; its confidence vector comes from
+    An observation moves the centroid by ``position_noise`` plus up to half of a share of the object's extents (a
+    partial view's box is off-centre) and shrinks its extents by up to that share, the share drawn up to
+    ``partial_view`` per observation; its confidence vector comes from
     ``bank`` for the object's true class. Positives pair an object's two observations; negatives pair observations
     of different objects of the same scene closer than ``gate``.
     """
@@ -53,8 +54,11 @@ def simulated_pairs(centroid: NDArray, extents: NDArray, labels: NDArray[np.int6
     n = len(centroid)
 
     def observe() -> tuple[NDArray, NDArray, NDArray | None]:
-        shrink = 1.0 - partial_view * rng.random((n, 3)) ** 2
-        offset = (rng.random((n, 3)) - 0.5) * partial_view * extents + rng.normal(0, position_noise, (n, 3))
+        # How partial a view is varies from none to ``partial_view``, so that near-identical pairs are common too
+        # (and the SVM's similarity falls off monotonically with distance).
+        share = partial_view * rng.random((n, 1))
+        shrink = 1.0 - share * rng.random((n, 3)) ** 2
+        offset = (rng.random((n, 3)) - 0.5) * share * extents + rng.normal(0, position_noise, (n, 3))
         conf = bank.sample(labels, rng) if bank is not None else None
         return centroid + offset, extents * shrink, conf
 
@@ -82,6 +86,9 @@ class AnchorMatcher:
 
     Parameters
     ----------
+    kernel : {"linear", "rbf"}, default="linear"
+        A linear kernel keeps the similarity falling monotonically with distance and size difference (an RBF
+        kernel reached the same pair accuracy, 95 %, but rated identical boxes below slightly offset ones).
     C : float, default=1.0
         SVM regularisation.
     gamma : float or "scale", default="scale"
@@ -100,8 +107,9 @@ class AnchorMatcher:
     mean_, scale_ : ndarray of shape (3,)
     """
 
-    def __init__(self, *, C: float = 1.0, gamma: float | str = "scale", max_pairs: int = 4000,  # noqa: N803
-                 random_state: RandomState = None) -> None:
+    def __init__(self, *, kernel: str = "linear", C: float = 1.0, gamma: float | str = "scale",  # noqa: N803
+                 max_pairs: int = 4000, random_state: RandomState = None) -> None:
+        self.kernel = kernel
         self.C = C
         self.gamma = gamma
         self.max_pairs = max_pairs
@@ -113,6 +121,8 @@ class AnchorMatcher:
             raise ValueError(f"X must have shape (n, {len(PAIR_FEATURES)}) with one target per row; got {x.shape}, {y.shape}")
         if set(np.unique(y)) != {0, 1}:
             raise ValueError("the matcher needs both same-object (1) and different-object (0) pairs")
+        if self.kernel not in ("linear", "rbf"):
+            raise ValueError(f"The 'kernel' parameter of AnchorMatcher must be one of {{'linear', 'rbf'}}. Got {self.kernel!r}.")
         if not (isinstance(self.C, (int, float)) and self.C > 0):
             raise ValueError(f"The 'C' parameter of AnchorMatcher must be a number > 0. Got {self.C!r}.")
         rng = check_random_state(self.random_state)
@@ -123,7 +133,7 @@ class AnchorMatcher:
         self.mean_, self.scale_ = x.mean(axis=0), np.where(x.std(axis=0) > 1e-12, x.std(axis=0), 1.0)
         z = (x - self.mean_) / self.scale_
         self.gamma_ = float(1.0 / (z.shape[1] * z.var())) if self.gamma == "scale" else float(self.gamma)
-        svm = SVC(C=self.C, kernel="rbf", gamma=self.gamma_)
+        svm = SVC(C=self.C, kernel=self.kernel, gamma=self.gamma_)
         # Platt scaling: a sigmoid on decision values the SVM gives pairs it was not trained on (3-fold).
         folds = StratifiedKFold(3, shuffle=True, random_state=int(rng.integers(2**31)))
         held_out = cross_val_predict(svm, z, y, cv=folds, method="decision_function")
@@ -145,6 +155,8 @@ class AnchorMatcher:
     def decision_function(self, x: NDArray) -> NDArray:
         self._check_fitted()
         z = (np.asarray(x, float) - self.mean_) / self.scale_
+        if self.kernel == "linear":
+            return z @ (self.dual_coef_ @ self.support_vectors_) + self.intercept_
         d2 = (z * z).sum(1)[:, None] + (self.support_vectors_**2).sum(1)[None, :] - 2.0 * z @ self.support_vectors_.T
         return np.exp(-self.gamma_ * np.maximum(d2, 0.0)) @ self.dual_coef_ + self.intercept_
 
@@ -155,8 +167,8 @@ class AnchorMatcher:
 
     def save(self, path: str | Path) -> Path:
         self._check_fitted()
-        meta: dict[str, Any] = {"recognizer": "anchor-matcher", "params": {"C": self.C, "max_pairs": self.max_pairs,
-                                "gamma": self.gamma}, "features": list(PAIR_FEATURES), "intercept": self.intercept_,
+        meta: dict[str, Any] = {"recognizer": "anchor-matcher", "params": {"kernel": self.kernel, "C": self.C,
+                                "max_pairs": self.max_pairs, "gamma": self.gamma}, "features": list(PAIR_FEATURES), "intercept": self.intercept_,
                                 "gamma_value": self.gamma_, "platt": [self.platt_coef_, self.platt_intercept_]}
         return save_model_file(path, meta, {"support_vectors": self.support_vectors_, "dual_coef": self.dual_coef_,
                                             "mean": self.mean_, "scale": self.scale_})

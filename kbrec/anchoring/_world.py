@@ -43,7 +43,7 @@ class WorldParams:
         A detection assigned to an anchor with a lower matcher probability starts a new anchor instead.
     fusion_window : int, default=10
         Geometry and local confidences are running means over about this many observations (older ones fade).
-    miss_limit : int, default=3
+    miss_limit : int, default=5
         Frames in a row an anchor may be in view (centroid inside the image, within range) without a matching
         detection before it is retired; each miss halves its ``existence``.
     max_unseen : float, default=600.0
@@ -54,16 +54,24 @@ class WorldParams:
         Put out-of-view anchors within the context range into the scene graph (the published "A").
     use_confidence : bool, default=True
         Give the CRF the anchors' local confidences (the published "Loc").
+    merge_overlap : float, default=0.6
+        An anchor whose box lies this much (share of its volume) inside a just-observed anchor's box, or the other
+        way round, is the same object seen twice: the two are folded into the older one.
+    min_context_observations : int, default=2
+        Out-of-view anchors join the scene graph only once seen this often (a one-off detection may be a fragment
+        or noise).
     """
 
     gate: float = 0.25
     min_similarity: float = 0.5
     fusion_window: int = 10
-    miss_limit: int = 3
+    miss_limit: int = 5
     max_unseen: float = 600.0
     view_margin: float = 25.0
     use_context: bool = True
     use_confidence: bool = True
+    merge_overlap: float = 0.6
+    min_context_observations: int = 2
 
     def __post_init__(self) -> None:
         for name in ("gate", "max_unseen"):
@@ -185,6 +193,18 @@ class _Arrays:
         return getattr(self, f"measured_{name}")
 
 
+_GRID = np.stack(np.meshgrid(*(np.linspace(-0.4, 0.4, 5),) * 2, np.linspace(-0.4, 0.4, 3), indexing="ij"), -1).reshape(-1, 3)
+
+
+def _inside_share(a: _Arrays, boxes: NDArray[np.intp], other: NDArray[np.intp] | int) -> NDArray[np.float64]:
+    """Share of a grid of points spread through each box ``boxes[i]`` that lies inside box ``other`` (or ``other[i]``)."""
+    pts = a.centroid[boxes, None, :] + np.einsum("nij,ngj->ngi", a.axes[boxes], _GRID * a.extents[boxes, None, :])
+    other = np.broadcast_to(other, boxes.shape)
+    local = np.einsum("nij,ngi->ngj", a.axes[other], pts - a.centroid[other, None, :])
+    inside = (np.abs(local) <= 0.5 * a.extents[other, None, :] + 1e-9).all(axis=2)
+    return inside.mean(axis=1)
+
+
 class World:
     """A robot's world model with online, context-based recognition (the published online method).
 
@@ -293,7 +313,8 @@ class World:
         a = self._a
         match, new = self._match(det)
         self._update(det, match, t)
-        retired = self._forget(camera, match, t)
+        merged = self._merge_duplicates(match, new)
+        retired = merged + self._forget(camera, match, t)
         nodes = match.copy()
         context = self._expand(nodes) if self.params.use_context else np.zeros(0, np.intp)
         graph_nodes = np.concatenate([nodes, context])
@@ -359,7 +380,8 @@ class World:
                 similarity = self.matcher.predict_proba(feats)
                 cols, col_of = np.unique(cand, return_inverse=True)
                 cost = np.full((len(pending), len(cols)), 2.0)
-                cost[rows, col_of] = 1.0 - similarity
+                # 1 - similarity, with the distance as a tie-breaker where the SVM is equally sure of several anchors.
+                cost[rows, col_of] = 1.0 - similarity + 1e-3 * feats[:, 0] / self.params.gate
                 r, c = linear_sum_assignment(cost)
                 good = cost[r, c] <= 1.0 - self.params.min_similarity
                 match[pending[r[good]]] = cols[c[good]]
@@ -407,6 +429,50 @@ class World:
                     a.track[i] = str(tr)
                     self._tracks[str(tr)] = int(i)
 
+    def _merge_duplicates(self, match: NDArray[np.intp], new: NDArray[np.bool_]) -> list[str]:
+        """Fold anchors that turn out to be the same object as one observed now into the older of the two: a box
+        mostly inside the other (``merge_overlap`` of its volume, e.g. an early partial view of a plate inside the
+        plate's later, fuller box)."""
+        a = self._a
+        alive = np.flatnonzero(a.alive[: a.size])
+        others = alive[~np.isin(alive, match)]
+        if not len(others) or not len(match):
+            return []
+        lists = cKDTree(a.centroid[others]).query_ball_point(a.centroid[match], r=self.params.gate)
+        gone: list[int] = []
+        blocked = np.zeros(a.size, bool)  # anchors that now stand for a detection of this frame
+        for slot, (m, near) in enumerate(zip(match, lists)):
+            cand = others[np.asarray(near, dtype=np.intp)] if near else np.zeros(0, np.intp)
+            cand = cand[a.alive[cand] & ~blocked[cand]]
+            if not len(cand):
+                continue
+            overlap = np.maximum(_inside_share(a, cand, int(m)), _inside_share(a, np.full(len(cand), m), cand))
+            hit = np.flatnonzero(overlap >= self.params.merge_overlap)
+            if not len(hit):
+                continue
+            c = int(cand[hit[np.argmax(overlap[hit])]])
+            keep, drop = (c, int(m)) if a.first_seen[c] <= a.first_seen[m] else (int(m), c)
+            # The survivor takes the fresh geometry and pools the observations and confidences of both.
+            a.centroid[keep], a.extents[keep], a.axes[keep] = a.centroid[m], a.extents[m], a.axes[m]
+            total = a.n_conf[keep] + a.n_conf[drop]
+            if total:
+                ck = np.where(a.n_conf[keep] > 0, a.confidence[keep], 0.0)
+                cd = np.where(a.n_conf[drop] > 0, a.confidence[drop], 0.0)
+                a.confidence[keep] = (a.n_conf[keep] * ck + a.n_conf[drop] * cd) / total
+            a.n_conf[keep] = total
+            a.n_obs[keep] += a.n_obs[drop]
+            a.first_seen[keep] = min(a.first_seen[keep], a.first_seen[drop])
+            a.last_seen[keep] = max(a.last_seen[keep], a.last_seen[drop])
+            a.misses[keep] = 0
+            if not a.track[keep] and a.track[drop]:
+                a.track[keep] = a.track[drop]
+            a.alive[drop] = False
+            blocked[keep] = True
+            match[slot] = keep
+            new[slot] = bool(new[slot]) and keep == m
+            gone.append(drop)
+        return self._ids(np.array(gone, dtype=np.intp)) if gone else []
+
     def _forget(self, camera: Camera, match: NDArray[np.intp], t: float) -> list[str]:
         """Count misses of anchors that should have been seen; retire the missed and the long unseen."""
         a = self._a
@@ -434,6 +500,8 @@ class World:
         alive = np.flatnonzero(a.alive[: a.size])
         if not len(nodes) or len(alive) <= len(nodes):
             return np.zeros(0, np.intp)
+        confirmed = alive[a.n_obs[alive] >= self.params.min_context_observations]
+        alive = np.union1d(confirmed, nodes)
         prims = self._primitives()
         reach = pair_radius_cutoff(prims.take(alive))
         radius = self.domain.context_range + 2.0 * float(reach.max())

@@ -3,7 +3,13 @@ generated scenes, and a local recogniser on point descriptors whose confidences 
 
 from kbrec.perception._cloud import Cloud, CloudError, read_cloud, read_rgbd, write_cloud
 from kbrec.perception._descriptors import DESCRIPTOR_NAMES, describe_segments, descriptor_graphs
-from kbrec.perception._local import PointCloudRecognizer, RenderedObjects, rendered_objects, train_point_recognizer
+from kbrec.perception._local import (
+    PointCloudRecognizer,
+    RenderedObjects,
+    rendered_objects,
+    train_point_recognizer,
+    upright_frame,
+)
 from kbrec.perception._measure import MEASUREMENTS, hue_variation, planarity
 from kbrec.perception._params import SegmentationParams, default_params
 from kbrec.perception._prepare import CloudWarning, PreparedCloud, find_floor, prepare
@@ -44,5 +50,6 @@ __all__ = [
     "segment_prepared",
     "shape_mesh",
     "train_point_recognizer",
+    "upright_frame",
     "write_cloud",
 ]

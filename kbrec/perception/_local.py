@@ -24,6 +24,7 @@ from kbrec._errors import ConvergenceWarning, ModelFileError, NotFittedError
 from kbrec._random import RandomState, check_random_state
 from kbrec.domain import DomainModel
 from kbrec.features import GraphFeatures
+from kbrec.geometry import Primitives, horizontal_extents
 from kbrec.perception._descriptors import DESCRIPTOR_NAMES, describe_segments, descriptor_graphs
 from kbrec.perception._params import SegmentationParams, default_params
 from kbrec.perception._render import render_scene, scene_camera
@@ -35,7 +36,7 @@ from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._train import TrainingReport
 from kbrec.recognizers._validation import check_graphs, check_params
 
-__all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects", "train_point_recognizer"]
+__all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects", "train_point_recognizer", "upright_frame"]
 
 
 def _softmax(z: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -209,6 +210,10 @@ class RenderedObjects:
     visible_points : ndarray of int, shape (n_objects,)
         Sensor returns of the object the segment matched.
     frames, failed_frames : int
+    extent_ratio : ndarray of shape (n_objects, 3)
+        Perceived / true (length, width, height) of each object: how much of it a partial view shows.
+    offset : ndarray of shape (n_objects, 3)
+        Perceived minus true centroid in the true object's (length, width, up) frame.
     """
 
     graphs: GraphFeatures
@@ -216,6 +221,23 @@ class RenderedObjects:
     visible_points: NDArray[np.int64]
     frames: int
     failed_frames: int
+    extent_ratio: NDArray[np.float64] | None = None
+    offset: NDArray[np.float64] | None = None
+
+
+def upright_frame(p: Primitives) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(length, width, height) and the (n, 3, 3) frame whose columns are the length axis, the width axis and up."""
+    rows = np.arange(len(p))
+    vertical = np.argmax(np.abs(p.axes[:, 2, :]), axis=1)
+    ext = np.where(np.arange(3)[None, :] == vertical[:, None], -np.inf, p.extents)
+    first = np.argmax(ext, axis=1)
+    length_axis = p.axes[rows, :, first]
+    length_axis[:, 2] = 0.0
+    norm = np.linalg.norm(length_axis, axis=1, keepdims=True)
+    length_axis = np.where(norm > 1e-9, length_axis / np.maximum(norm, 1e-12), np.array([1.0, 0.0, 0.0]))
+    up = np.broadcast_to([0.0, 0.0, 1.0], length_axis.shape)
+    frame = np.stack([length_axis, np.cross(up, length_axis), up], axis=2)
+    return np.stack(horizontal_extents(p), axis=1), frame
 
 
 def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, params: SegmentationParams | None = None,
@@ -230,7 +252,7 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
     rng = check_random_state(random_state)
     params = default_params(domain) if params is None else params
     batch = SceneGenerator(domain, random_state=rng).sample(n_scenes)
-    rows, labels, scene_of, visible, ptr = [], [], [], [], [0]
+    rows, labels, scene_of, visible, ptr, ratios, offsets = [], [], [], [], [0], [], []
     failed = 0
     for s in range(batch.n_scenes):
         start = rng.uniform(0, 2 * np.pi)
@@ -252,13 +274,20 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
                 scene_of.append(np.full(int(ok.sum()), s))
                 visible.append(frame.visible_points[obj])
                 ptr.append(ptr[-1] + int(ok.sum()))
+                seen_ext, _ = upright_frame(seg.scene.primitives.take(np.flatnonzero(ok)))
+                true_ext, true_frame = upright_frame(batch.primitives.take(batch.node_ptr[s] + obj))
+                ratios.append(seen_ext / np.maximum(true_ext, 1e-6))
+                delta = seg.scene.primitives.centroid[ok] - batch.primitives.centroid[batch.node_ptr[s] + obj]
+                offsets.append(np.einsum("nji,nj->ni", true_frame, delta))
             if progress is not None:
                 progress(1)
     x = np.concatenate(rows) if rows else np.zeros((0, len(DESCRIPTOR_NAMES)))
     y = np.concatenate(labels) if labels else np.zeros(0, np.int64)
     graphs = descriptor_graphs(x, y, class_names=batch.class_names, node_ptr=np.array(ptr, np.int64))
     return RenderedObjects(graphs, np.concatenate(scene_of) if scene_of else np.zeros(0, np.int64),
-                           np.concatenate(visible) if visible else np.zeros(0, np.int64), n_scenes * views, failed)
+                           np.concatenate(visible) if visible else np.zeros(0, np.int64), n_scenes * views, failed,
+                           np.concatenate(ratios) if ratios else np.zeros((0, 3)),
+                           np.concatenate(offsets) if offsets else np.zeros((0, 3)))
 
 
 def train_point_recognizer(domain: DomainModel, *, n_scenes: int = 120, views: int = 2,

@@ -15,10 +15,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kbrec._random import RandomState, check_random_state
-from kbrec.anchoring import ConfidenceBank, Detections, FrameResult, World, WorldParams, train_crf, train_matcher
+from kbrec.anchoring import ObservationBank, Detections, FrameResult, World, WorldParams, train_crf, train_matcher
 from kbrec.domain import DomainModel
 from kbrec.geometry import Camera
 from kbrec.perception import (
+    CloudError,
     PointCloudRecognizer,
     SegmentationParams,
     default_params,
@@ -46,7 +47,7 @@ class WaiterModels:
     """Everything trained from the ontology alone for the simulation."""
 
     local: PointCloudRecognizer
-    bank: ConfidenceBank
+    bank: ObservationBank
     crf_local: Any
     crf_plain: Any
     matcher: Any
@@ -67,13 +68,13 @@ def train_waiter_models(domain: DomainModel, *, local_scenes: int = 60, bank_sce
     local = PointCloudRecognizer(random_state=int(rng.integers(2**31))).fit(data.graphs)
     say(f"rendering {bank_scenes * 2} more frames for the recogniser's confidence bank")
     held = rendered_objects(domain, bank_scenes, views=2, random_state=rng)
-    bank = ConfidenceBank.from_predictions(domain.class_names, local.predict_proba(held.graphs), held.graphs.labels)
+    bank = ObservationBank.from_rendered(domain.class_names, local.predict_proba(held.graphs), held)
     seconds["local recogniser"] = time.perf_counter() - start
     start = time.perf_counter()
     say(f"training the anchoring matcher and two CRFs on {crf_scenes} synthetic scenes")
     matcher = train_matcher(domain, bank=bank, random_state=rng)
     crf_local = train_crf(domain, n_scenes=crf_scenes, bank=bank, random_state=rng)
-    crf_plain = train_crf(domain, n_scenes=crf_scenes, bank=None, random_state=rng)
+    crf_plain = train_crf(domain, n_scenes=crf_scenes, bank=bank, confidences=False, random_state=rng)
     seconds["matcher and CRFs"] = time.perf_counter() - start
     return WaiterModels(local, bank, crf_local, crf_plain, matcher, default_params(domain), seconds)
 
@@ -146,7 +147,11 @@ class SimulationReport:
 def _frame_detections(frame: Any, models: WaiterModels, batch: SceneBatch, scene: int,
                       rng: np.random.Generator) -> tuple[Detections, NDArray[np.int64]]:
     """Segment a rendered frame and describe it; returns the detections (with truth ids) and true labels (-1 none)."""
-    seg = segment(frame.cloud, models.params, transform=np.eye(4), random_state=rng)
+    try:
+        seg = segment(frame.cloud, models.params, transform=np.eye(4), random_state=rng)
+    except CloudError:  # e.g. too little of the table top in view: the frame detects nothing
+        k = len(batch.class_names)
+        return Detections(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, k)), truth=[]), np.zeros(0, np.int64)
     quality = match_truth(seg, frame.visible_points)
     lo = int(batch.node_ptr[scene])
     conf = None
