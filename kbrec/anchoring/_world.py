@@ -10,6 +10,7 @@ Anchors that should be visible but are not detected, or that are not seen for lo
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -18,6 +19,7 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from kbrec._errors import ConvergenceWarning
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import AnchorMatcher, pair_features
 from kbrec.domain import DomainModel
@@ -100,6 +102,7 @@ class Anchor:
     last_seen: float
     observations: int
     misses: int
+    features: dict[str, float] = field(default_factory=dict)
 
     @property
     def existence(self) -> float:
@@ -249,6 +252,7 @@ class World:
         self._support_height = np.nan
         self._support_polygon: Array | None = None
         self._tracks: dict[str, int] = {}
+        self._last_warnings: list[str] = []
 
     # ------------------------------------------------------------------ queries
     def __len__(self) -> int:
@@ -265,7 +269,8 @@ class World:
         return Anchor(f"anchor-{a.serial[i]:06d}", names[label], float(dist[label]),
                       {c: float(v) for c, v in zip(names, dist)}, tuple(map(float, a.centroid[i])),
                       tuple(map(float, a.extents[i])), tuple(tuple(map(float, r)) for r in a.axes[i]), conf,
-                      str(a.track[i]), float(a.first_seen[i]), float(a.last_seen[i]), int(a.n_obs[i]), int(a.misses[i]))
+                      str(a.track[i]), float(a.first_seen[i]), float(a.last_seen[i]), int(a.n_obs[i]), int(a.misses[i]),
+                      {n: float(a.measured(n)[i]) for n in a.names if np.isfinite(a.measured(n)[i])})
 
     def anchors(self) -> list[Anchor]:
         """Every anchor the world holds (not retired), oldest first."""
@@ -318,7 +323,9 @@ class World:
         nodes = match.copy()
         context = self._expand(nodes) if self.params.use_context else np.zeros(0, np.intp)
         graph_nodes = np.concatenate([nodes, context])
+        self._last_warnings = []
         proba, labels, edges = self._recognise(graph_nodes)
+        notes.extend(self._last_warnings)
         a.distribution[graph_nodes] = proba
         a.label[graph_nodes] = labels
         ids = self._ids(graph_nodes)
@@ -545,9 +552,13 @@ class World:
                            conf if self.params.use_confidence and bool(np.isfinite(conf).any()) else None,
                            np.asarray(a.track[nodes], dtype=str), self.support, None, self.class_names)
         graphs = self._extractor.transform(batch)
-        proba = self.model.predict_proba(graphs)
-        labels = np.asarray(self.model.predict(graphs), np.int64)
-        return proba, labels, graphs.edges
+        with warnings.catch_warnings(record=True) as caught:  # reported in the frame's notes, not once per frame
+            warnings.simplefilter("always", ConvergenceWarning)
+            proba = self.model.predict_proba(graphs)
+        self._last_warnings = [str(w.message) for w in caught if issubclass(w.category, ConvergenceWarning)]
+        # Labels are the marginals' argmax: one inference per frame (max-product BP rarely converges on these dense
+        # table graphs, and the marginals are what the anchors keep).
+        return proba, np.argmax(proba, axis=1).astype(np.int64), graphs.edges
 
     def with_params(self, **changes: Any) -> World:
         """A new, empty world with the same domain, model and matcher and changed parameters."""

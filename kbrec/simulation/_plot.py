@@ -25,7 +25,7 @@ def plot_frame(frame: dict[str, Any], path: str | Path, *, title: str | None = N
     truth = frame.get("truth", {})
     in_view = {o.anchor_id for o in result.objects}
     in_graph = in_view | set(result.context)
-    fig, ax = plt.subplots(figsize=(7.5, 7.5), dpi=110)
+    fig, ax = plt.subplots(figsize=(7.5, 8.2), dpi=110)
     if support.present[0]:
         poly = support.polygon[0]
         ax.add_patch(Polygon(poly, closed=True, facecolor="#f3ead9", edgecolor="#8a6d3b", lw=1.5, label="table (fused)"))
@@ -64,7 +64,7 @@ def plot_frame(frame: dict[str, Any], path: str | Path, *, title: str | None = N
     ax.set_ylim(lo[1], hi[1])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=3, fontsize=7, frameon=False)
     ax.set_title(title or f"world model at t = {result.timestamp:.0f} s: {len(in_view)} in view, "
                  f"{len(result.context)} out of view in the scene graph, {len(anchors)} anchors", fontsize=9)
     fig.tight_layout()

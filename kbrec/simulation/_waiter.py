@@ -73,7 +73,8 @@ def train_waiter_models(domain: DomainModel, *, local_scenes: int = 60, bank_sce
     start = time.perf_counter()
     say(f"training the anchoring matcher and two CRFs on {crf_scenes} synthetic scenes")
     matcher = train_matcher(domain, bank=bank, random_state=rng)
-    crf_local = train_crf(domain, n_scenes=crf_scenes, bank=bank, random_state=rng)
+    # Log confidences (added to the unary) beat Eq. 6's product here by about 2 points in total.
+    crf_local = train_crf(domain, n_scenes=crf_scenes, bank=bank, random_state=rng, confidence="log")
     crf_plain = train_crf(domain, n_scenes=crf_scenes, bank=bank, confidences=False, random_state=rng)
     seconds["matcher and CRFs"] = time.perf_counter() - start
     return WaiterModels(local, bank, crf_local, crf_plain, matcher, default_params(domain), seconds)
