@@ -415,6 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
     from kbrec._cli_simulate import add_simulate_command
 
     add_simulate_command(sub)
+    from kbrec._cli_query import add_query_command
+
+    add_query_command(sub)
 
     p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
                        description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"

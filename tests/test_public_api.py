@@ -5,6 +5,7 @@ import importlib
 import pytest
 
 PACKAGES = ["kbrec", "kbrec.kb", "kbrec.domain", "kbrec.validation", "kbrec.geometry", "kbrec.scenes", "kbrec.features",
+            "kbrec.writeback",
             "kbrec.anchoring", "kbrec.simulation",
             "kbrec.synth", "kbrec.recognizers", "kbrec.evaluation", "kbrec.perception"]
 

@@ -35,12 +35,14 @@ class KBREC(DefinedNamespace):
     Observation: URIRef
     Scene: URIRef
     Robot: URIRef
+    ClassProbability: URIRef
     ShapeModel: URIRef
     # annotation properties
     variability: URIRef
     frequency: URIRef
     frequencyOfOccurrence: URIRef
     maxInstances: URIRef
+    ofClass: URIRef
     hasShapeModel: URIRef
     frequencyOfRepetition: URIRef
     unit: URIRef
@@ -52,6 +54,7 @@ class KBREC(DefinedNamespace):
     correspondsToProperty: URIRef
     # object properties
     computedBy: URIRef
+    hasClassProbability: URIRef
     includesFeature: URIRef
     primitiveKind: URIRef
     defaultFeatureSet: URIRef
@@ -89,6 +92,16 @@ class KBREC(DefinedNamespace):
     hasHeight: URIRef
     hasDistanceFromSupportBorder: URIRef
     firstSeen: URIRef
+    centroidX: URIRef
+    centroidY: URIRef
+    centroidZ: URIRef
+    boxLength: URIRef
+    boxWidth: URIRef
+    boxHeight: URIRef
+    boxYaw: URIRef
+    recognitionProbability: URIRef
+    observationCount: URIRef
+    probability: URIRef
     lastSeen: URIRef
     # individuals: qualitative values, primitive kinds, computations
     null: URIRef

@@ -1,0 +1,9 @@
+"""Write-back: recognised anchors as OWL individuals in the knowledge-base store (named graph per robot, atomic
+replacement, SHACL-validated), queried with SPARQL and exported as an OWL file that imports the domain ontology."""
+
+from kbrec.writeback._export import export_owl
+from kbrec.writeback._store import SHACL_LIMIT, WorldStore, WriteBackError, WriteReport, check_anchors
+from kbrec.writeback._triples import RELATION_PROPERTIES, WORLD_BASE, WriteContext, anchor_iri, anchor_ntriples
+
+__all__ = ["RELATION_PROPERTIES", "SHACL_LIMIT", "WORLD_BASE", "WorldStore", "WriteBackError", "WriteContext",
+           "WriteReport", "anchor_iri", "anchor_ntriples", "check_anchors", "export_owl"]

@@ -1,0 +1,190 @@
+"""The embedded world store: pyoxigraph in memory or on disk. Each robot's anchors live in their own named graph,
+and a write replaces that graph atomically: the new statements go into a staging graph, then one SPARQL
+``MOVE`` swaps it in, so a reader sees the old world or the new one, never half of either."""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyshacl
+from pyoxigraph import Literal, NamedNode, Quad, Store
+from rdflib import Graph, Literal as RdfLiteral, URIRef
+
+from kbrec._errors import KbrecError
+from kbrec._resources import shapes_dir
+from kbrec.anchoring import Anchor
+from kbrec.domain import DomainModel
+from kbrec.writeback._triples import WriteContext, anchor_ntriples
+
+__all__ = ["WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT"]
+
+_SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
+SHACL_LIMIT = 500
+"""Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
+ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
+
+
+class WriteBackError(KbrecError, ValueError):
+    """Anchors could not be written (a SHACL violation or invalid values); nothing was written."""
+
+
+@dataclass(frozen=True)
+class WriteReport:
+    graph: str
+    anchors: int
+    quads: int
+    seconds: float
+    shacl: bool
+
+
+def check_anchors(anchors: Sequence[Anchor]) -> list[str]:
+    """The write-back constraints, vectorised: finite geometry, extents >= 0, probabilities in [0, 1] summing to 1,
+    at least one observation, first seen <= last seen. Returns one line per problem."""
+    problems: list[str] = []
+    if not anchors:
+        return problems
+    ids = [a.id for a in anchors]
+    problems += [f"anchor id {i!r} may only hold letters, digits, '.', '_' and '-' (it becomes part of an IRI)"
+                 for i in ids if not _SAFE_ID.fullmatch(str(i))]
+    if len(set(ids)) != len(ids):
+        problems.append("anchor ids are not unique")
+    c = np.array([a.centroid for a in anchors], float)
+    e = np.array([a.extents for a in anchors], float)
+    p = np.array([a.probability for a in anchors], float)
+    dist = [np.array(list(a.distribution.values()), float) for a in anchors]
+    first = np.array([a.first_seen for a in anchors], float)
+    last = np.array([a.last_seen for a in anchors], float)
+    obs = np.array([a.observations for a in anchors])
+    checks = [(~np.isfinite(c).all(axis=1), "centroid is not finite"),
+              (~np.isfinite(e).all(axis=1) | (e < 0).any(axis=1), "extents are not finite numbers >= 0"),
+              (~((p >= 0) & (p <= 1)), "recognition probability is not in [0, 1]"),
+              (np.array([not (np.isfinite(d).all() and (d >= -1e-9).all() and abs(d.sum() - 1) < 1e-3) for d in dist]),
+               "class distribution is not probabilities summing to 1"),
+              (obs < 1, "has no observation"), (~(first <= last), "is last seen before it was first seen")]
+    for bad, what in checks:
+        problems += [f"anchor {ids[i]}: {what}" for i in np.flatnonzero(bad)]
+    return problems
+
+
+@lru_cache(maxsize=1)
+def _shapes() -> Graph:
+    return Graph().parse(shapes_dir() / "writeback.ttl", format="turtle")
+
+
+def _to_rdflib(quads: Sequence[Quad]) -> Graph:
+    g = Graph()
+    for q in quads:
+        o = q.object
+        if isinstance(o, NamedNode):
+            obj: Any = URIRef(o.value)
+        else:
+            obj = RdfLiteral(o.value, datatype=URIRef(o.datatype.value) if o.datatype else None, lang=o.language)
+        g.add((URIRef(q.subject.value), URIRef(q.predicate.value), obj))
+    return g
+
+
+class WorldStore:
+    """Where recognised worlds are kept and queried.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A directory for an on-disk store that survives restarts; None keeps it in memory (tests).
+    """
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        try:
+            self.store = Store(str(self.path)) if self.path is not None else Store()
+        except OSError as exc:
+            raise KbrecError(f"{self.path}: cannot open the store ({exc}); is another process holding it?") from None
+
+    def write(self, anchors: Sequence[Anchor], domain: DomainModel, context: WriteContext | None = None, *,
+              support: Any = None, shacl: bool | None = None) -> WriteReport:
+        """Replace ``context.robot``'s world with ``anchors``, atomically, after validating the new statements.
+
+        Raises
+        ------
+        WriteBackError
+            An anchor breaks the write-back constraints or shapes; the store is left as it was.
+        """
+        start = time.perf_counter()
+        context = context or WriteContext()
+        problems = check_anchors(anchors)
+        if problems:
+            raise WriteBackError(f"{len(problems)} problem(s); nothing was written:\n  " + "\n  ".join(problems[:20]))
+        lines = anchor_ntriples(anchors, domain, context, support=support)
+        text = "\n".join(lines)
+        use_shacl = len(anchors) <= SHACL_LIMIT if shacl is None else shacl
+        if use_shacl:
+            conforms, _, report = pyshacl.validate(Graph().parse(data=text, format="nt"), shacl_graph=_shapes())
+            if not conforms:
+                raise WriteBackError(f"the anchors violate shapes/writeback.ttl; nothing was written:\n{report}")
+        # One update is one transaction: readers see the previous world or this one, never a mixture.
+        self.store.update(f"DROP SILENT GRAPH {context.graph} ;\nINSERT DATA {{ GRAPH {context.graph} {{\n{text}\n}} }}")
+        if self.path is not None:
+            self.store.flush()
+        return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl)
+
+    def query(self, sparql: str, **bindings: str) -> list[dict[str, Any]]:
+        """Run a SELECT (or ASK) over every graph as one (the union); ``bindings`` are IRIs or plain values bound as
+        SPARQL values, never pasted into the query text. Rows are dicts of Python values."""
+        from pyoxigraph import QueryBoolean, QuerySolutions
+
+        values = ""
+        if bindings:
+            terms = []
+            for name, value in bindings.items():
+                if not name.isidentifier():
+                    raise KbrecError(f"binding name {name!r} is not a SPARQL variable name")
+                v = str(value)
+                try:  # pyoxigraph's terms validate and escape: a value can never become query text
+                    terms.append(str(NamedNode(v)) if v.startswith(("http://", "https://", "urn:")) else str(Literal(v)))
+                except ValueError as exc:
+                    raise KbrecError(f"binding {name}={v!r} is not a valid IRI ({exc})") from None
+            values = f"\nVALUES ({' '.join('?' + n for n in bindings)}) {{ ({' '.join(terms)}) }}"
+        try:
+            result = self.store.query(sparql + values, use_default_graph_as_union=True)
+        except SyntaxError as exc:
+            raise KbrecError(f"the query is not valid SPARQL: {exc}") from None
+        if isinstance(result, QueryBoolean):
+            return [{"ask": bool(result)}]
+        if not isinstance(result, QuerySolutions):
+            raise KbrecError("only SELECT and ASK queries are answered here; use CONSTRUCT through the store itself")
+        names = [v.value for v in result.variables]
+        rows = []
+        for solution in result:
+            row = {}
+            for n in names:
+                term = solution[n]
+                row[n] = None if term is None else _python(term)
+            rows.append(row)
+        return rows
+
+    def graph_quads(self, graph: str) -> list[Quad]:
+        return list(self.store.quads_for_pattern(None, None, None, NamedNode(graph)))
+
+    def __len__(self) -> int:
+        return len(self.store)
+
+
+def _python(term: Any) -> Any:
+    from pyoxigraph import Literal
+
+    if isinstance(term, Literal):
+        dt = term.datatype.value if term.datatype else ""
+        if dt.endswith(("#double", "#float", "#decimal")):
+            return float(term.value)
+        if dt.endswith("#integer"):
+            return int(term.value)
+        if dt.endswith("#boolean"):
+            return term.value == "true"
+        return term.value
+    return term.value

@@ -1,0 +1,151 @@
+"""Anchors as RDF: one OWL individual per anchor, typed with its recognised class, with its class distribution,
+fused geometry, spatial relations, provenance and observation times. No blank nodes: every node has an IRI."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta, timezone
+
+import numpy as np
+from pyoxigraph import Literal, NamedNode
+
+from kbrec.anchoring import Anchor
+from kbrec.domain import DomainModel
+from kbrec.features import context_edges
+from kbrec.geometry import Primitives
+from kbrec.scenes import SceneBatch
+from kbrec.synth import relation_holds
+
+__all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES"]
+
+WORLD_BASE = "https://w3id.org/kbrec/world/"
+_K = "https://w3id.org/kbrec/ontologies/core#"
+_XSD = "http://www.w3.org/2001/XMLSchema#"
+_PROV = "http://www.w3.org/ns/prov#"
+RELATION_PROPERTIES = {"near": "isNearTo", "on": "isOn", "under": "isUnder", "left": "isLeftOf", "right": "isRightOf",
+                       "behind": "isBehind", "front": "isInFrontOf"}
+"""Spatial relations written between anchors, as core object properties."""
+
+
+@dataclass(frozen=True)
+class WriteContext:
+    """Where and on whose behalf anchors are written.
+
+    Attributes
+    ----------
+    world : str
+        Name of the shared world (a restaurant); part of every IRI.
+    robot : str
+        The robot that observed; its anchors live in the named graph ``<world>/graph/<robot>``.
+    model : str
+        Which recogniser produced the classes (a file name or version), recorded as provenance.
+    epoch : datetime
+        Wall-clock time of timestamp 0 (anchor times are seconds since it).
+    """
+
+    world: str = "default"
+    robot: str = "robot"
+    model: str = "kbrec"
+    epoch: datetime = datetime(2026, 1, 1, tzinfo=timezone.utc)
+
+    def __post_init__(self) -> None:
+        for name in ("world", "robot"):
+            value = getattr(self, name)
+            if not value or any(c in value for c in "<>\"{}|^`\\ /#?") or not value.isprintable():
+                raise ValueError(f"{name} {value!r} cannot be part of an IRI; use letters, digits, '-', '_' or '.'")
+
+    @property
+    def prefix(self) -> str:
+        return f"{WORLD_BASE}{self.world}/"
+
+    @property
+    def graph(self) -> NamedNode:
+        return NamedNode(f"{self.prefix}graph/{self.robot}")
+
+    @property
+    def robot_iri(self) -> NamedNode:
+        return NamedNode(f"{self.prefix}robot/{self.robot}")
+
+
+def anchor_iri(context: WriteContext, anchor_id: str) -> NamedNode:
+    """The stable IRI of an anchor of ``context.robot``."""
+    return NamedNode(f"{context.prefix}{context.robot}/{anchor_id}")
+
+
+def _time(context: WriteContext, seconds: float) -> str:
+    when = context.epoch + timedelta(seconds=float(seconds))
+    return f'"{when.isoformat().replace("+00:00", "Z")}"^^<{_XSD}dateTime>'
+
+
+def _relations(anchors: Sequence[Anchor], domain: DomainModel, support: object) -> list[tuple[int, int, str]]:
+    """(subject, target, kind) of every spatial relation the anchors' geometry satisfies."""
+    n = len(anchors)
+    if n < 2:
+        return []
+    c = np.array([a.centroid for a in anchors], dtype=float)
+    e = np.array([a.extents for a in anchors], dtype=float)
+    ax = np.array([a.axes for a in anchors], dtype=float)
+    prims = Primitives(c, ax, e, np.zeros(n, bool), np.full(n, np.nan))
+    batch = SceneBatch(np.array(["world"]), np.array([0, n]), np.array([a.id for a in anchors]), np.full(n, -1), prims,
+                       {}, None, np.full(n, ""), support, None, domain.class_names)
+    pairs = context_edges(batch.node_ptr, prims, domain.context_range)
+    if not len(pairs):
+        return []
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    out = []
+    for kind in RELATION_PROPERTIES:
+        if kind == "near":
+            out += [(int(a), int(b), kind) for a, b in pairs]  # symmetric: once per pair
+            continue
+        holds = relation_holds(batch, i, j, np.full(len(i), kind), context_range=domain.context_range,
+                               contact_tolerance=domain.contact_tolerance)
+        out += [(int(a), int(b), kind) for a, b in zip(i[holds], j[holds])]
+    return out
+
+
+def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: WriteContext, *, support: object = None,
+                    min_probability: float = 0.01) -> list[str]:
+    """N-Triples lines that describe ``anchors`` (relations among them included), for ``context.graph``.
+
+    The class distribution is written as one ``kbrec:ClassProbability`` node per class with a probability of at
+    least ``min_probability`` (the recognised class always); classes below it are taken as 0.
+    """
+    from kbrec.geometry import Supports
+
+    cls = {c.name: f"<{c.iri}>" for c in domain.classes}
+    robot = f"<{context.robot_iri.value}>"
+    activity = f"<{context.prefix}recognition/{context.robot}>"
+    t, dbl = "<http://www.w3.org/1999/02/22-rdf-syntax-ns#type>", "^^<http://www.w3.org/2001/XMLSchema#double>"
+    k = f"<{_K}"
+    lines = [f"{robot} {t} {k}Robot> .", f"{activity} {t} <{_PROV}Activity> .",
+             f"{activity} <{_PROV}wasAssociatedWith> {robot} .",
+             f"{activity} <http://www.w3.org/2000/01/rdf-schema#comment> {Literal(f'recognised by {context.model}')} ."]
+    nodes = [f"<{context.prefix}{context.robot}/{a.id}>" for a in anchors]
+    for a, s in zip(anchors, nodes):
+        if a.class_name not in cls:
+            raise ValueError(f"anchor {a.id}: class {a.class_name!r} is not a class of the domain {domain.name}")
+        yaw = math.atan2(a.axes[1][0], a.axes[0][0])
+        e0, e1, e2 = (float(x) for x in a.extents)
+        lines += [
+            f"{s} {t} {k}Anchor> .", f"{s} {t} <http://www.w3.org/2002/07/owl#NamedIndividual> .",
+            f"{s} {t} {cls[a.class_name]} .",
+            f'{s} {k}recognitionProbability> "{float(a.probability)!r}"{dbl} .',
+            f'{s} {k}centroidX> "{float(a.centroid[0])!r}"{dbl} .', f'{s} {k}centroidY> "{float(a.centroid[1])!r}"{dbl} .',
+            f'{s} {k}centroidZ> "{float(a.centroid[2])!r}"{dbl} .',
+            f'{s} {k}boxLength> "{max(e0, e1)!r}"{dbl} .', f'{s} {k}boxWidth> "{min(e0, e1)!r}"{dbl} .',
+            f'{s} {k}boxHeight> "{e2!r}"{dbl} .', f'{s} {k}boxYaw> "{yaw!r}"{dbl} .',
+            f'{s} {k}observationCount> "{int(a.observations)}"^^<http://www.w3.org/2001/XMLSchema#integer> .',
+            f"{s} {k}firstSeen> {_time(context, a.first_seen)} .", f"{s} {k}lastSeen> {_time(context, a.last_seen)} .",
+            f"{s} <{_PROV}wasAttributedTo> {robot} .", f"{s} <{_PROV}wasGeneratedBy> {activity} .",
+        ]
+        for name, p in a.distribution.items():
+            if p >= min_probability or name == a.class_name:
+                node = f"<{s[1:-1]}/p/{name}>"
+                lines += [f"{s} {k}hasClassProbability> {node} .", f"{node} {k}ofClass> {cls[name]} .",
+                          f'{node} {k}probability> "{float(p)!r}"{dbl} .']
+    for i, j, kind in _relations(anchors, domain, support if support is not None else Supports.none(1)):
+        lines.append(f"{nodes[i]} {k}{RELATION_PROPERTIES[kind]}> {nodes[j]} .")
+    return lines

@@ -1,0 +1,149 @@
+"""Write-back into the embedded store: individuals, named graphs, atomic replacement, validation, queries,
+injection-safe bindings, OWL export that HermiT finds consistent."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from rdflib import OWL, RDF, Graph, URIRef
+
+from kbrec import load_domain
+from kbrec._resources import shipped_ontology
+from kbrec.anchoring import Anchor, Detections, World, train_crf, train_matcher
+from kbrec.geometry import Camera
+from kbrec.kb import check_consistency, load_ontology
+from kbrec.synth import SceneGenerator
+from kbrec.writeback import WorldStore, WriteBackError, WriteContext, export_owl
+
+from ..conftest import requires_java
+
+K = "https://w3id.org/kbrec/ontologies/core#"
+T = "https://w3id.org/kbrec/ontologies/tabletop#"
+PREFIX = f"PREFIX kbrec: <{K}>\n"
+
+
+@pytest.fixture(scope="module")
+def tabletop():
+    return load_domain("tabletop")
+
+
+@pytest.fixture(scope="module")
+def world(tabletop):
+    batch = SceneGenerator(tabletop, random_state=5).sample(1)
+    w = World(tabletop, train_crf(tabletop, n_scenes=200, random_state=0), matcher=train_matcher(tabletop, n_scenes=50))
+    w.observe(Detections.from_scene(batch), Camera((1.5, 0, 1.3), (0, 0, 0.75)), timestamp=3.0)
+    return w
+
+
+def test_anchors_become_typed_individuals_with_distribution_geometry_and_relations(tabletop, world) -> None:
+    store = WorldStore()
+    ctx = WriteContext(world="cafe", robot="waiter1")
+    report = store.write(world.anchors(), tabletop, ctx, support=world.support)
+    assert report.shacl and report.anchors == len(world)
+    rows = store.query(PREFIX + "SELECT ?a ?cls ?p WHERE { ?a a kbrec:Anchor , ?cls ; kbrec:recognitionProbability ?p . "
+                       "FILTER(STRSTARTS(STR(?cls), 'https://w3id.org/kbrec/ontologies/tabletop#')) }")
+    assert len(rows) == len(world)
+    by_id = {a.id: a for a in world.anchors()}
+    for row in rows:
+        anchor = by_id[row["a"].rsplit("/", 1)[1]]
+        assert row["cls"] == T + anchor.class_name and abs(row["p"] - anchor.probability) < 1e-9
+    dist = store.query(PREFIX + "SELECT ?a (SUM(?p) AS ?total) WHERE { ?a kbrec:hasClassProbability [ kbrec:probability ?p ] } GROUP BY ?a")
+    assert all(0.97 <= r["total"] <= 1.0 + 1e-9 for r in dist)
+    near = store.query(PREFIX + "SELECT (COUNT(*) AS ?n) WHERE { ?a kbrec:isNearTo ?b }")[0]["n"]
+    assert near > 0
+    graphs = {g.value for g in store.store.named_graphs()}
+    assert graphs == {"https://w3id.org/kbrec/world/cafe/graph/waiter1"}
+    blank = store.query("SELECT (COUNT(*) AS ?n) WHERE { ?s ?p ?o FILTER(isBlank(?s) || isBlank(?o)) }")[0]["n"]
+    assert blank == 0
+
+
+def test_a_second_write_replaces_the_robots_world_and_leaves_others(tabletop, world) -> None:
+    store = WorldStore()
+    anchors = world.anchors()
+    store.write(anchors, tabletop, WriteContext(robot="r1"))
+    store.write(anchors[:3], tabletop, WriteContext(robot="r2"))
+    store.write(anchors[:5], tabletop, WriteContext(robot="r1"))
+    count = PREFIX + "SELECT (COUNT(?a) AS ?n) WHERE { GRAPH ?g { ?a a kbrec:Anchor } } GROUP BY ?g ORDER BY ?n"
+    assert [r["n"] for r in store.query(count)] == [3, 5]
+
+
+def test_invalid_anchors_are_refused_and_nothing_is_written(tabletop, world) -> None:
+    store = WorldStore()
+    good = world.anchors()
+    store.write(good, tabletop)
+    before = len(store)
+    bad = dataclasses.replace(good[0], centroid=(float("nan"), 0.0, 0.7))
+    with pytest.raises(WriteBackError, match=f"anchor {good[0].id}: centroid is not finite; nothing was written|centroid is not finite"):
+        store.write([bad] + good[1:], tabletop)
+    evil = dataclasses.replace(good[1], id="x> <http://evil> <y")
+    with pytest.raises(WriteBackError, match="may only hold letters"):
+        store.write([evil], tabletop)
+    early = dataclasses.replace(good[2], first_seen=10.0, last_seen=2.0)
+    with pytest.raises(WriteBackError, match="last seen before it was first seen"):
+        store.write([early], tabletop)
+    assert len(store) == before
+
+
+def test_shapes_catch_what_the_fast_checks_do_not_see(tabletop, world, monkeypatch) -> None:
+    from kbrec.writeback import _store
+
+    monkeypatch.setattr(_store, "check_anchors", lambda anchors: [])  # let an out-of-range value reach SHACL
+    store = WorldStore()
+    bad = dataclasses.replace(world.anchors()[0], probability=1.7)
+    with pytest.raises(WriteBackError, match="violate shapes/writeback.ttl"):
+        store.write([bad], tabletop)
+    assert len(store) == 0
+
+
+def test_bound_values_cannot_inject_sparql(tabletop, world) -> None:
+    store = WorldStore()
+    store.write(world.anchors(), tabletop)
+    query = PREFIX + "SELECT ?a WHERE { ?a a ?cls }"
+    assert store.query(query, cls=T + "Plate")
+    assert store.query(query, cls='Plate" } ; DROP ALL ; SELECT * { ?s ?p "') == []  # a literal, matching nothing
+    from kbrec._errors import KbrecError
+
+    with pytest.raises(KbrecError, match="not a valid IRI"):
+        store.query(query, cls="http://x> } DROP ALL {")
+    assert len(store) > 0
+
+
+def test_the_on_disk_store_survives_a_restart(tmp_path, tabletop, world) -> None:
+    store = WorldStore(tmp_path / "kb")
+    store.write(world.anchors(), tabletop)
+    n = len(store)
+    del store
+    again = WorldStore(tmp_path / "kb")
+    assert len(again) == n
+
+
+@requires_java
+def test_the_exported_world_parses_and_hermit_finds_it_consistent(tmp_path, tabletop, world) -> None:
+    store = WorldStore()
+    store.write(world.anchors(), tabletop, support=world.support)
+    path = export_owl(store, tabletop, tmp_path / "world.owl")
+    g = Graph().parse(path, format="xml")
+    ontologies = list(g.subjects(RDF.type, OWL.Ontology))
+    assert len(ontologies) == 1 and (ontologies[0], OWL.imports, URIRef(tabletop.ontology_iri)) in g
+    import owlready2
+
+    w = owlready2.World()
+    folder = shipped_ontology("tabletop").parent
+    for name in ("core", "tabletop"):  # already in the world, so the export's import needs no download
+        w.get_ontology((folder / f"{name}.owl").as_uri()).load()
+    onto = w.get_ontology(path.as_uri()).load(only_local=True)
+    assert len(list(onto.individuals())) >= len(world)
+    result = check_consistency(load_ontology(shipped_ontology("tabletop")), reasoner="hermit", extra=g)
+    assert result.consistent, result.messages
+
+
+def test_written_anchors_are_also_owlrl_consistent(tabletop, world) -> None:
+    store = WorldStore()
+    store.write(world.anchors(), tabletop)
+    from kbrec.writeback._store import _to_rdflib
+
+    g = _to_rdflib(store.graph_quads(WriteContext().graph.value))
+    result = check_consistency(load_ontology(shipped_ontology("tabletop")), reasoner="owlrl", extra=g)
+    assert result.consistent
