@@ -27,7 +27,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest --junitxml=.reports/junit.xml
 
 bench: $(STAMP)
-	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval bench_perception bench_anchoring; do ../$(BIN)/python $$b.py || exit 1; done
+	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval bench_perception bench_anchoring bench_writeback; do ../$(BIN)/python $$b.py || exit 1; done
 
 experiments: $(STAMP)
 	$(BIN)/python experiments/run_all.py

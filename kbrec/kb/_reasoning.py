@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import shutil
+import re
 import time
 import warnings
 from dataclasses import dataclass
@@ -97,6 +98,15 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
     return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start)
 
 
+_ZERO = re.compile(r"Lexical value of the literal '([-+]?0*\.?0*(?:[eE][-+]?\d+)?)' does not match its datatype \(http://www.w3.org/2001/XMLSchema#(?:double|float|decimal)\)")
+
+
+def _zero_false_alarm(message: str) -> bool:
+    """owlrl (7.x) calls every zero of xsd:double/float/decimal ill-typed (it tests the value's truth); they are not."""
+    m = _ZERO.fullmatch(message)
+    return bool(m) and any(ch == "0" for ch in m.group(1))
+
+
 def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str) -> ReasonerResult:
     import owlrl
 
@@ -110,7 +120,7 @@ def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str) -> ReasonerResult:
     except (ValueError, ArithmeticError) as exc:  # owlrl stops at the first ill-typed literal
         raise OntologyLoadError(str(kb.root.path), f"owlrl cannot reason over it: {exc or type(exc).__name__} "
                                 "(usually a literal whose text does not fit its datatype)") from None
-    messages = tuple(sorted(str(m) for m in graph.objects(None, _OWLRL_ERRORS.error)))
+    messages = tuple(sorted(str(m) for m in graph.objects(None, _OWLRL_ERRORS.error) if not _zero_false_alarm(str(m))))
     unsatisfiable = tuple(sorted(str(c) for c in graph.subjects(RDFS.subClassOf, OWL.Nothing)
                                  if c != OWL.Nothing and (c, RDF.type, OWL.Class) in graph))
     return ReasonerResult("owlrl", not messages, unsatisfiable, messages, time.perf_counter() - start, note)
