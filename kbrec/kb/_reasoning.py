@@ -8,10 +8,10 @@ import shutil
 import re
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
-from rdflib import Graph, Namespace
+from rdflib import Graph, Namespace, URIRef
 from rdflib.namespace import OWL, RDF, RDFS
 
 from kbrec._errors import OntologyLoadError, ReasonerUnavailableWarning
@@ -32,6 +32,8 @@ class ReasonerResult:
     messages: tuple[str, ...]
     seconds: float
     note: str = ""
+    inferred_types: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Named classes of each individual of ``extra`` after reasoning (asserted and inferred)."""
 
     @property
     def ok(self) -> bool:
@@ -86,16 +88,22 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
         raise OntologyLoadError(str(kb.root.path), f"owlready2 (the bridge to HermiT) cannot read it: {detail}") from None
     consistent, messages = True, []
     unsatisfiable: tuple[str, ...] = ()
+    inferred: dict[str, tuple[str, ...]] = {}
     try:
         with world.get_ontology("urn:kbrec:inferences"):
             owlready2.sync_reasoner_hermit(world, infer_property_values=False, debug=0)
         unsatisfiable = tuple(sorted(c.iri for c in world.inconsistent_classes() if hasattr(c, "iri")))
+        if extra is not None:
+            wanted = {str(x) for x in extra.subjects(RDF.type, None)}
+            for individual in world.individuals():
+                if individual.iri in wanted:
+                    inferred[individual.iri] = tuple(sorted({c.iri for c in individual.is_a if hasattr(c, "iri")}))
     except owlready2.OwlReadyInconsistentOntologyError as exc:
         consistent = False
         messages.append(str(exc).strip().splitlines()[0] if str(exc).strip() else "HermiT: inconsistent ontology")
     finally:
         world.close()
-    return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start)
+    return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start, "", inferred)
 
 
 _ZERO = re.compile(r"Lexical value of the literal '([-+]?0*\.?0*(?:[eE][-+]?\d+)?)' does not match its datatype \(http://www.w3.org/2001/XMLSchema#(?:double|float|decimal)\)")
@@ -123,4 +131,8 @@ def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str) -> ReasonerResult:
     messages = tuple(sorted(str(m) for m in graph.objects(None, _OWLRL_ERRORS.error) if not _zero_false_alarm(str(m))))
     unsatisfiable = tuple(sorted(str(c) for c in graph.subjects(RDFS.subClassOf, OWL.Nothing)
                                  if c != OWL.Nothing and (c, RDF.type, OWL.Class) in graph))
-    return ReasonerResult("owlrl", not messages, unsatisfiable, messages, time.perf_counter() - start, note)
+    inferred = {}
+    if extra is not None:
+        for subject in {x for x in extra.subjects(RDF.type, None) if isinstance(x, URIRef)}:
+            inferred[str(subject)] = tuple(sorted({str(c) for c in graph.objects(subject, RDF.type) if isinstance(c, URIRef)}))
+    return ReasonerResult("owlrl", not messages, unsatisfiable, messages, time.perf_counter() - start, note, inferred)

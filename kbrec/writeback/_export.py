@@ -22,8 +22,6 @@ def export_owl(store: WorldStore, domain: DomainModel, path: str | Path, context
     """
     context = context or WriteContext()
     g = _to_rdflib(store.graph_quads(context.graph.value))
-    for anchor in list(g.subjects(RDF.type, URIRef("https://w3id.org/kbrec/ontologies/core#Anchor"))):
-        g.add((anchor, RDF.type, OWL.NamedIndividual))  # OWL 2 DL declarations, for Protégé and HermiT
     onto = URIRef(f"{context.prefix}{context.robot}")
     g.add((onto, RDF.type, OWL.Ontology))
     if domain.ontology_iri:

@@ -131,6 +131,7 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
         e0, e1, e2 = (float(x) for x in a.extents)
         lines += [
             f"{s} {t} {k}Anchor> .", f"{s} {t} {cls[a.class_name]} .",
+            f"{s} {t} <http://www.w3.org/2002/07/owl#NamedIndividual> .",  # OWL 2 DL declaration: owlready2/HermiT need it
             f'{s} {k}recognitionProbability> "{float(a.probability)!r}"{dbl} .',
             f'{s} {k}centroidX> "{float(a.centroid[0])!r}"{dbl} .', f'{s} {k}centroidY> "{float(a.centroid[1])!r}"{dbl} .',
             f'{s} {k}centroidZ> "{float(a.centroid[2])!r}"{dbl} .',
