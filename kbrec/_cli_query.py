@@ -14,7 +14,7 @@ __all__ = ["add_query_command"]
 
 
 def _cmd_query(args: argparse.Namespace) -> int:
-    from kbrec.writeback import WorldStore
+    from kbrec.writeback import open_store
 
     try:
         text = Path(args.query).read_text(encoding="utf-8") if args.query.endswith(".rq") else args.query
@@ -24,9 +24,10 @@ def _cmd_query(args: argparse.Namespace) -> int:
             if not sep:
                 raise KbrecError(f"--bind {item!r}: write NAME=VALUE (an IRI or a plain value)")
             bindings[name] = value
-        if args.store is None or not Path(args.store).exists():
-            raise KbrecError(f"{args.store}: no store there; write one first (kbrec simulate --store DIR) or give its directory")
-        rows = WorldStore(args.store).query(text, **bindings)
+        if args.store is None or not (args.store.startswith(("http://", "https://")) or Path(args.store).exists()):
+            raise KbrecError(f"{args.store}: no store there; write one first (kbrec simulate --store DIR) or give its "
+                             "directory or a SPARQL server URL")
+        rows = open_store(args.store).query(text, **bindings)
     except OSError as exc:
         print(f"kbrec query: {exc}", file=sys.stderr)
         return 2
@@ -61,7 +62,8 @@ def add_query_command(sub: argparse._SubParsersAction) -> None:
                               "      --bind cls=https://w3id.org/kbrec/ontologies/tabletop#Mug\n"
                               "  kbrec query --store world/ queries/incomplete-settings.rq --format json")
     p.add_argument("query", metavar="QUERY|FILE.rq", help="SPARQL text, or a .rq file")
-    p.add_argument("--store", metavar="DIR", help="the on-disk store (a directory)")
+    p.add_argument("--store", metavar="DIR|URL", help="the on-disk store (a directory), or a SPARQL 1.1 server's URL "
+                   "(credentials from KBREC_STORE_USER / KBREC_STORE_PASSWORD)")
     p.add_argument("--bind", action="append", metavar="NAME=VALUE", help="bind ?NAME to VALUE (repeatable)")
     p.add_argument("--format", choices=["table", "json", "csv"], default="table", help="output format (default: table)")
     p.set_defaults(func=_cmd_query)

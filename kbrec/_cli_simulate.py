@@ -33,9 +33,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 report = simulate_waiter(domain, models, tables=args.tables, stops=args.stops, random_state=args.seed + 1,
                                          plot_at=(0, min(4, args.stops - 1)), progress=bar.update)
         if args.store and report.plot_frame is not None:
-            from kbrec.writeback import WorldStore, WriteContext
+            from kbrec.writeback import WriteContext, open_store
 
-            written = WorldStore(args.store).write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
+            written = open_store(args.store).write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
                                                    support=report.plot_frame["support"])
             print(f"kbrec simulate: wrote {written.anchors} anchors of the pictured table into {args.store} "
                   f"(graph {written.graph})", file=sys.stderr)
@@ -72,6 +72,7 @@ def add_simulate_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--crf-scenes", type=int, default=1500, help="synthetic scenes the CRFs train on (default: 1500)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--plot", metavar="PNG", help="write a top-down picture of one frame (anchors in/out of view, context edges)")
-    p.add_argument("--store", metavar="DIR", help="write the pictured table's anchors into this on-disk store (then: kbrec query)")
+    p.add_argument("--store", metavar="DIR|URL", help="write the pictured table's anchors into this on-disk store or SPARQL "
+                   "server (then: kbrec query)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_simulate)

@@ -9,19 +9,19 @@ from rdflib import OWL, RDF, Graph, URIRef
 from kbrec._atomic import atomic_write
 from kbrec.domain import DomainModel
 from kbrec.kb import bind_prefixes
-from kbrec.writeback._store import WorldStore, _to_rdflib
+from kbrec.writeback._store import StoreBackend
 from kbrec.writeback._triples import WriteContext
 
 __all__ = ["export_owl"]
 
 
-def export_owl(store: WorldStore, domain: DomainModel, path: str | Path, context: WriteContext | None = None) -> Path:
+def export_owl(store: StoreBackend, domain: DomainModel, path: str | Path, context: WriteContext | None = None) -> Path:
     """Write ``context.robot``'s anchors as an ontology ``<world>/<robot>`` importing the domain ontology.
 
     Open it in Protégé next to the domain's folder (its catalog resolves the import offline).
     """
     context = context or WriteContext()
-    g = _to_rdflib(store.graph_quads(context.graph.value))
+    g = store.graph(context.graph.value)
     onto = URIRef(f"{context.prefix}{context.robot}")
     g.add((onto, RDF.type, OWL.Ontology))
     if domain.ontology_iri:

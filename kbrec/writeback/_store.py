@@ -23,7 +23,7 @@ from kbrec.anchoring import Anchor
 from kbrec.domain import DomainModel
 from kbrec.writeback._triples import WriteContext, anchor_ntriples
 
-__all__ = ["WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT"]
+__all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT"]
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
 SHACL_LIMIT = 500
@@ -90,21 +90,21 @@ def _to_rdflib(quads: Sequence[Quad]) -> Graph:
     return g
 
 
-class WorldStore:
-    """Where recognised worlds are kept and queried.
+class StoreBackend:
+    """What kbrec needs from a store: run a SPARQL update, answer a SELECT/ASK, give a named graph's triples.
+    ``write`` and ``query`` are built on those three, so every backend validates and binds the same way."""
 
-    Parameters
-    ----------
-    path : str or Path, optional
-        A directory for an on-disk store that survives restarts; None keeps it in memory (tests).
-    """
+    supports_named_graphs = True
 
-    def __init__(self, path: str | Path | None = None) -> None:
-        self.path = None if path is None else Path(path)
-        try:
-            self.store = Store(str(self.path)) if self.path is not None else Store()
-        except OSError as exc:
-            raise KbrecError(f"{self.path}: cannot open the store ({exc}); is another process holding it?") from None
+    def _update(self, sparql: str) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _select(self, sparql: str) -> list[dict[str, Any]]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def graph(self, graph: str) -> Graph:  # pragma: no cover - interface
+        """The triples of one named graph as an rdflib Graph."""
+        raise NotImplementedError
 
     def write(self, anchors: Sequence[Anchor], domain: DomainModel, context: WriteContext | None = None, *,
               support: Any = None, shacl: bool | None = None) -> WriteReport:
@@ -128,16 +128,12 @@ class WorldStore:
             if not conforms:
                 raise WriteBackError(f"the anchors violate shapes/writeback.ttl; nothing was written:\n{report}")
         # One update is one transaction: readers see the previous world or this one, never a mixture.
-        self.store.update(f"DROP SILENT GRAPH {context.graph} ;\nINSERT DATA {{ GRAPH {context.graph} {{\n{text}\n}} }}")
-        if self.path is not None:
-            self.store.flush()
+        self._update(f"DROP SILENT GRAPH {context.graph} ;\nINSERT DATA {{ GRAPH {context.graph} {{\n{text}\n}} }}")
         return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl)
 
     def query(self, sparql: str, **bindings: str) -> list[dict[str, Any]]:
         """Run a SELECT (or ASK) over every graph as one (the union); ``bindings`` are IRIs or plain values bound as
-        SPARQL values, never pasted into the query text. Rows are dicts of Python values."""
-        from pyoxigraph import QueryBoolean, QuerySolutions
-
+        SPARQL values in a trailing VALUES clause, never pasted into the query text. Rows are dicts of Python values."""
         values = ""
         if bindings:
             terms = []
@@ -150,8 +146,35 @@ class WorldStore:
                 except ValueError as exc:
                     raise KbrecError(f"binding {name}={v!r} is not a valid IRI ({exc})") from None
             values = f"\nVALUES ({' '.join('?' + n for n in bindings)}) {{ ({' '.join(terms)}) }}"
+        return self._select(sparql + values)
+
+
+class WorldStore(StoreBackend):
+    """The embedded store: pyoxigraph in memory or on disk, no server.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A directory for an on-disk store that survives restarts; None keeps it in memory (tests).
+    """
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = None if path is None else Path(path)
         try:
-            result = self.store.query(sparql + values, use_default_graph_as_union=True)
+            self.store = Store(str(self.path)) if self.path is not None else Store()
+        except OSError as exc:
+            raise KbrecError(f"{self.path}: cannot open the store ({exc}); is another process holding it?") from None
+
+    def _update(self, sparql: str) -> None:
+        self.store.update(sparql)
+        if self.path is not None:
+            self.store.flush()
+
+    def _select(self, sparql: str) -> list[dict[str, Any]]:
+        from pyoxigraph import QueryBoolean, QuerySolutions
+
+        try:
+            result = self.store.query(sparql, use_default_graph_as_union=True)
         except SyntaxError as exc:
             raise KbrecError(f"the query is not valid SPARQL: {exc}") from None
         if isinstance(result, QueryBoolean):
@@ -159,17 +182,13 @@ class WorldStore:
         if not isinstance(result, QuerySolutions):
             raise KbrecError("only SELECT and ASK queries are answered here; use CONSTRUCT through the store itself")
         names = [v.value for v in result.variables]
-        rows = []
-        for solution in result:
-            row = {}
-            for n in names:
-                term = solution[n]
-                row[n] = None if term is None else _python(term)
-            rows.append(row)
-        return rows
+        return [{n: (None if solution[n] is None else _python(solution[n])) for n in names} for solution in result]
 
     def graph_quads(self, graph: str) -> list[Quad]:
         return list(self.store.quads_for_pattern(None, None, None, NamedNode(graph)))
+
+    def graph(self, graph: str) -> Graph:
+        return _to_rdflib(self.graph_quads(graph))
 
     def __len__(self) -> int:
         return len(self.store)

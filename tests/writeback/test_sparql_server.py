@@ -1,0 +1,117 @@
+"""The shared store against a real SPARQL server: the oxigraph server process (from PyPI), started on a free
+loopback port for these tests. Two robots write concurrently; nothing is lost. One test suite for both backends."""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import subprocess
+import threading
+import time
+
+import pytest
+
+from kbrec import load_domain
+from kbrec.anchoring import Anchor
+from kbrec.writeback import SparqlStore, StoreUnavailableError, WorldStore, WriteContext, export_owl
+
+PREFIX = "PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>\n"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    exe = shutil.which("oxigraph")
+    if exe is None:
+        pytest.fail("the oxigraph server is a test dependency (pip install -e '.[test]')")
+    port = free_port()
+    proc = subprocess.Popen([exe, "serve", "--bind", f"127.0.0.1:{port}", "--union-default-graph"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    store = SparqlStore(url, retries=0)
+    for _ in range(100):
+        try:
+            store.query("ASK { }")
+            break
+        except StoreUnavailableError:
+            time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail("the oxigraph server did not start")
+    yield url
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def tabletop():
+    return load_domain("tabletop")
+
+
+def make_anchors(domain, robot: str, n: int) -> list[Anchor]:
+    names = domain.class_names
+    return [Anchor(f"anchor-{i:06d}", names[i % 9], 0.8, {c: (0.8 if c == names[i % 9] else 0.025) for c in names},
+                   (0.3 * i, 1.0 if robot == "r1" else -1.0, 0.76), (0.1, 0.05, 0.03),
+                   ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "", 0.0, 2.0, 2, 0) for i in range(n)]
+
+
+@pytest.fixture(params=["embedded", "server"])
+def backend(request, server):
+    if request.param == "embedded":
+        return WorldStore()
+    store = SparqlStore(server)
+    store._update("DROP ALL")
+    return store
+
+
+def test_both_backends_write_and_answer_alike(backend, tabletop, tmp_path) -> None:
+    backend.write(make_anchors(tabletop, "r1", 30), tabletop, WriteContext(robot="r1"))
+    backend.write(make_anchors(tabletop, "r1", 20), tabletop, WriteContext(robot="r1"))  # replaces r1's world
+    rows = backend.query(PREFIX + "SELECT (COUNT(?a) AS ?n) WHERE { ?a a kbrec:Anchor }")
+    assert rows == [{"n": 20}]
+    mugs = backend.query(PREFIX + "SELECT ?a WHERE { ?a a ?cls }", cls="https://w3id.org/kbrec/ontologies/tabletop#Mug")
+    assert len(mugs) == sum(1 for i in range(20) if tabletop.class_names[i % 9] == "Mug")
+    assert backend.query(PREFIX + "SELECT ?a WHERE { ?a a ?cls }", cls='x" } DROP ALL { "') == []
+    path = export_owl(backend, tabletop, tmp_path / "w.owl", WriteContext(robot="r1"))
+    assert path.stat().st_size > 1000
+
+
+def test_two_robots_write_concurrently_and_nothing_is_lost(server, tabletop) -> None:
+    SparqlStore(server)._update("DROP ALL")
+    errors: list[BaseException] = []
+
+    def robot(name: str) -> None:
+        store = SparqlStore(server)
+        try:
+            for n in range(5, 45, 5):  # eight rewrites of a growing world
+                store.write(make_anchors(tabletop, name, n), tabletop, WriteContext(robot=name))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=robot, args=(r,)) for r in ("r1", "r2")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    rows = SparqlStore(server).query(PREFIX + "SELECT ?g (COUNT(?a) AS ?n) WHERE { GRAPH ?g { ?a a kbrec:Anchor } } "
+                                              "GROUP BY ?g ORDER BY ?g")
+    assert [(r["g"].rsplit("/", 1)[1], r["n"]) for r in rows] == [("r1", 40), ("r2", 40)]
+
+
+def test_an_unreachable_server_is_a_clear_error(tabletop) -> None:
+    store = SparqlStore(f"http://127.0.0.1:{free_port()}", retries=1, backoff=0.01)
+    with pytest.raises(StoreUnavailableError, match=r"unreachable .* after 2 attempts; is it running"):
+        store.write(make_anchors(tabletop, "r1", 2), tabletop)
+
+
+def test_credentials_come_from_the_environment_and_are_never_shown(monkeypatch) -> None:
+    monkeypatch.setenv("KBREC_STORE_USER", "waiter")
+    monkeypatch.setenv("KBREC_STORE_PASSWORD", "s3cret")
+    store = SparqlStore("http://127.0.0.1:1")
+    assert store._auth and "s3cret" not in repr(store) and "waiter" not in repr(store)
