@@ -2,6 +2,7 @@
 scene graphs that reach beyond the camera's view, and joint recognition with the CRF."""
 
 from kbrec.anchoring._observations import ObservationBank
+from kbrec.anchoring._planner import Change
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import PAIR_FEATURES, AnchorMatcher, pair_features, simulated_pairs
 from kbrec.anchoring._train import train_crf, train_matcher
@@ -10,6 +11,7 @@ from kbrec.anchoring._world import Anchor, FrameResult, RecognisedObject, World,
 __all__ = [
     "Anchor",
     "AnchorMatcher",
+    "Change",
     "DetectionError",
     "Detections",
     "FrameResult",

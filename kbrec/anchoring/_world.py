@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -22,6 +24,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from kbrec._errors import ConvergenceWarning
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import AnchorMatcher, pair_features
+from kbrec.anchoring._planner import Change, changed_since, nearest, objects_of, related
 from kbrec.domain import DomainModel
 from kbrec.evaluation import feature_set_of
 from kbrec.features import FeatureExtractor
@@ -103,6 +106,7 @@ class Anchor:
     observations: int
     misses: int
     features: dict[str, float] = field(default_factory=dict)
+    class_iri: str = ""
 
     @property
     def existence(self) -> float:
@@ -253,6 +257,9 @@ class World:
         self._support_polygon: Array | None = None
         self._tracks: dict[str, int] = {}
         self._last_warnings: list[str] = []
+        self._class_iri = {c.name: c.iri for c in domain.classes}
+        self._changes: deque[Change] = deque(maxlen=100_000)
+        self._subscribers: list[Callable[[Change], None]] = []
 
     # ------------------------------------------------------------------ queries
     def __len__(self) -> int:
@@ -270,7 +277,8 @@ class World:
                       {c: float(v) for c, v in zip(names, dist)}, tuple(map(float, a.centroid[i])),
                       tuple(map(float, a.extents[i])), tuple(tuple(map(float, r)) for r in a.axes[i]), conf,
                       str(a.track[i]), float(a.first_seen[i]), float(a.last_seen[i]), int(a.n_obs[i]), int(a.misses[i]),
-                      {n: float(a.measured(n)[i]) for n in a.names if np.isfinite(a.measured(n)[i])})
+                      {n: float(a.measured(n)[i]) for n in a.names if np.isfinite(a.measured(n)[i])},
+                      self._class_iri[names[label]])
 
     def anchors(self) -> list[Anchor]:
         """Every anchor the world holds (not retired), oldest first."""
@@ -334,10 +342,58 @@ class World:
         result = FrameResult(t, objects, tuple(ids[len(nodes):]), tuple((ids[i], ids[j]) for i, j in edges),
                              tuple(ids[i] for i in range(len(nodes)) if new[i]), tuple(retired), kept, tuple(notes),
                              time.perf_counter() - start, self.class_names)
+        self._record(result, graph_nodes[: len(nodes)], new)
         if a.size > 1024 and (~a.alive[: a.size]).sum() > a.size // 2:
             a.compact()
             self._tracks = {str(a.track[i]): int(i) for i in np.flatnonzero(a.alive[: a.size]) if a.track[i]}
         return result
+
+    def _record(self, result: FrameResult, observed: NDArray[np.intp], new: NDArray[np.bool_]) -> None:
+        """Log the frame's changes and tell the subscribers: new and updated anchors, then retired ones."""
+        a = self._a
+        events = [Change("new" if is_new else "updated", self._snapshot(int(i)), result.timestamp)
+                  for i, is_new in zip(observed, new)]
+        if result.retired:
+            serials = {int(r.rsplit("-", 1)[1]) for r in result.retired}
+            gone = [int(i) for i in np.flatnonzero(np.isin(a.serial[: a.size], list(serials)))]
+            events += [Change("retired", self._snapshot(i), result.timestamp) for i in gone]
+        self._changes.extend(events)
+        for callback in list(self._subscribers):
+            for event in events:
+                callback(event)
+
+    # ------------------------------------------------------------------ the planner's questions
+    def subscribe(self, callback: Callable[[Change], None]) -> Callable[[], None]:
+        """Call ``callback(change)`` for every new, updated and retired anchor from now on; returns an unsubscribe
+        function."""
+        self._subscribers.append(callback)
+        return lambda: self._subscribers.remove(callback) if callback in self._subscribers else None
+
+    def objects(self, class_name_or_iri: str, min_probability: float = 0.0) -> list[tuple[Anchor, float]]:
+        """Anchors of the class or its subclasses with at least ``min_probability`` (summed over the subclasses),
+        most probable first, as (anchor, probability)."""
+        return objects_of(self, class_name_or_iri, min_probability)
+
+    def on(self, anchor_id: str) -> list[Anchor]:
+        """What stands on the anchor."""
+        return related(self, anchor_id, "on")
+
+    def under(self, anchor_id: str) -> list[Anchor]:
+        """What is under the anchor."""
+        return related(self, anchor_id, "under")
+
+    def near(self, anchor_id: str) -> list[Anchor]:
+        """What is within the context range of the anchor."""
+        return related(self, anchor_id, "near")
+
+    def nearest(self, class_name_or_iri: str, point: tuple[float, float, float], *,
+                min_probability: float = 0.5) -> tuple[Anchor, float] | None:
+        """The nearest anchor of the class to ``point`` and its distance, or None."""
+        return nearest(self, class_name_or_iri, point, min_probability=min_probability)
+
+    def changed_since(self, t: float) -> list[Change]:
+        """Changes (new, updated, retired) from time ``t`` on; the log keeps the last 100,000."""
+        return changed_since(self, t)
 
     @staticmethod
     def _kept(original: Detections, clean: Detections) -> NDArray[np.intp]:

@@ -1,0 +1,91 @@
+"""Questions a task planner asks the world model, answered in Python without SPARQL: objects of a class (its
+subclasses included) with a minimum probability, what is on / under / near an object, the nearest object of a
+class, what changed since a time. Answers are :class:`Anchor` snapshots (class IRI, probability, geometry)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kbrec.geometry import Primitives, box_gap
+from kbrec.scenes import SceneBatch
+
+if TYPE_CHECKING:
+    from kbrec.anchoring._world import Anchor, World
+
+__all__ = ["Change", "class_probability", "objects_of", "related", "nearest", "changed_since"]
+
+
+@dataclass(frozen=True)
+class Change:
+    """One change of the world: ``kind`` is "new", "updated" or "retired"; ``anchor`` the snapshot (the last one
+    for a retired anchor)."""
+
+    kind: str
+    anchor: Anchor
+    timestamp: float
+
+
+def class_probability(world: World, anchor: Anchor, class_name_or_iri: str) -> float:
+    """Probability that the anchor is of the class: the sum over the recognised classes below it (itself included)."""
+    target = world.domain.resolve_class(class_name_or_iri).iri
+    return float(sum(p for name, p in anchor.distribution.items()
+                     if target in world.domain.ancestors(world.domain.resolve_class(name).iri)))
+
+
+def objects_of(world: World, class_name_or_iri: str, min_probability: float = 0.0) -> list[tuple[Anchor, float]]:
+    """Anchors that are of the class (or a subclass) with at least ``min_probability``, most probable first."""
+    out = [(a, class_probability(world, a, class_name_or_iri)) for a in world.anchors()]
+    out = [(a, p) for a, p in out if p >= min_probability and p > 0]
+    return sorted(out, key=lambda ap: -ap[1])
+
+
+def _batch(world: World, anchors: list[Anchor]) -> SceneBatch:
+    n = len(anchors)
+    prims = Primitives(np.array([a.centroid for a in anchors], float).reshape(n, 3),
+                       np.array([a.axes for a in anchors], float).reshape(n, 3, 3),
+                       np.array([a.extents for a in anchors], float).reshape(n, 3), np.zeros(n, bool), np.full(n, np.nan))
+    return SceneBatch(np.array(["world"]), np.array([0, n]), np.array([a.id for a in anchors]), np.full(n, -1), prims,
+                      {}, None, np.full(n, ""), world.support, None, world.class_names)
+
+
+def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
+    """Anchors standing in ``relation`` to the given one: "on" (what is on it), "under" (what is under it), "near",
+    "left" / "right" / "behind" / "front" (of it), with the geometry the synthetic scenes use."""
+    from kbrec.synth import relation_holds
+
+    if relation not in ("on", "under", "near", "left", "right", "behind", "front"):
+        raise ValueError(f"relation not supported: {relation!r}; use on, under, near, left, right, behind or front")
+    anchors = world.anchors()
+    ids = [a.id for a in anchors]
+    if anchor_id not in ids:
+        raise KeyError(f"no anchor {anchor_id!r} (never created, or retired)")
+    j = ids.index(anchor_id)
+    others = np.array([i for i in range(len(anchors)) if i != j], dtype=np.int64)
+    if not len(others):
+        return []
+    batch = _batch(world, anchors)
+    close = box_gap(batch.primitives, others, np.full(len(others), j)) <= world.domain.context_range
+    others = others[close]
+    holds = relation_holds(batch, others, np.full(len(others), j), np.full(len(others), relation),
+                           context_range=world.domain.context_range, contact_tolerance=world.domain.contact_tolerance)
+    return [anchors[i] for i in others[holds]]
+
+
+def nearest(world: World, class_name_or_iri: str, point: tuple[float, float, float], *,
+            min_probability: float = 0.5) -> tuple[Anchor, float] | None:
+    """The anchor of the class (at least ``min_probability``) whose centroid is nearest ``point``, and the distance."""
+    best = None
+    for a, _ in objects_of(world, class_name_or_iri, min_probability):
+        d = float(np.linalg.norm(np.asarray(a.centroid) - np.asarray(point, float)))
+        if best is None or d < best[1]:
+            best = (a, d)
+    return best
+
+
+def changed_since(world: World, t: float) -> list[Change]:
+    """New, updated and retired anchors since time ``t`` (inclusive), in time order."""
+    changes = [c for c in world._changes if c.timestamp >= t]
+    return sorted(changes, key=lambda c: c.timestamp)
