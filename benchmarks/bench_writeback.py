@@ -52,6 +52,33 @@ def anchors(domain, n: int, rng: np.random.Generator, tables: int) -> list[Ancho
     return out
 
 
+def server_write(ten_k: list[Anchor], domain) -> float:
+    """Median of 3 writes of the 10,000 anchors into an oxigraph server process started on a free loopback port."""
+    import shutil
+    import socket
+    import subprocess
+
+    from kbrec.writeback import SparqlStore, StoreUnavailableError
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    proc = subprocess.Popen([shutil.which("oxigraph"), "serve", "--bind", f"127.0.0.1:{port}", "--union-default-graph"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        store = SparqlStore(f"http://127.0.0.1:{port}", retries=0)
+        for _ in range(200):
+            try:
+                store.query("ASK {}")
+                break
+            except StoreUnavailableError:
+                time.sleep(0.05)
+        return median_seconds(lambda: store.write(ten_k, domain, WriteContext(robot="r1")), 3, warmup=0)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
 def main() -> None:
     domain = load_domain("tabletop")
     rng = np.random.default_rng(0)
@@ -63,6 +90,9 @@ def main() -> None:
     build = median_seconds(lambda: anchor_ntriples(ten_k, domain, WriteContext(robot="r1")), 3)
     print(f"1. write 10,000 anchors ({len(store):,} quads) into the embedded store, median of 5: {seconds:.2f} s "
           f"(target <= 1 s); of which building the statements (relations included) {build:.2f} s")
+
+    print(f"   into a local oxigraph server (one update request over loopback): {server_write(ten_k, domain):.2f} s "
+          "(target <= 5 s)")
 
     big = WorldStore()
     n, robot = 0, 0

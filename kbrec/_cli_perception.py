@@ -158,6 +158,15 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
             result = recognize_scenes(batch, domain, model)
         if args.output:
             write_recognition(args.output, result, domain)
+        if args.store:
+            from kbrec._pipeline import recognition_anchors
+            from kbrec.writeback import WriteContext, open_store
+
+            written = open_store(args.store).write(recognition_anchors(result), domain,
+                                                   WriteContext(robot=args.robot, model=Path(args.model).name),
+                                                   support=result.scene.supports)
+            print(f"kbrec recognize: wrote {written.anchors} objects into {args.store} (graph {written.graph})",
+                  file=sys.stderr)
     except (KbrecError, ValueError) as exc:
         return _fail("recognize", exc)
     scenes = list(result.scene_dicts())
@@ -248,5 +257,7 @@ def add_perception_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ontology", metavar="ONTOLOGY", help="ontology, when the model's is not a shipped domain")
     p.add_argument("-o", "--output", help="write the recognised scenes (labels + probabilities) as a scene file")
     p.add_argument("--json", action="store_true", help="print the recognised scenes as JSON")
+    p.add_argument("--store", metavar="DIR|URL", help="also write the recognised objects back into this store")
+    p.add_argument("--robot", default="robot", help="the robot's name: its named graph in the store (default: robot)")
     _add_cloud_options(p)
     p.set_defaults(func=_cmd_recognize)

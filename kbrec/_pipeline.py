@@ -31,7 +31,8 @@ from kbrec.perception import (
 from kbrec.recognizers import Recognizer
 from kbrec.scenes import SceneBatch, make_header, scene_dicts, write_scene_dicts
 
-__all__ = ["Recognition", "recognize_scenes", "recognize_cloud", "measured_quantities", "write_recognition"]
+__all__ = ["Recognition", "recognize_scenes", "recognize_cloud", "measured_quantities", "write_recognition",
+           "recognition_anchors"]
 
 
 @dataclass(frozen=True)
@@ -141,3 +142,20 @@ def write_recognition(path: str | Path, recognition: Recognition, domain: Domain
     head = make_header(domain.ontology_iri or domain.name, domain.class_names, source="kbrec recognize", **header)
     write_scene_dicts(path, recognition.scene_dicts(), head)
     return path
+
+
+def recognition_anchors(recognition: Recognition, *, timestamp: float = 0.0) -> list[Any]:
+    """The recognised objects as anchors seen once (for write-back without a world model)."""
+    from kbrec.anchoring import Anchor
+
+    b = recognition.scene
+    names = b.class_names
+    out = []
+    for i in range(b.n_nodes):
+        dist = {c: float(p) for c, p in zip(names, recognition.probabilities[i])}
+        label = int(np.argmax(recognition.probabilities[i]))
+        axes = b.primitives.axes[i]
+        out.append(Anchor(str(b.object_ids[i]), names[label], dist[names[label]], dist,
+                          tuple(map(float, b.primitives.centroid[i])), tuple(map(float, b.primitives.extents[i])),
+                          tuple(tuple(map(float, r)) for r in axes), None, str(b.track_ids[i]), timestamp, timestamp, 1, 0))
+    return out

@@ -58,6 +58,14 @@ def test_train_points_then_recognize_a_cloud(rendered, workdir, capsys) -> None:
         assert obj["label"] in doc["header"]["classes"]
         assert abs(sum(obj["probabilities"].values()) - 1) < 1e-4
         assert len(obj["confidence"]) == len(doc["header"]["classes"])
+    # Written back into a store, the objects answer SPARQL.
+    assert main(["recognize", str(workdir / "crf.npz"), "--cloud", str(rendered), "--local", str(workdir / "p.npz"),
+                 "--store", str(workdir / "kb"), "--robot", "waiter"]) == 0
+    capsys.readouterr()
+    from kbrec.writeback import WorldStore
+
+    n = WorldStore(workdir / "kb").query("SELECT (COUNT(?a) AS ?n) WHERE { ?a a <https://w3id.org/kbrec/ontologies/core#Anchor> }")
+    assert n[0]["n"] == len(doc["scenes"][0]["objects"])
     # A scene file of boxes (an external detector's output) goes through the same models.
     assert main(["recognize", str(workdir / "crf.npz"), "--scenes", str(workdir / "s.jsonl"), "--json"]) == 0
     scenes = json.loads(capsys.readouterr().out)
