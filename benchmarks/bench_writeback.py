@@ -26,8 +26,10 @@ from kbrec.writeback import WorldStore, WriteContext
 from kbrec.writeback._store import _to_rdflib
 
 QUERY = """PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>
+PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
 SELECT ?a ?p WHERE {
-  ?a a ?cls ; kbrec:isOn ?support ; kbrec:recognitionProbability ?p .
+  ?a kbrec:isOn ?support ; a ?type ; kbrec:recognitionProbability ?p .
+  ?type rdfs:subClassOf* ?cls .
 }"""
 
 
@@ -54,16 +56,15 @@ def anchors(domain, n: int, rng: np.random.Generator, tables: int) -> list[Ancho
 
 def server_write(ten_k: list[Anchor], domain) -> float:
     """Median of 3 writes of the 10,000 anchors into an oxigraph server process started on a free loopback port."""
-    import shutil
     import socket
     import subprocess
 
-    from kbrec.writeback import SparqlStore, StoreUnavailableError
+    from kbrec.writeback import SparqlStore, StoreUnavailableError, oxigraph_executable
 
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    proc = subprocess.Popen([shutil.which("oxigraph"), "serve", "--bind", f"127.0.0.1:{port}", "--union-default-graph"],
+    proc = subprocess.Popen([oxigraph_executable(), "serve", "--bind", f"127.0.0.1:{port}", "--union-default-graph"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         store = SparqlStore(f"http://127.0.0.1:{port}", retries=0)
@@ -99,8 +100,10 @@ def main() -> None:
     while len(big) < 1_000_000:
         big.write(anchors(domain, 5000, rng, tables=250), domain, WriteContext(robot=f"r{robot}"))
         robot += 1
-    print(f"2. query over {len(big):,} triples ({robot} robots' graphs):")
-    plate = "https://w3id.org/kbrec/ontologies/tabletop#Plate"
+    big.add_ontology(domain)
+    print(f"2. objects of a class (subclasses included) on a given support, with probabilities, over {len(big):,} "
+          f"triples ({robot} robots' graphs and the tabletop ontology):")
+    plate = "https://w3id.org/kbrec/ontologies/tabletop#Tableware"
     support = big.query("PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#> SELECT ?s WHERE { ?x kbrec:isOn ?s } LIMIT 1")[0]["s"]
     rows = big.query(QUERY.replace("?support", f"<{support}>"), cls=plate)
     ox = median_seconds(lambda: big.query(QUERY.replace("?support", f"<{support}>"), cls=plate), 20)

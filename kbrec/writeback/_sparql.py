@@ -18,7 +18,17 @@ from rdflib import Graph
 from kbrec._errors import KbrecError
 from kbrec.writeback._store import StoreBackend
 
-__all__ = ["SparqlStore", "StoreUnavailableError"]
+__all__ = ["SparqlStore", "StoreUnavailableError", "oxigraph_executable"]
+
+
+def oxigraph_executable() -> str | None:
+    """The ``oxigraph`` server installed with this Python (its scripts folder), else on the PATH, else None."""
+    import shutil
+    import sys
+    from pathlib import Path
+
+    beside = Path(sys.executable).parent / "oxigraph"
+    return str(beside) if beside.exists() else shutil.which("oxigraph")
 
 _TRANSIENT = {408, 429, 500, 502, 503, 504}
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 import pyshacl
-from pyoxigraph import Literal, NamedNode, Quad, Store
-from rdflib import Graph, Literal as RdfLiteral, URIRef
+from pyoxigraph import BlankNode, Literal, NamedNode, Quad, Store
+from rdflib import BNode, Graph, Literal as RdfLiteral, URIRef
 
 from kbrec._errors import KbrecError
 from kbrec._resources import shapes_dir
@@ -80,13 +80,18 @@ def _shapes() -> Graph:
 
 def _to_rdflib(quads: Sequence[Quad]) -> Graph:
     g = Graph()
+
+    def term(t: Any) -> Any:
+        if isinstance(t, NamedNode):
+            return URIRef(t.value)
+        if isinstance(t, BlankNode):
+            return BNode(t.value)
+        if t.language:
+            return RdfLiteral(t.value, lang=t.language)
+        return RdfLiteral(t.value, datatype=URIRef(t.datatype.value) if t.datatype else None)
+
     for q in quads:
-        o = q.object
-        if isinstance(o, NamedNode):
-            obj: Any = URIRef(o.value)
-        else:
-            obj = RdfLiteral(o.value, datatype=URIRef(o.datatype.value) if o.datatype else None, lang=o.language)
-        g.add((URIRef(q.subject.value), URIRef(q.predicate.value), obj))
+        g.add((term(q.subject), URIRef(q.predicate.value), term(q.object)))
     return g
 
 
@@ -130,6 +135,17 @@ class StoreBackend:
         # One update is one transaction: readers see the previous world or this one, never a mixture.
         self._update(f"DROP SILENT GRAPH {context.graph} ;\nINSERT DATA {{ GRAPH {context.graph} {{\n{text}\n}} }}")
         return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl)
+
+    def add_ontology(self, domain: DomainModel) -> str:
+        """Put the domain ontology (with its imports) into its own named graph, replacing an earlier copy, so that
+        queries can follow the class hierarchy (``?a a/rdfs:subClassOf* ?cls``). Returns the graph IRI."""
+        from kbrec.kb import load_ontology
+
+        kb = load_ontology(domain.source)
+        graph = f"<https://w3id.org/kbrec/world/ontology/{domain.name}>"
+        text = kb.union_graph().serialize(format="nt")
+        self._update(f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{text}\n}} }}")
+        return graph[1:-1]
 
     def query(self, sparql: str, **bindings: str) -> list[dict[str, Any]]:
         """Run a SELECT (or ASK) over every graph as one (the union); ``bindings`` are IRIs or plain values bound as

@@ -3,7 +3,6 @@ loopback port for these tests. Two robots write concurrently; nothing is lost. O
 
 from __future__ import annotations
 
-import shutil
 import socket
 import subprocess
 import threading
@@ -13,7 +12,7 @@ import pytest
 
 from kbrec import load_domain
 from kbrec.anchoring import Anchor
-from kbrec.writeback import SparqlStore, StoreUnavailableError, WorldStore, WriteContext, export_owl
+from kbrec.writeback import SparqlStore, StoreUnavailableError, WorldStore, WriteContext, export_owl, oxigraph_executable
 
 PREFIX = "PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>\n"
 
@@ -26,7 +25,7 @@ def free_port() -> int:
 
 @pytest.fixture(scope="module")
 def server():
-    exe = shutil.which("oxigraph")
+    exe = oxigraph_executable()
     if exe is None:
         pytest.fail("the oxigraph server is a test dependency (pip install -e '.[test]')")
     port = free_port()

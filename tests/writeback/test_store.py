@@ -147,3 +147,17 @@ def test_written_anchors_are_also_owlrl_consistent(tabletop, world) -> None:
     g = _to_rdflib(store.graph_quads(WriteContext().graph.value))
     result = check_consistency(load_ontology(shipped_ontology("tabletop")), reasoner="owlrl", extra=g)
     assert result.consistent
+
+
+def test_with_the_ontology_in_the_store_queries_follow_the_class_hierarchy(tabletop, world) -> None:
+    store = WorldStore()
+    store.write(world.anchors(), tabletop)
+    graph = store.add_ontology(tabletop)
+    assert graph.endswith("/ontology/tabletop")
+    query = PREFIX + ("PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
+                      "SELECT DISTINCT ?a WHERE { ?a a kbrec:Anchor , ?t . ?t rdfs:subClassOf* ?cls }")
+    tableware = {r["a"] for r in store.query(query, cls=T.replace("#", "#") + "Tableware")}
+    expected = {a.id for a in world.anchors() if a.class_name in ("Plate", "Bowl")}
+    assert {iri.rsplit("/", 1)[1] for iri in tableware} == expected
+    store.add_ontology(tabletop)  # a second copy replaces the first
+    assert len({r["a"] for r in store.query(query, cls=T + "Tableware")}) == len(expected)
