@@ -113,8 +113,9 @@ def main() -> None:
     rq = QUERY.replace("?support", f"<{support}>").replace("?cls", f"<{plate}>")
     rd_rows = list(g.query(rq))
     rd = median_seconds(lambda: list(g.query(rq)), 3)
-    print(f"   Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows) vs rdflib's memory store {1000 * rd:.1f} ms "
-          f"({len(rd_rows)} rows; loading it took {load_s:.0f} s): {rd / ox:.0f}x (target <= 50 ms, >= 50x)")
+    print(f"   on one given support: Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows) vs rdflib's memory store "
+          f"{1000 * rd:.1f} ms ({len(rd_rows)} rows; loading it took {load_s:.0f} s): {rd / ox:.1f}x "
+          "(target <= 50 ms, >= 50x)")
 
     kb = load_ontology(shipped_ontology("tabletop"))
     small = WorldStore()
