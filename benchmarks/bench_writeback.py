@@ -116,6 +116,12 @@ def main() -> None:
     print(f"   on one given support: Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows) vs rdflib's memory store "
           f"{1000 * rd:.1f} ms ({len(rd_rows)} rows; loading it took {load_s:.0f} s): {rd / ox:.1f}x "
           "(target <= 50 ms, >= 50x)")
+    by_class = QUERY.replace("?a kbrec:isOn ?support ;", "?support a ?supportClass . ?a kbrec:isOn ?support ;")
+    on_plates = dict(cls=plate, supportClass="https://w3id.org/kbrec/ontologies/tabletop#Plate")
+    n_rows = len(big.query(by_class, **on_plates))
+    ox = median_seconds(lambda: big.query(by_class, **on_plates), 10)
+    print(f"   on every support of a class (tableware on plates): Oxigraph {1000 * ox:.1f} ms ({n_rows} rows); rdflib is "
+          "not run on it (it had not finished after 14 minutes when tried)")
 
     kb = load_ontology(shipped_ontology("tabletop"))
     small = WorldStore()
