@@ -189,7 +189,7 @@ def train_points(args: argparse.Namespace, domain: Any) -> int:
     """``kbrec train ONTOLOGY --recognizer points``: render, segment and fit the point recogniser."""
     from tqdm import tqdm
 
-    from kbrec.perception import train_point_recognizer
+    from kbrec.perception import default_params, train_point_recognizer
 
     with tqdm(total=args.n * args.views, desc="rendering and segmenting", unit="frame", disable=None, file=sys.stderr) as bar:
         with warnings.catch_warnings(record=True) as caught:
@@ -199,8 +199,6 @@ def train_points(args: argparse.Namespace, domain: Any) -> int:
     for w in caught:
         if issubclass(w.category, UserWarning):
             print(f"kbrec train: warning: {w.message}", file=sys.stderr)
-    from kbrec.perception import default_params
-
     path = model.save(args.output, domain=domain, segmentation=default_params(domain))
     print(report.format())
     print(f"  calibration temperature {model.temperature_:.2f}; model written to {path}")

@@ -68,10 +68,7 @@ class Detections:
         lo, hi = int(batch.node_ptr[scene]), int(batch.node_ptr[scene + 1])
         p = batch.primitives
         sup = batch.supports
-        poly = None
-        if sup.present[scene]:
-            poly = sup.polygon[scene]
-            poly = poly[np.r_[True, np.any(np.diff(poly, axis=0) != 0, axis=1)]]
+        poly = sup.vertices(scene) if sup.present[scene] else None
         return cls(p.centroid[lo:hi].copy(), p.axes[lo:hi].copy(), p.extents[lo:hi].copy(),
                    None if batch.confidence is None else batch.confidence[lo:hi].copy(), batch.track_ids[lo:hi].copy(),
                    {k: v[lo:hi].copy() for k, v in batch.measured.items()},
@@ -90,9 +87,10 @@ class Detections:
         return Primitives.boxes(self.centroid, self.extents, self.axes)
 
 
-def check_detections(det: Detections, n_classes: int) -> tuple[Detections, list[str]]:
-    """Validate a frame: returns the usable detections (rows with bad geometry dropped, confidence rows normalised)
-    and notes saying what was changed. Raises DetectionError when the frame as a whole is malformed."""
+def check_detections(det: Detections, n_classes: int) -> tuple[Detections, list[str], NDArray[np.intp]]:
+    """Validate a frame: returns the usable detections (rows with bad geometry dropped, confidence rows normalised),
+    notes saying what was changed, and the input index of each kept detection. Raises DetectionError when the frame
+    as a whole is malformed."""
     notes: list[str] = []
     try:
         centroid = np.asarray(det.centroid, dtype=np.float64).reshape(-1, 3)
@@ -157,4 +155,4 @@ def check_detections(det: Detections, n_classes: int) -> tuple[Detections, list[
                        None if det.labels is None else np.asarray(det.labels, dtype=str).reshape(-1))
     if clean.truth is not None and len(clean.truth) != n or clean.labels is not None and len(clean.labels) != n:
         raise DetectionError(f"detections: truth/labels must have one entry per detection ({n})")
-    return (clean if len(keep) == n else clean.take(keep)), notes
+    return (clean if len(keep) == n else clean.take(keep)), notes, keep

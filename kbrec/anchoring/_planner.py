@@ -9,13 +9,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kbrec.geometry import Primitives, box_gap
+from kbrec.geometry import Primitives, Supports, box_gap
 from kbrec.scenes import SceneBatch
 
 if TYPE_CHECKING:
     from kbrec.anchoring._world import Anchor, World
 
-__all__ = ["Change", "class_probability", "objects_of", "related", "nearest", "changed_since"]
+__all__ = ["Change", "anchor_batch", "class_probability", "objects_of", "related", "nearest", "changed_since"]
 
 
 @dataclass(frozen=True)
@@ -42,13 +42,14 @@ def objects_of(world: World, class_name_or_iri: str, min_probability: float = 0.
     return sorted(out, key=lambda ap: -ap[1])
 
 
-def _batch(world: World, anchors: list[Anchor]) -> SceneBatch:
+def anchor_batch(anchors: list[Anchor], class_names: tuple[str, ...], support: Supports) -> SceneBatch:
+    """The anchors as one unlabelled scene on ``support``: the input of the pair geometry (relations, context edges)."""
     n = len(anchors)
     prims = Primitives(np.array([a.centroid for a in anchors], float).reshape(n, 3),
                        np.array([a.axes for a in anchors], float).reshape(n, 3, 3),
                        np.array([a.extents for a in anchors], float).reshape(n, 3), np.zeros(n, bool), np.full(n, np.nan))
     return SceneBatch(np.array(["world"]), np.array([0, n]), np.array([a.id for a in anchors]), np.full(n, -1), prims,
-                      {}, None, np.full(n, ""), world.support, None, world.class_names)
+                      {}, None, np.full(n, ""), support, None, tuple(class_names))
 
 
 def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
@@ -66,7 +67,7 @@ def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
     others = np.array([i for i in range(len(anchors)) if i != j], dtype=np.int64)
     if not len(others):
         return []
-    batch = _batch(world, anchors)
+    batch = anchor_batch(anchors, world.class_names, world.support)
     close = box_gap(batch.primitives, others, np.full(len(others), j)) <= world.domain.context_range
     others = others[close]
     holds = relation_holds(batch, others, np.full(len(others), j), np.full(len(others), relation),

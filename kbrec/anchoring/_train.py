@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from kbrec._random import RandomState, check_random_state
 from kbrec.anchoring._observations import ObservationBank
 from kbrec.anchoring._matcher import AnchorMatcher, simulated_pairs

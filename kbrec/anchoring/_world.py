@@ -313,8 +313,7 @@ class World:
             the world is left exactly as it was.
         """
         start = time.perf_counter()
-        det, notes = check_detections(detections, len(self.class_names))
-        kept = np.arange(len(detections)) if len(det) == len(detections) else self._kept(detections, det)
+        det, notes, kept = check_detections(detections, len(self.class_names))
         t = (0.0 if self._time is None else self._time + 1.0) if timestamp is None else float(timestamp)
         if not np.isfinite(t):
             raise DetectionError(f"timestamp {timestamp!r} is not a finite number")
@@ -394,16 +393,6 @@ class World:
     def changed_since(self, t: float) -> list[Change]:
         """Changes (new, updated, retired) from time ``t`` on; the log keeps the last 100,000."""
         return changed_since(self, t)
-
-    @staticmethod
-    def _kept(original: Detections, clean: Detections) -> NDArray[np.intp]:
-        c = np.asarray(original.centroid, float).reshape(-1, 3)
-        e = np.asarray(original.extents, float).reshape(-1, 3)
-        ax = np.asarray(original.axes, float).reshape(-1, 3, 3)
-        ok = np.isfinite(c).all(1) & np.isfinite(e).all(1) & np.isfinite(ax).all(axis=(1, 2)) & (e >= 0).all(1)
-        with np.errstate(invalid="ignore"):
-            ok &= np.abs(np.einsum("nji,njk->nik", ax, ax) - np.eye(3)).max(axis=(1, 2)) < 1e-3
-        return np.flatnonzero(ok)
 
     def _fuse_support(self, det: Detections) -> None:
         if det.support_polygon is None:

@@ -21,7 +21,6 @@ from kbrec.geometry import (
     elongation,
     horizontal_extents,
     main_normal,
-    orientation_deg,
     principal_axis,
     sorted_extents,
     volume,

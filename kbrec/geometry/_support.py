@@ -31,6 +31,11 @@ class Supports:
     def present(self) -> NDArray[np.bool_]:
         return np.isfinite(self.centre[:, 0])
 
+    def vertices(self, scene: int) -> Array:
+        """The polygon of one scene without the padding vertices, shape (k, 2)."""
+        poly = self.polygon[scene]
+        return poly[np.r_[True, np.any(np.diff(poly, axis=0) != 0, axis=1)]]
+
     @classmethod
     def none(cls, n_scenes: int) -> Supports:
         return cls(np.full((n_scenes, 3), np.nan), np.full((n_scenes, 3, 2), np.nan))

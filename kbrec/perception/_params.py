@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -73,7 +73,6 @@ class SegmentationParams:
     max_points: int = 3_000_000
     scale: float = 1.0
     support_voxel_size: float = 0.015
-    extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.mode not in ("patches", "objects", "tabletop"):
@@ -102,7 +101,7 @@ class SegmentationParams:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(overrides) - known)
         if unknown:
-            raise ValueError(f"unknown segmentation parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known - {'extra'}))}")
+            raise ValueError(f"unknown segmentation parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         return replace(self, **{k: v for k, v in overrides.items() if v is not None})
 
 

@@ -199,9 +199,7 @@ def render_scene(batch: SceneBatch, domain: DomainModel, camera: Camera | None =
             add(shape_mesh(shape, prims.centroid[i], prims.axes[i], np.maximum(prims.extents[i], 1e-4)), k)
     has_support = bool(batch.supports.present[scene])
     if has_support:
-        poly = batch.supports.polygon[scene]
-        poly = poly[np.r_[True, np.any(np.diff(poly, axis=0) != 0, axis=1)]]  # drop padding vertices
-        for part in _table(batch.supports.centre[scene], poly):
+        for part in _table(batch.supports.centre[scene], batch.supports.vertices(scene)):
             add(part, -1)
     if floor if floor is not None else has_support:
         c = camera.position

@@ -16,7 +16,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 from scipy import ndimage
 from scipy.sparse import coo_matrix
@@ -78,9 +77,6 @@ class Segmentation:
     @property
     def n_segments(self) -> int:
         return self.scene.n_nodes
-
-    def points_of(self, i: int) -> Array:
-        return self.cloud.points[self.segment_of == i]
 
 
 # ---------------------------------------------------------------- 2-D helpers

@@ -84,7 +84,6 @@ def compile_plan(domain: DomainModel) -> GenerationPlan:
     """
     classes = domain.recognisable_classes
     names = tuple(c.name for c in classes)
-    index = {c.iri: k for k, c in enumerate(classes)}
     values = tuple(_spec(domain, c.iri) for c in classes)
     problems, shapes = [], []
     for c, spec in zip(classes, values):

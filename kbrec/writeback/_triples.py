@@ -12,10 +12,9 @@ import numpy as np
 from pyoxigraph import Literal, NamedNode
 
 from kbrec.anchoring import Anchor
+from kbrec.anchoring._planner import anchor_batch
 from kbrec.domain import DomainModel
 from kbrec.features import context_edges
-from kbrec.geometry import Primitives
-from kbrec.scenes import SceneBatch
 from kbrec.synth import relation_holds
 
 __all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES"]
@@ -81,16 +80,10 @@ def _time(context: WriteContext, seconds: float) -> str:
 
 def _relations(anchors: Sequence[Anchor], domain: DomainModel, support: object) -> list[tuple[int, int, str]]:
     """(subject, target, kind) of every spatial relation the anchors' geometry satisfies."""
-    n = len(anchors)
-    if n < 2:
+    if len(anchors) < 2:
         return []
-    c = np.array([a.centroid for a in anchors], dtype=float)
-    e = np.array([a.extents for a in anchors], dtype=float)
-    ax = np.array([a.axes for a in anchors], dtype=float)
-    prims = Primitives(c, ax, e, np.zeros(n, bool), np.full(n, np.nan))
-    batch = SceneBatch(np.array(["world"]), np.array([0, n]), np.array([a.id for a in anchors]), np.full(n, -1), prims,
-                       {}, None, np.full(n, ""), support, None, domain.class_names)
-    pairs = context_edges(batch.node_ptr, prims, domain.context_range)
+    batch = anchor_batch(list(anchors), domain.class_names, support)
+    pairs = context_edges(batch.node_ptr, batch.primitives, domain.context_range)
     if not len(pairs):
         return []
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])
