@@ -1,10 +1,11 @@
 """Benchmark: write-back and queries (issue 8).
 
-1. Writing 10,000 anchors into the embedded store (one atomic replacement of the robot's graph), median of 5;
-   target <= 1 s.
+1. Writing 10,000 anchors into the embedded store, each write one transaction, median of 5; target <= 1 s:
+   into an empty graph (a robot's first write), replacing every anchor, and the next write after 10 % of the
+   anchors moved or were seen again (written as the difference). Then into a local oxigraph server.
 2. A typical scene query (objects of a class on a given support, with their probabilities) over a store of about
-   1,000,000 triples, Oxigraph against rdflib's default in-memory store on the same data (median of 20); target
-   <= 50 ms and >= 50x faster.
+   1,000,000 triples, Oxigraph against rdflib's default in-memory store on the same data and the same bound class
+   (median of 20 and of 3); target <= 50 ms and >= 50x faster.
 3. HermiT and owlrl over the tabletop ontology plus 1,000 written-back anchors; target <= 10 s.
 
     .venv/bin/python benchmarks/bench_writeback.py
@@ -12,34 +13,42 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 from _common import median_seconds
-from rdflib import Graph
+from rdflib import URIRef
 
 from kbrec import load_domain
 from kbrec._resources import shipped_ontology
 from kbrec.anchoring import Anchor
 from kbrec.kb import check_consistency, load_ontology
-from kbrec.writeback import WorldStore, WriteContext
+from kbrec.geometry import Supports
+from kbrec.writeback import WorldStore, WriteContext, anchor_ntriples, support_iri
 from kbrec.writeback._store import _to_rdflib
 
 QUERY = """PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
-SELECT ?a ?p WHERE {
+SELECT ?a ?type ?p ?cls WHERE {
   ?a kbrec:isOn ?support ; a ?type ; kbrec:recognitionProbability ?p .
   ?type rdfs:subClassOf* ?cls .
 }"""
 
 
-def anchors(domain, n: int, rng: np.random.Generator, tables: int) -> list[Anchor]:
-    """Anchors on ``tables`` tables 3 m apart: a plate per ten anchors, the others near or on them."""
+DIRICHLET = 0.06
+"""Concentration of the anchors' class distributions: 2.7 classes with p >= 0.01 per anchor, as the CRF's
+marginals over a synthetic table (measured: 2.7); 0.15 gives diffuse ones (4.4 classes)."""
+
+
+def anchors(domain, n: int, rng: np.random.Generator, tables: int, alpha: float = DIRICHLET) -> list[Anchor]:
+    """Anchors on ``tables`` tables 3 m apart (standing on them at 0.75 m): a plate per ten anchors, one object on
+    each plate, the others near them."""
     names = domain.class_names
     out = []
     for i in range(n):
         t = i % tables
-        p = rng.dirichlet(np.full(len(names), 0.15))
+        p = rng.dirichlet(np.full(len(names), alpha))
         k = int(p.argmax())
         on_plate = i % 10 == 1
         centre = (3.0 * t + rng.uniform(-0.6, 0.6), rng.uniform(-0.4, 0.4), 0.76)
@@ -80,48 +89,88 @@ def server_write(ten_k: list[Anchor], domain) -> float:
         proc.wait(timeout=10)
 
 
+def rdflib_with_time_limit(graph, query: str, bindings: dict, limit: float) -> float | None:
+    """rdflib's seconds for ``query`` in a forked child (which shares the loaded graph), or None past ``limit``."""
+    import multiprocessing
+
+    def run(conn) -> None:
+        start = time.perf_counter()
+        list(graph.query(query, initBindings=bindings))
+        conn.send(time.perf_counter() - start)
+
+    parent, child = multiprocessing.get_context("fork").Pipe()
+    proc = multiprocessing.get_context("fork").Process(target=run, args=(child,))
+    proc.start()
+    proc.join(limit)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+        return None
+    return parent.recv()
+
+
 def main() -> None:
     domain = load_domain("tabletop")
     rng = np.random.default_rng(0)
     ten_k = anchors(domain, 10_000, rng, tables=667)  # 15 objects per table, as in the synthetic scenes
+    ctx = WriteContext(robot="r1")
+    first = median_seconds(lambda: WorldStore().write(ten_k, domain, ctx), 5)
     store = WorldStore()
-    seconds = median_seconds(lambda: store.write(ten_k, domain, WriteContext(robot="r1")), 5)
-    from kbrec.writeback import anchor_ntriples
-
-    build = median_seconds(lambda: anchor_ntriples(ten_k, domain, WriteContext(robot="r1")), 3)
-    print(f"1. write 10,000 anchors ({len(store):,} quads) into the embedded store, median of 5: {seconds:.2f} s "
-          f"(target <= 1 s); of which building the statements (relations included) {build:.2f} s")
+    renamed = [dataclasses.replace(a, id=f"{a.id}-b") for a in ten_k]
+    store.write(ten_k, domain, ctx)
+    worlds = iter([renamed, ten_k] * 5)
+    full = median_seconds(lambda: store.write(next(worlds), domain, ctx), 5, warmup=0)
+    step = [dataclasses.replace(a, centroid=(a.centroid[0] + 0.005, *a.centroid[1:]), last_seen=11.0, observations=4)
+            if i % 10 == 0 else a for i, a in enumerate(ten_k)]
+    store.write(ten_k, domain, ctx)
+    worlds = iter([step, ten_k] * 5)
+    reports = []
+    incremental = median_seconds(lambda: reports.append(store.write(next(worlds), domain, ctx)), 5, warmup=0)
+    build = median_seconds(lambda: anchor_ntriples(ten_k, domain, ctx), 3)
+    diffuse = anchors(domain, 10_000, np.random.default_rng(0), tables=667, alpha=0.15)
+    first_diffuse = median_seconds(lambda: WorldStore().write(diffuse, domain, ctx), 5)
+    print(f"1. write 10,000 anchors ({len(store):,} statements) into the embedded store, median of 5 (target <= 1 s):\n"
+          f"   into an empty graph {first:.2f} s; replacing every anchor {full:.2f} s; after 10 % of them moved "
+          f"{incremental:.2f} s ({reports[0].changed:,} statements changed); building the statements (relations "
+          f"included) takes {build:.2f} s of each\n"
+          f"   with diffuse class distributions (4.4 classes per anchor instead of 2.7) into an empty graph: "
+          f"{first_diffuse:.2f} s")
 
     print(f"   into a local oxigraph server (one update request over loopback): {server_write(ten_k, domain):.2f} s "
           "(target <= 5 s)")
 
-    big = WorldStore()
-    n, robot = 0, 0
-    while len(big) < 1_000_000:
-        big.write(anchors(domain, 5000, rng, tables=250), domain, WriteContext(robot=f"r{robot}"))
-        robot += 1
+    big, k = WorldStore(), 0
+    while len(big) < 1_000_000:  # one world per table, as a waiter robot keeps them: 15 objects on a table
+        table = anchors(domain, 15, rng, tables=1)
+        support = Supports(np.array([[0.0, 0.0, 0.75]]), np.array([[[-0.8, -0.5], [0.8, -0.5], [0.8, 0.5], [-0.8, 0.5]]]))
+        big.write(table, domain, WriteContext(world="cafe", robot=f"table{k}"), support=support, shacl=False)
+        k += 1
     big.add_ontology(domain)
     print(f"2. objects of a class (subclasses included) on a given support, with probabilities, over {len(big):,} "
-          f"triples ({robot} robots' graphs and the tabletop ontology):")
-    plate = "https://w3id.org/kbrec/ontologies/tabletop#Tableware"
-    support = big.query("PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#> SELECT ?s WHERE { ?x kbrec:isOn ?s } LIMIT 1")[0]["s"]
-    rows = big.query(QUERY.replace("?support", f"<{support}>"), cls=plate)
-    ox = median_seconds(lambda: big.query(QUERY.replace("?support", f"<{support}>"), cls=plate), 20)
+          f"triples ({k} tables' graphs and the tabletop ontology):")
+    tableware = "https://w3id.org/kbrec/ontologies/tabletop#Tableware"
+    for middle in range(k // 2, k):  # a table in the middle of the store with at least three pieces of tableware
+        on_support = dict(cls=tableware, support=support_iri(WriteContext(world="cafe", robot=f"table{middle}")).value)
+        rows = big.query(QUERY, **on_support)
+        if len(rows) >= 3:
+            break
+    ox = median_seconds(lambda: big.query(QUERY, **on_support), 20)
     start = time.perf_counter()
     g = _to_rdflib(list(big.store.quads_for_pattern(None, None, None)))
     load_s = time.perf_counter() - start
-    rq = QUERY.replace("?support", f"<{support}>").replace("?cls", f"<{plate}>")
-    rd_rows = list(g.query(rq))
-    rd = median_seconds(lambda: list(g.query(rq)), 3)
-    print(f"   on one given support: Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows) vs rdflib's memory store "
-          f"{1000 * rd:.1f} ms ({len(rd_rows)} rows; loading it took {load_s:.0f} s): {rd / ox:.1f}x "
+    bound = {name: URIRef(v) for name, v in on_support.items()}
+    rd_rows = list(g.query(QUERY, initBindings=bound))
+    rd = median_seconds(lambda: list(g.query(QUERY, initBindings=bound)), 3)
+    print(f"   on one given table: Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows) vs rdflib's memory store "
+          f"{1000 * rd:.1f} ms ({len(rd_rows)} rows; loading it took {load_s:.0f} s): {rd / ox:.0f}x "
           "(target <= 50 ms, >= 50x)")
     by_class = QUERY.replace("?a kbrec:isOn ?support ;", "?support a ?supportClass . ?a kbrec:isOn ?support ;")
-    on_plates = dict(cls=plate, supportClass="https://w3id.org/kbrec/ontologies/tabletop#Plate")
-    n_rows = len(big.query(by_class, **on_plates))
-    ox = median_seconds(lambda: big.query(by_class, **on_plates), 10)
-    print(f"   on every support of a class (tableware on plates): Oxigraph {1000 * ox:.1f} ms ({n_rows} rows); rdflib is "
-          "not run on it (it had not finished after 14 minutes when tried)")
+    on_tables = dict(cls=tableware, supportClass="https://w3id.org/kbrec/ontologies/tabletop#Table")
+    n_rows = len(big.query(by_class, **on_tables))
+    ox = median_seconds(lambda: big.query(by_class, **on_tables), 10)
+    rd = rdflib_with_time_limit(g, by_class, {name: URIRef(v) for name, v in on_tables.items()}, limit=120.0)
+    rd_text = f"{rd:.1f} s, {rd / ox:.0f}x" if rd is not None else f"not finished after 120 s: > {120 / ox:,.0f}x"
+    print(f"   on every table: Oxigraph {1000 * ox:.1f} ms ({n_rows} rows); rdflib {rd_text}")
 
     kb = load_ontology(shipped_ontology("tabletop"))
     small = WorldStore()

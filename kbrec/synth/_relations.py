@@ -21,6 +21,16 @@ def relation_holds(batch: SceneBatch, subject: NDArray[np.int64], target: NDArra
     """
     p = batch.primitives
     out = np.zeros(len(subject), bool)
+    spatial = np.isin(kind, ("near", "left", "right", "behind", "front"))
+    close = np.zeros(len(subject), bool)
+    if spatial.any():  # one box gap per distinct pair (the gap is symmetric), whatever the rows' kinds
+        a, b = np.minimum(subject[spatial], target[spatial]), np.maximum(subject[spatial], target[spatial])
+        keys, row = np.unique(a * len(p) + b, return_inverse=True)
+        close[spatial] = (box_gap(p, keys // len(p), keys % len(p)) <= context_range + 1e-9)[row]
+    directional = np.isin(kind, ("left", "right", "behind", "front"))
+    lateral, ahead = np.zeros(len(subject)), np.zeros(len(subject))
+    if directional.any():
+        lateral[directional], ahead[directional] = _offset_in_frame(batch, subject[directional], target[directional])
     for k in np.unique(kind):
         sel = kind == k
         i, j = subject[sel], target[sel]
@@ -29,22 +39,29 @@ def relation_holds(batch: SceneBatch, subject: NDArray[np.int64], target: NDArra
         elif k == "under":
             out[sel] = is_under(p, i, j, contact_tolerance)
         elif k == "near":
-            out[sel] = box_gap(p, i, j) <= context_range + 1e-9
+            out[sel] = close[sel]
         else:
-            scenes = batch.scene_of[j]
-            xy = p.centroid[j, :2]
-            forward = np.zeros((len(j), 2))
-            present = batch.supports.present[scenes]
-            if np.any(present):
-                f, _ = border_frame(xy[present], batch.supports.polygon[scenes[present]])
-                forward[present] = f
-            norm = np.linalg.norm(xy, axis=1, keepdims=True)
-            room = -xy / np.where(norm > 1e-6, norm, 1.0)
-            forward[~present] = np.where(norm[~present] > 1e-6, room[~present], np.array([[1.0, 0.0]]))
-            left = np.stack([-forward[:, 1], forward[:, 0]], axis=1)
-            delta = p.centroid[i, :2] - xy
-            lateral, ahead = np.einsum("nk,nk->n", delta, left), np.einsum("nk,nk->n", delta, forward)
-            dominant = {"left": lateral > np.abs(ahead), "right": -lateral > np.abs(ahead),
-                        "behind": ahead > np.abs(lateral), "front": -ahead > np.abs(lateral)}[str(k)]
-            out[sel] = dominant & (box_gap(p, i, j) <= context_range + 1e-9)
+            lat, ah = lateral[sel], ahead[sel]
+            dominant = {"left": lat > np.abs(ah), "right": -lat > np.abs(ah),
+                        "behind": ah > np.abs(lat), "front": -ah > np.abs(lat)}[str(k)]
+            out[sel] = dominant & close[sel]
     return out
+
+
+def _offset_in_frame(batch: SceneBatch, i: NDArray[np.int64], j: NDArray[np.int64]) -> tuple[NDArray, NDArray]:
+    """Offset of ``i`` from ``j`` as (lateral, ahead): seen from ``j``'s nearest support border, or from the room
+    centre when the scene has no support; lateral > 0 is to the left."""
+    p = batch.primitives
+    scenes = batch.scene_of[j]
+    xy = p.centroid[j, :2]
+    forward = np.zeros((len(j), 2))
+    present = batch.supports.present[scenes]
+    if np.any(present):
+        f, _ = border_frame(xy[present], batch.supports.polygon[scenes[present]])
+        forward[present] = f
+    norm = np.linalg.norm(xy, axis=1, keepdims=True)
+    room = -xy / np.where(norm > 1e-6, norm, 1.0)
+    forward[~present] = np.where(norm[~present] > 1e-6, room[~present], np.array([[1.0, 0.0]]))
+    left = np.stack([-forward[:, 1], forward[:, 0]], axis=1)
+    delta = p.centroid[i, :2] - xy
+    return np.einsum("nk,nk->n", delta, left), np.einsum("nk,nk->n", delta, forward)

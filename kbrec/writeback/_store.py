@@ -1,10 +1,11 @@
 """The embedded world store: pyoxigraph in memory or on disk. Each robot's anchors live in their own named graph,
-and a write replaces that graph atomically: the new statements go into a staging graph, then one SPARQL
-``MOVE`` swaps it in, so a reader sees the old world or the new one, never half of either."""
+and a write replaces that graph in one transaction, so a reader (or a store reopened after a crash) sees the old
+world or the new one, never half of either."""
 
 from __future__ import annotations
 
 import re
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pyshacl
-from pyoxigraph import BlankNode, Literal, NamedNode, Quad, Store
+from pyoxigraph import BlankNode, Literal, NamedNode, Quad, RdfFormat, Store
 from rdflib import BNode, Graph, Literal as RdfLiteral, URIRef
 
 from kbrec._errors import KbrecError
@@ -23,7 +24,8 @@ from kbrec.anchoring import Anchor
 from kbrec.domain import DomainModel
 from kbrec.writeback._triples import WriteContext, anchor_ntriples
 
-__all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT"]
+__all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT",
+           "where_group_start"]
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
 SHACL_LIMIT = 500
@@ -42,6 +44,8 @@ class WriteReport:
     quads: int
     seconds: float
     shacl: bool
+    changed: int
+    """Statements removed plus added: all of them for a full replacement, the difference for an incremental one."""
 
 
 def check_anchors(anchors: Sequence[Anchor]) -> list[str]:
@@ -132,9 +136,15 @@ class StoreBackend:
             conforms, _, report = pyshacl.validate(Graph().parse(data=text, format="nt"), shacl_graph=_shapes())
             if not conforms:
                 raise WriteBackError(f"the anchors violate shapes/writeback.ttl; nothing was written:\n{report}")
-        # One update is one transaction: readers see the previous world or this one, never a mixture.
-        self._update(f"DROP SILENT GRAPH {context.graph} ;\nINSERT DATA {{ GRAPH {context.graph} {{\n{text}\n}} }}")
-        return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl)
+        changed = self._replace(context.graph, lines, text)
+        return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl,
+                           changed)
+
+    def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
+        """Make ``lines`` (N-Triples) the whole content of ``graph`` in one transaction; returns the statements
+        removed plus added. One update is one transaction: readers see the previous world or this one."""
+        self._update(f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{text}\n}} }}")
+        return len(lines)
 
     def add_ontology(self, domain: DomainModel) -> str:
         """Put the domain ontology (with its imports) into its own named graph, replacing an earlier copy, so that
@@ -144,25 +154,51 @@ class StoreBackend:
         kb = load_ontology(domain.source)
         graph = f"<https://w3id.org/kbrec/world/ontology/{domain.name}>"
         text = kb.union_graph().serialize(format="nt")
-        self._update(f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{text}\n}} }}")
+        self._replace(NamedNode(graph[1:-1]), text.splitlines(), text)
         return graph[1:-1]
 
     def query(self, sparql: str, **bindings: str) -> list[dict[str, Any]]:
-        """Run a SELECT (or ASK) over every graph as one (the union); ``bindings`` are IRIs or plain values bound as
-        SPARQL values in a trailing VALUES clause, never pasted into the query text. Rows are dicts of Python values."""
-        values = ""
-        if bindings:
-            terms = []
-            for name, value in bindings.items():
-                if not name.isidentifier():
-                    raise KbrecError(f"binding name {name!r} is not a SPARQL variable name")
-                v = str(value)
-                try:  # pyoxigraph's terms validate and escape: a value can never become query text
-                    terms.append(str(NamedNode(v)) if v.startswith(("http://", "https://", "urn:")) else str(Literal(v)))
-                except ValueError as exc:
-                    raise KbrecError(f"binding {name}={v!r} is not a valid IRI ({exc})") from None
-            values = f"\nVALUES ({' '.join('?' + n for n in bindings)}) {{ ({' '.join(terms)}) }}"
-        return self._select(sparql + values)
+        """Run a SELECT (or ASK) over every graph as one (the union). ``bindings`` are IRIs or plain values, bound in
+        a VALUES block at the start of the WHERE group, never pasted into the query text as text of their own: there
+        they constrain the pattern before it is evaluated (a trailing VALUES is joined last, after the whole pattern
+        has been matched, and after any grouping). Rows are dicts of Python values."""
+        if not bindings:
+            return self._select(sparql)
+        terms: dict[str, NamedNode | Literal] = {}
+        for name, value in bindings.items():
+            if not name.isidentifier():
+                raise KbrecError(f"binding name {name!r} is not a SPARQL variable name")
+            v = str(value)
+            try:  # pyoxigraph's terms validate and escape: a value can never become query text
+                terms[name] = NamedNode(v) if v.startswith(("http://", "https://", "urn:")) else Literal(v)
+            except ValueError as exc:
+                raise KbrecError(f"binding {name}={v!r} is not a valid IRI ({exc})") from None
+        return self._select_bound(sparql, terms)
+
+    def _select_bound(self, sparql: str, terms: dict[str, NamedNode | Literal]) -> list[dict[str, Any]]:
+        """``_select`` with variables bound to validated terms: a VALUES block opening the WHERE group."""
+        return self._select(self._bind_values(sparql, terms))
+
+    @staticmethod
+    def _bind_values(sparql: str, terms: dict[str, NamedNode | Literal]) -> str:
+        at = where_group_start(sparql)
+        values = f" VALUES ({' '.join('?' + n for n in terms)}) {{ ({' '.join(map(str, terms.values()))}) }} "
+        return sparql[:at] + values + sparql[at:]
+
+
+_TOKEN = re.compile("|".join([
+    r'"""(?:[^"\\]|\\.|"(?!""))*"""', r"'''(?:[^'\\]|\\.|'(?!''))*'''",  # long strings
+    r'"(?:[^"\\\n]|\\.)*"', r"'(?:[^'\\\n]|\\.)*'",                     # strings
+    r'<[^<>"{}|^`\\\x00-\x20]*>', r"#[^\n]*", r"\{"]))                  # IRIs, comments, the brace
+
+
+def where_group_start(sparql: str) -> int:
+    """Index just after the opening brace of the query's WHERE group: the first ``{`` that is not inside a string,
+    an IRI or a comment (before it, a SELECT or ASK query has only its prologue, projection and dataset)."""
+    for match in _TOKEN.finditer(sparql):
+        if match.group() == "{":
+            return match.end()
+    raise KbrecError("the query has no WHERE group ({ ... }) to bind values in")
 
 
 class WorldStore(StoreBackend):
@@ -180,19 +216,72 @@ class WorldStore(StoreBackend):
             self.store = Store(str(self.path)) if self.path is not None else Store()
         except OSError as exc:
             raise KbrecError(f"{self.path}: cannot open the store ({exc}); is another process holding it?") from None
+        self._written: dict[str, set[str] | list[str]] = {}  # graph -> the statements this store last wrote
+        self._lock = threading.Lock()
 
     def _update(self, sparql: str) -> None:
         self.store.update(sparql)
+        self._flush()
+
+    def _flush(self) -> None:
         if self.path is not None:
             self.store.flush()
 
-    def _select(self, sparql: str) -> list[dict[str, Any]]:
+    def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
+        """Three ways to one transaction: an empty graph is loaded with the N-Triples parser (several times faster
+        than SPARQL's); a graph this store wrote itself gets only the difference (``DELETE DATA`` + ``INSERT DATA``
+        in one update), when that is smaller than the whole; otherwise the graph is dropped and refilled. The
+        store holds its directory's lock, so no other process can have changed a graph it wrote."""
+        with self._lock:
+            old = self._written.pop(graph.value, None)
+            written: set[str] | list[str] = lines
+            if old is None and next(self.store.quads_for_pattern(None, None, None, graph), None) is None:
+                # atomic, like every load; lenient: the IRIs were validated when the anchors were checked
+                self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
+                self._flush()
+                changed = len(lines)
+            else:
+                new = set(lines)
+                old = set(old) if old is not None else None
+                removed, added = (old - new, new - old) if old is not None else (set(), new)
+                if old is not None and len(removed) + len(added) < len(new):
+                    self._update(f"DELETE DATA {{ GRAPH {graph} {{\n{chr(10).join(removed)}\n}} }} ;\n"
+                                 f"INSERT DATA {{ GRAPH {graph} {{\n{chr(10).join(added)}\n}} }}")
+                    changed = len(removed) + len(added)
+                else:
+                    changed = super()._replace(graph, lines, text)
+                written = new
+            if "_:" not in text:  # blank nodes cannot be deleted by DATA, nor matched by label; replace those whole
+                self._written[graph.value] = written  # a list until a difference is first needed
+            return changed
+
+    def _select_bound(self, sparql: str, terms: dict[str, NamedNode | Literal]) -> list[dict[str, Any]]:
+        """Bound variables are substituted before evaluation (SEP-0007), so Oxigraph plans with them as constants:
+        a property path such as ``rdfs:subClassOf* ?cls`` then starts from the bound class, not from every node.
+        pyoxigraph substitutes only projected variables; each one it refuses goes into VALUES instead."""
+        from pyoxigraph import Variable
+
+        substituted, values = dict(terms), {}
+        while substituted:
+            try:
+                prepared = self._bind_values(sparql, values) if values else sparql
+                return self._select(prepared, {Variable(n): t for n, t in substituted.items()})
+            except _NotProjected as refused:
+                values[refused.variable] = substituted.pop(refused.variable)
+        return super()._select_bound(sparql, values)
+
+    def _select(self, sparql: str, substitutions: dict | None = None) -> list[dict[str, Any]]:
         from pyoxigraph import QueryBoolean, QuerySolutions
 
         try:
-            result = self.store.query(sparql, use_default_graph_as_union=True)
+            result = self.store.query(sparql, use_default_graph_as_union=True, substitutions=substitutions)
         except SyntaxError as exc:
             raise KbrecError(f"the query is not valid SPARQL: {exc}") from None
+        except RuntimeError as exc:
+            refused = re.search(r"variable \?(\w+) in its SELECT projection", str(exc))
+            if refused and substitutions:
+                raise _NotProjected(refused.group(1)) from None
+            raise KbrecError(f"the query failed: {exc}") from None
         if isinstance(result, QueryBoolean):
             return [{"ask": bool(result)}]
         if not isinstance(result, QuerySolutions):
@@ -208,6 +297,14 @@ class WorldStore(StoreBackend):
 
     def __len__(self) -> int:
         return len(self.store)
+
+
+class _NotProjected(Exception):
+    """pyoxigraph refused to substitute ``variable``: the query does not project it."""
+
+    def __init__(self, variable: str) -> None:
+        super().__init__(variable)
+        self.variable = variable
 
 
 def _python(term: Any) -> Any:

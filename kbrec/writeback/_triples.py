@@ -7,6 +7,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone
+from functools import lru_cache
 
 import numpy as np
 from pyoxigraph import Literal, NamedNode
@@ -15,9 +16,11 @@ from kbrec.anchoring import Anchor
 from kbrec.anchoring._planner import anchor_batch
 from kbrec.domain import DomainModel
 from kbrec.features import context_edges
+from kbrec.geometry import Supports, border_distance, bottom
+from kbrec.scenes import SceneBatch
 from kbrec.synth import relation_holds
 
-__all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES"]
+__all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES", "support_iri"]
 
 WORLD_BASE = "https://w3id.org/kbrec/world/"
 _K = "https://w3id.org/kbrec/ontologies/core#"
@@ -73,41 +76,58 @@ def anchor_iri(context: WriteContext, anchor_id: str) -> NamedNode:
     return NamedNode(f"{context.prefix}{context.robot}/{anchor_id}")
 
 
+@lru_cache(maxsize=4096)  # the anchors of one frame share its timestamp
 def _time(context: WriteContext, seconds: float) -> str:
     when = context.epoch + timedelta(seconds=float(seconds))
     return f'"{when.isoformat().replace("+00:00", "Z")}"^^<{_XSD}dateTime>'
 
 
-def _relations(anchors: Sequence[Anchor], domain: DomainModel, support: object) -> list[tuple[int, int, str]]:
-    """(subject, target, kind) of every spatial relation the anchors' geometry satisfies."""
-    if len(anchors) < 2:
-        return []
-    batch = anchor_batch(list(anchors), domain.class_names, support)
+def support_iri(context: WriteContext) -> NamedNode:
+    """The IRI of the support surface ``context.robot``'s world fused (anchor ids hold no '/', so none collides)."""
+    return NamedNode(f"{context.prefix}{context.robot}/support/0")
+
+
+def _on_support(batch: SceneBatch, domain: DomainModel) -> np.ndarray:
+    """Indices of the anchors that stand on the batch's support: centre over its polygon, bottom at its height
+    within twice the contact tolerance (a perceived box starts a few mm above the plane segmentation took away)."""
+    sup = batch.supports
+    if not sup.present[0] or not batch.n_nodes:
+        return np.zeros(0, int)
+    poly = sup.vertices(0)
+    xy = batch.primitives.centroid[:, :2]
+    inside = border_distance(xy, np.broadcast_to(poly, (len(xy), *poly.shape))) >= 0
+    rests = np.abs(bottom(batch.primitives) - sup.centre[0, 2]) <= 2 * domain.contact_tolerance
+    return np.flatnonzero(inside & rests)
+
+
+def _relations(batch: SceneBatch, domain: DomainModel) -> tuple[np.ndarray, ...]:
+    """Subject indices, target indices and property names of every spatial relation the anchors' geometry
+    satisfies; "near" once per pair (it is symmetric), the directed relations both ways."""
+    none = (np.zeros(0, int), np.zeros(0, int), np.zeros(0, str))
+    if batch.n_nodes < 2:
+        return none
     pairs = context_edges(batch.node_ptr, batch.primitives, domain.context_range)
     if not len(pairs):
-        return []
-    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    out = []
-    for kind in RELATION_PROPERTIES:
-        if kind == "near":
-            out += [(int(a), int(b), kind) for a, b in pairs]  # symmetric: once per pair
-            continue
-        holds = relation_holds(batch, i, j, np.full(len(i), kind), context_range=domain.context_range,
-                               contact_tolerance=domain.contact_tolerance)
-        out += [(int(a), int(b), kind) for a, b in zip(i[holds], j[holds])]
-    return out
+        return none
+    directed = [k for k in RELATION_PROPERTIES if k != "near"]
+    i = np.tile(np.concatenate([pairs[:, 0], pairs[:, 1]]), len(directed))
+    j = np.tile(np.concatenate([pairs[:, 1], pairs[:, 0]]), len(directed))
+    kinds = np.repeat(directed, 2 * len(pairs))
+    holds = relation_holds(batch, i, j, kinds, context_range=domain.context_range,
+                           contact_tolerance=domain.contact_tolerance)
+    return (np.concatenate([pairs[:, 0], i[holds]]), np.concatenate([pairs[:, 1], j[holds]]),
+            np.concatenate([np.full(len(pairs), "near"), kinds[holds]]))
 
 
 def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: WriteContext, *, support: object = None,
                     min_probability: float = 0.01) -> list[str]:
-    """N-Triples lines that describe ``anchors`` (relations among them included), for ``context.graph``.
+    """N-Triples lines that describe ``anchors`` (relations among them included), for ``context.graph``. When the
+    domain has a support class and ``support`` is given, the support is an individual too (``support_iri``), and
+    the anchors standing on it are ``kbrec:isOn`` it.
 
     The class distribution is written as one ``kbrec:ClassProbability`` node per class with a probability of at
     least ``min_probability`` (the recognised class always); classes below it are taken as 0.
     """
-    from kbrec.geometry import Supports
-
     cls = {c.name: f"<{c.iri}>" for c in domain.classes}
     robot = f"<{context.robot_iri.value}>"
     activity = f"<{context.prefix}recognition/{context.robot}>"
@@ -139,6 +159,15 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
                 node = f"<{s[1:-1]}/p/{name}>"
                 lines += [f"{s} {k}hasClassProbability> {node} .", f"{node} {k}ofClass> {cls[name]} .",
                           f'{node} {k}probability> "{float(p)!r}"{dbl} .']
-    for i, j, kind in _relations(anchors, domain, support if support is not None else Supports.none(1)):
-        lines.append(f"{nodes[i]} {k}{RELATION_PROPERTIES[kind]}> {nodes[j]} .")
+    batch = anchor_batch(list(anchors), domain.class_names, support if support is not None else Supports.none(1))
+    i, j, kinds = _relations(batch, domain)
+    prop = {kind: f"{k}{name}>" for kind, name in RELATION_PROPERTIES.items()}
+    lines += [f"{nodes[a]} {prop[kind]} {nodes[b]} ." for a, b, kind in zip(i.tolist(), j.tolist(), kinds.tolist())]
+    if domain.support_class is not None and batch.supports.present[0]:
+        s = f"<{support_iri(context).value}>"
+        cx, cy, h = (float(v) for v in batch.supports.centre[0])
+        lines += [f"{s} {t} <{domain.support_class.iri}> .", f"{s} {t} <http://www.w3.org/2002/07/owl#NamedIndividual> .",
+                  f'{s} {k}centroidX> "{cx!r}"{dbl} .', f'{s} {k}centroidY> "{cy!r}"{dbl} .',
+                  f'{s} {k}centroidZ> "{h!r}"{dbl} .', f"{s} <{_PROV}wasAttributedTo> {robot} ."]
+        lines += [f"{nodes[a]} {k}isOn> {s} ." for a in _on_support(batch, domain).tolist()]
     return lines

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rdflib import Graph
 
 from kbrec import load_domain
 from kbrec._resources import ontologies_dir, shipped_ontology

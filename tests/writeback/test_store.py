@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 from rdflib import OWL, RDF, Graph, URIRef
 
 from kbrec import load_domain
 from kbrec._resources import shipped_ontology
-from kbrec.anchoring import Anchor, Detections, World, train_crf, train_matcher
+from kbrec.anchoring import Detections, World, train_crf, train_matcher
 from kbrec.geometry import Camera
 from kbrec.kb import check_consistency, load_ontology
 from kbrec.synth import SceneGenerator
@@ -69,6 +68,54 @@ def test_a_second_write_replaces_the_robots_world_and_leaves_others(tabletop, wo
     assert [r["n"] for r in store.query(count)] == [3, 5]
 
 
+def test_the_support_is_an_individual_and_what_stands_on_it_is_on_it(tabletop, world) -> None:
+    from kbrec.writeback import support_iri
+
+    store = WorldStore()
+    ctx = WriteContext(world="cafe", robot="waiter1")
+    store.write(world.anchors(), tabletop, ctx, support=world.support)
+    table = support_iri(ctx).value
+    assert store.query("ASK { ?t a ?cls }", t=table, cls=T + "Table") == [{"ask": True}]
+    on_table = {r["a"].rsplit("/", 1)[1] for r in store.query(PREFIX + "SELECT ?a ?t WHERE { ?a kbrec:isOn ?t }", t=table)}
+    standing = {a.id for a in world.anchors() if abs(a.centroid[2] - 0.5 * a.extents[2] - world.support.centre[0, 2]) < 0.02}
+    assert on_table and on_table <= {a.id for a in world.anchors()}
+    assert len(on_table & standing) >= 0.8 * len(standing)  # bottom at the table height and over its polygon
+    plain = WorldStore()  # without a support there is no table individual
+    plain.write(world.anchors(), tabletop, ctx)
+    assert plain.query("ASK { ?t a ?cls }", t=table, cls=T + "Table") == [{"ask": False}]
+
+
+def _triples(store: WorldStore, graph: str) -> set[tuple[str, str, str]]:
+    return {(str(s), str(p), str(o)) for s, p, o in store.graph(graph)}
+
+
+@pytest.mark.parametrize("renamed", [False, True])
+def test_incremental_and_full_rewrites_leave_exactly_what_a_fresh_write_would(tmp_path, tabletop, world, renamed) -> None:
+    """The store writes an empty graph by loading, a small change as a difference and a large one whole; whichever
+    it picks, the graph must end up equal to a fresh write of the new anchors (also after a restart)."""
+    anchors = world.anchors()
+    later = [dataclasses.replace(anchors[0], centroid=(anchors[0].centroid[0] + 0.01, *anchors[0].centroid[1:]),
+                                 last_seen=9.0)] + anchors[1:-1]  # one moved and seen again, the last one retired
+    if renamed:  # every anchor new: the difference is larger than the new world
+        later = [dataclasses.replace(a, id=f"{a.id}-b") for a in later]
+    ctx = WriteContext(robot="r1")
+    store = WorldStore(tmp_path / "kb")
+    first = store.write(anchors, tabletop, ctx, support=world.support)
+    assert first.changed == first.quads
+    second = store.write(later, tabletop, ctx, support=world.support)
+    assert (second.changed < second.quads) != renamed
+    fresh = WorldStore()
+    fresh.write(later, tabletop, ctx, support=world.support)
+    assert _triples(store, ctx.graph.value) == _triples(fresh, ctx.graph.value)
+    del store
+    reopened = WorldStore(tmp_path / "kb")  # knows nothing of what it wrote before: replaces the graph whole
+    third = reopened.write(anchors, tabletop, ctx, support=world.support)
+    assert third.changed == third.quads
+    fresh = WorldStore()
+    fresh.write(anchors, tabletop, ctx, support=world.support)
+    assert _triples(reopened, ctx.graph.value) == _triples(fresh, ctx.graph.value)
+
+
 def test_invalid_anchors_are_refused_and_nothing_is_written(tabletop, world) -> None:
     store = WorldStore()
     good = world.anchors()
@@ -108,6 +155,22 @@ def test_bound_values_cannot_inject_sparql(tabletop, world) -> None:
     with pytest.raises(KbrecError, match="not a valid IRI"):
         store.query(query, cls="http://x> } DROP ALL {")
     assert len(store) > 0
+
+
+def test_bindings_constrain_projected_unprojected_and_aggregated_variables_alike(tabletop, world) -> None:
+    store = WorldStore()
+    store.write(world.anchors(), tabletop)
+    store.add_ontology(tabletop)
+    cls = max({a.class_name for a in world.anchors()}, key=lambda c: sum(a.class_name == c for a in world.anchors()))
+    expected = sorted(a.id for a in world.anchors() if a.class_name == cls)
+    pattern = "{ ?a a kbrec:Anchor , ?type . ?type rdfs:subClassOf* ?cls }"
+    rdfs = "PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
+    projected = store.query(PREFIX + rdfs + f"SELECT ?a ?cls WHERE {pattern}", cls=T + cls)  # substituted
+    hidden = store.query(PREFIX + rdfs + f"SELECT ?a WHERE {pattern}", cls=T + cls)  # VALUES in the group
+    count = store.query(PREFIX + rdfs + f"SELECT (COUNT(DISTINCT ?a) AS ?n) WHERE {pattern}", cls=T + cls)
+    assert sorted({r["a"].rsplit("/", 1)[1] for r in projected}) == expected
+    assert sorted({r["a"].rsplit("/", 1)[1] for r in hidden}) == expected
+    assert count == [{"n": len(expected)}]  # bound before the count, not joined after it
 
 
 def test_the_on_disk_store_survives_a_restart(tmp_path, tabletop, world) -> None:
