@@ -42,7 +42,7 @@ examples:
   kbrec segment table.ply -o segments.jsonl   point cloud -> primitives (patches, boxes, the table top)
   kbrec recognize model.npz --cloud table.ply segment and recognise, with labels and probabilities
   kbrec simulate --plot frame.png             the waiter robot: anchoring, context beyond the view, Table I
-  kbrec demo                                  the main job: validate and describe every shipped domain
+  kbrec demo                                  the main job: the waiter robot's whole story, with a report
 
 Run 'kbrec COMMAND --help' for a command's options.
 """
@@ -282,7 +282,11 @@ def _cmd_cv(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kbrec.demo import run_demo
 
-    return run_demo(domains=args.domain or list(SHIPPED_DOMAINS), reasoner=args.reasoner)
+    try:
+        return run_demo(args.domain, report=args.report, reasoner=args.reasoner, stops=args.stops, quick=args.quick)
+    except KbrecError as exc:
+        print(f"kbrec demo: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -419,11 +423,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_query_command(sub)
 
-    p = sub.add_parser("demo", help="the main job: validate every shipped ontology and print its domain model",
-                       description="Run kbrec's main job on the shipped domains. At this stage it loads, validates and describes\n"
-                                   "each ontology; later stages add scene synthesis, training and recognition.",
+    p = sub.add_parser("demo", help="the main job: the whole story on one domain (tabletop: the waiter robot)",
+                       description="The whole story on one domain, on the embedded store, with nothing to download\n"
+                                   "(about 2 minutes on 2 cores for the tabletop):\n"
+                                   "  1. what the ontology knows (validated: SHACL + OWL reasoner + domain model);\n"
+                                   "  2. train the point recogniser on rendered synthetic objects and the CRF on\n"
+                                   "     synthetic scenes, from the ontology alone;\n"
+                                   "  3. drive the waiter robot around a table it has never seen, frame by frame;\n"
+                                   "  4. write the recognised table into the knowledge base, reason over it, and ask\n"
+                                   "     which place settings are incomplete (SPARQL and the Python API);\n"
+                                   "  5. write a report folder: frame pictures, confusion matrices, report.json,\n"
+                                   "     world.owl (opens in Protege), the SPARQL queries, the store itself.\n"
+                                   "Office and home tell the same story with rooms instead of a robot's world model.",
+                       epilog="examples:\n  kbrec demo\n  kbrec demo --report /tmp/cafe --stops 12\n"
+                              "  kbrec demo --domain office\n"
+                              "  kbrec query --store demo-report/store demo-report/queries/incomplete-place-settings.rq",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--domain", action="append", choices=list(SHIPPED_DOMAINS), help="only this domain (repeatable)")
+    p.add_argument("--domain", choices=list(SHIPPED_DOMAINS), default="tabletop", help="the domain (default tabletop)")
+    p.add_argument("--report", default="demo-report", metavar="DIR",
+                   help="folder for the report and the store (default demo-report)")
+    p.add_argument("--stops", type=int, default=8, help="frames of the waiter robot around the table (default 8)")
+    p.add_argument("--quick", action="store_true", help="train on fewer frames and scenes (a smoke test, ~40 s)")
     p.add_argument("--reasoner", choices=["auto", "hermit", "owlrl", "none"], default="auto", help=reasoner_help)
     p.set_defaults(func=_cmd_demo)
     return parser

@@ -1,84 +1,325 @@
-"""``kbrec demo``: the main job. For now: load, validate and describe every shipped domain ontology, sample synthetic
-scenes, and render and segment one synthetic depth frame per domain."""
+"""``kbrec demo``: the whole story on one domain, on the embedded store, with nothing to download.
+
+Tabletop (the default): know the ontology; train everything from it; drive the waiter robot around a table it has
+never seen (rendered frames, segmentation, local confidences, anchoring, joint recognition); write the recognised
+table back, reason over it, and ask which place settings are incomplete and what they lack, in SPARQL and in Python;
+write a report directory. Office and home tell the same story without the robot's anchoring (frames of new rooms
+are segmented and recognised one by one) and without place settings.
+"""
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from kbrec._atomic import atomic_write
 from kbrec._errors import KbrecError, ReasonerUnavailableWarning
+from kbrec._resources import ontologies_dir
 from kbrec.domain import DomainModel, describe
-from kbrec.features import FeatureExtractor
-from kbrec.synth import SceneGenerator
-from kbrec.validation import validate
 
-__all__ = ["run_demo"]
+__all__ = ["run_demo", "REPORT_SCHEMA", "incomplete_place_settings"]
 
+REPORT_SCHEMA = Path(__file__).with_name("demo-report.schema.json")
+"""JSON Schema of the report's ``report.json``."""
 
-def run_demo(domains: list[str], *, reasoner: str = "auto") -> int:
-    """Validate and describe each domain; print a summary. Returns the exit code (0 when all are clean)."""
-    status = 0
-    summary = []
-    for i, name in enumerate(domains, 1):
-        print(f"[{i}/{len(domains)}] {name}: loading, validating (SHACL shapes + OWL reasoner) ...", file=sys.stderr, flush=True)
-        start = time.perf_counter()
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", ReasonerUnavailableWarning)
-                report = validate(name, reasoner=reasoner)  # type: ignore[arg-type]
-            for w in caught:
-                print(f"  note: {w.message}", file=sys.stderr)
-        except KbrecError as exc:
-            print(f"  error: {exc}", file=sys.stderr)
-            status = 2
-            continue
-        seconds = time.perf_counter() - start
-        print(report.format())
-        print()
-        if report.domain is not None:
-            print(describe(report.domain))
-            print()
-            print(_synthesis(report.domain))
-            print(_perception(report.domain))
-            print()
-        if not report.conforms:
-            status = max(status, 1)
-        reasoner_name = report.reasoner.reasoner if report.reasoner else "no reasoner"
-        summary.append(f"  {name:<9} {'clean' if report.conforms else 'PROBLEMS':<9} {reasoner_name:<8} {seconds:5.2f} s")
-    print("Summary:")
-    print("\n".join(summary))
-    return status
+T = "https://w3id.org/kbrec/ontologies/tabletop#"
 
 
-def _synthesis(domain: DomainModel, n_scenes: int = 1500) -> str:
-    """Sample synthetic scenes with all features and say what came out."""
+def run_demo(domain: str = "tabletop", *, report: str | Path = "demo-report", reasoner: str = "auto", stops: int = 8,
+             quick: bool = False, out: Callable[[str], None] = print) -> int:
+    """Run the story for ``domain`` and write the report into ``report``; returns the exit code.
+
+    ``quick`` trains on fewer rendered frames and scenes (the end-to-end test's shortened demo).
+    """
+    from kbrec.validation import validate
+
+    folder = Path(report)
+    if folder.exists() and not folder.is_dir():
+        raise KbrecError(f"{folder}: exists and is not a folder; give --report a folder for the demo's files")
+    folder.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    out(f"[1/5] What the {domain} ontology knows")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ReasonerUnavailableWarning)
+        validation = validate(domain, reasoner=reasoner)  # type: ignore[arg-type]
+    for w in caught:
+        out(f"  note: {w.message}")
+    out(_indent(validation.format()))
+    if validation.domain is None or not validation.conforms:
+        out("  the ontology has problems (above); fix them first")
+        return 1
+    model = validation.domain
+    out(_indent(describe(model)))
+    story = _tabletop if model.support_class is not None and "Plate" in model.class_names else _rooms
+    data = story(model, folder, reasoner=reasoner, stops=stops, quick=quick, out=out)
+    data.update(format="kbrec-demo-report", domain=domain, total_seconds=round(time.perf_counter() - started, 2))
+    _write_json(folder / "report.json", data)
+    out(f"\nReport: {folder}/ ({', '.join(sorted(data['files']))}, report.json); "
+        f"{data['total_seconds']:.0f} s in all")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------------- tabletop
+def _tabletop(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quick: bool,
+              out: Callable[[str], None]) -> dict[str, Any]:
+    from kbrec.evaluation import evaluate_labels, write_plots
+    from kbrec.simulation import plot_frame, tell_waiter_story, train_waiter_models
+    from kbrec.writeback import WorldStore, WriteContext, export_owl
+
+    sizes = dict(local_scenes=12, bank_scenes=4, crf_scenes=300) if quick else \
+        dict(local_scenes=40, bank_scenes=12, crf_scenes=1000)
+    out(f"\n[2/5] Training from the ontology alone: the point recogniser on {2 * sizes['local_scenes']} rendered "
+        f"frames of synthetic tables, the matcher and the CRF on {sizes['crf_scenes']} synthetic scenes")
+    models = train_waiter_models(domain, **sizes, random_state=0, progress=lambda m: out(f"  {m} ..."))
+    for what, seconds in models.seconds.items():
+        out(f"  {what}: {seconds:.1f} s")
+
+    out(f"\n[3/5] The waiter robot around a table it has never seen: {stops} stops, each frame rendered, segmented, "
+        "recognised locally, anchored, and recognised jointly")
+    story = tell_waiter_story(domain, models, stops=stops, pictures=(0, stops // 2, stops - 1),
+                              on_frame=lambda r: out("  " + r.format()))
+    full, local = story.accuracy("full"), story.accuracy("local")
+    out(f"  {len(story.truth)} detections of true objects: local recogniser alone {100 * local:.1f} %, "
+        f"full system (CRF + anchoring + local confidences) {100 * full:.1f} %")
+    out(f"  the world holds {len(story.world)} anchors for the table's {int(story.batch.node_ptr[1])} objects")
+
+    out("\n[4/5] The recognised table in the knowledge base")
+    store = WorldStore(folder / "store")
+    ctx = WriteContext(world="demo", robot="waiter", model="kbrec demo (CRF + point recogniser)")
+    written = store.write(story.world.anchors(), domain, ctx, support=story.world.support)
+    store.add_ontology(domain)
+    out(f"  wrote {written.anchors} anchors ({written.quads} statements, SHACL-checked) into {folder / 'store'} "
+        f"in {written.seconds:.2f} s")
+    reasoning = _reason(domain, store, ctx, reasoner, out)
+    query = (ontologies_dir() / "queries" / "incomplete-place-settings.rq").read_text()
+    sparql = sorted((r["plate"].rsplit("/", 1)[1], r["lacks"]) for r in store.query(query))
+    python = incomplete_place_settings(story.world)
+    truth = _true_incomplete_settings(story, domain, query)
+    out("  incomplete place settings (SPARQL, incomplete-place-settings.rq):")
+    for plate, lacks in sparql:
+        real = story.owner.get(plate, "?")
+        out(f"    {plate} (true object {real}) lacks {lacks}")
+    if not sparql:
+        out("    none")
+    out(f"  the Python API agrees: {'yes' if python == sparql else 'NO: ' + repr(python)}")
+    robot_view = sorted((story.owner.get(p, ""), lacks) for p, lacks in sparql)
+    agree = len(set(robot_view) & set(truth))
+    out(f"  the simulation's truth: {len(truth)} gap(s) in the place settings "
+        f"({', '.join(f'{p} lacks {what}' for p, what in truth) or 'none'}); the robot names {agree} of them")
+
+    out("\n[5/5] The report")
+    files = {}
+    for shot in story.pictures:
+        name = f"frame-{shot['index'] + 1:02d}.png"
+        plot_frame(shot, folder / name)
+        files[name] = "top-down picture of a frame: anchors in / out of view, context edges, labels"
+    names = domain.class_names
+    for which, predicted, sub in (("full", story.full, "."), ("local", story.local, "local")):
+        evaluation = evaluate_labels(story.truth, predicted, names)
+        title = f"{'full system' if which == 'full' else 'local recogniser alone'}: {100 * evaluation.micro_precision:.1f} %"
+        for path in write_plots(evaluation, folder / sub, title=title):
+            files[str(path.relative_to(folder))] = f"{which}: " + ("confusion matrix" if "confusion" in path.name
+                                                                  else "per-class precision and recall")
+    export_owl(store, domain, folder / "world.owl", ctx)
+    files["world.owl"] = "the written-back table as an OWL ontology importing tabletop.owl (opens in Protégé)"
+    files.update(_queries(folder, query))
+    return {"seconds": {k: round(v, 2) for k, v in models.seconds.items()},
+            "accuracy": {"local": local, "full": full, "detections": int(len(story.truth))},
+            "frames": [_frame_json(r) for r in story.frames],
+            "anchors": len(story.world), "objects": int(story.batch.node_ptr[1]),
+            "reasoner": reasoning,
+            "incomplete_place_settings": {
+                "sparql": [{"anchor": p, "true_object": story.owner.get(p, ""), "lacks": what} for p, what in sparql],
+                "python_agrees": python == sparql,
+                "truth": [{"object": p, "lacks": what} for p, what in truth]},
+            "files": files}
+
+
+def incomplete_place_settings(world: Any) -> list[tuple[str, str]]:
+    """The waiter's question through the Python API: (plate anchor id, what it lacks) for every recognised plate
+    without a fork to its left or a knife to its right; the same closed-world reading as the SPARQL query."""
+    anchors = world.anchors()
+    out = []
+    for plate in (a for a in anchors if a.class_name == "Plate"):
+        for cls, side, other_side, what in (("Fork", "left", "right", "a fork to its left"),
+                                            ("Knife", "right", "left", "a knife to its right")):
+            beside = any(a.class_name == cls for a in world.related(plate.id, side))
+            seen_from = any(plate.id in {x.id for x in world.related(a.id, other_side)}
+                            for a in anchors if a.class_name == cls)
+            if not (beside or seen_from):
+                out.append((plate.id, what))
+    return sorted(out)
+
+
+def _true_incomplete_settings(story: Any, domain: DomainModel, query: str) -> list[tuple[str, str]]:
+    """The same question asked of the simulated table's true objects (true classes and boxes)."""
+    from kbrec.writeback import WorldStore, WriteContext
+
+    truth = WorldStore()
+    truth.write(story.true_anchors(), domain, WriteContext(world="demo", robot="truth"), support=story.batch.supports)
+    return sorted((r["plate"].rsplit("/", 1)[1], r["lacks"]) for r in truth.query(query))
+
+
+def _reason(domain: DomainModel, store: Any, ctx: Any, reasoner: str, out: Callable[[str], None],
+            what: str = "the recognised table") -> dict[str, Any]:
+    from kbrec.kb import check_consistency, load_ontology
+
+    if reasoner == "none":
+        out("  reasoner: skipped (--reasoner none)")
+        return {"reasoner": None, "consistent": None, "complete_place_settings": []}
+    try:
+        result = check_consistency(load_ontology(domain.source), reasoner=reasoner,  # type: ignore[arg-type]
+                                   extra=store.graph(ctx.graph.value))
+    except KbrecError as exc:
+        out(f"  reasoner: not run ({exc})")
+        return {"reasoner": None, "consistent": None, "complete_place_settings": []}
+    complete = sorted(iri.rsplit("/", 1)[1] for iri, types in result.inferred_types.items()
+                      if T + "CompletePlaceSetting" in types)
+    settings = f"; complete place settings it classified: {', '.join(complete) or 'none'}" if "Plate" in domain.class_names else ""
+    out(f"  {result.reasoner}: domain ontology + {what} {'consistent' if result.consistent else 'INCONSISTENT'} "
+        f"({result.seconds:.1f} s){settings}")
+    return {"reasoner": result.reasoner, "consistent": result.consistent, "complete_place_settings": complete}
+
+
+# ---------------------------------------------------------------------------------------------------- office, home
+def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quick: bool,
+           out: Callable[[str], None]) -> dict[str, Any]:
+    from kbrec.anchoring import train_crf
+    from kbrec.evaluation import evaluate_labels, write_plots
+    from kbrec.perception import label_segments, match_truth, render_scene, scene_camera
+    from kbrec.synth import SceneGenerator
+    from kbrec._pipeline import recognition_anchors, recognize_cloud
+    from kbrec.writeback import WorldStore, WriteContext, export_owl
+
+    n_scenes = 300 if quick else 1500
+    out(f"\n[2/5] Training the CRF on {n_scenes} synthetic scenes generated from the ontology")
     start = time.perf_counter()
-    batch = SceneGenerator(domain, random_state=0).sample(n_scenes)
-    graph = FeatureExtractor(domain).transform(batch)
-    seconds = time.perf_counter() - start
-    counts = {name: 0 for name in domain.class_names}
-    for label in batch.labels:
-        counts[domain.class_names[label]] += 1
-    top = ", ".join(f"{name} {count}" for name, count in sorted(counts.items(), key=lambda kv: -kv[1]))
-    return (f"Synthetic scenes: {n_scenes} scenes, {batch.n_nodes} objects, {len(graph.edges)} edges, "
-            f"{graph.node_features.shape[1]} unary + {graph.edge_features.shape[1]} pairwise features "
-            f"(feature set {FeatureExtractor(domain).feature_set.notation}) in {seconds:.2f} s\n  objects: {top}")
+    model = train_crf(domain, n_scenes=n_scenes, random_state=0)
+    train_s = time.perf_counter() - start
+    out(f"  {train_s:.1f} s")
+    frames = max(1, min(stops, 4 if quick else 6))
+    out(f"\n[3/5] {frames} new synthetic rooms, each rendered as a depth frame, segmented and recognised")
+    batch = SceneGenerator(domain, random_state=101).sample(frames)
+    store = WorldStore(folder / "store")
+    truth, predicted, records, files = [], [], [], {}
+    written = 0
+    for k in range(frames):
+        frame = render_scene(batch, domain, scene_camera(batch, k, azimuth=0.7 * k), scene=k, random_state=k)
+        recognition = recognize_cloud(frame.cloud, domain, model, transform=np.eye(4))  # rendered in the world frame
+        quality = match_truth(recognition.segmentation, frame.visible_points)
+        labels = label_segments(recognition.segmentation, quality, batch, k).labels
+        scored = labels >= 0
+        truth += labels[scored].tolist()
+        predicted += recognition.scene.labels[scored].tolist()
+        counts = np.bincount(recognition.scene.labels, minlength=len(domain.class_names)) if scored.size else []
+        seen = ", ".join(f"{n} {c}" for c, n in zip(domain.class_names, counts) if n) or "nothing"
+        right = int((recognition.scene.labels[scored] == labels[scored]).sum())
+        out(f"  room {k + 1}: {len(frame.cloud)} points -> {recognition.scene.n_nodes} primitives: {seen}; "
+            f"{right} of {int(scored.sum())} matched primitives right")
+        records.append({"index": k, "points": len(frame.cloud), "primitives": int(recognition.scene.n_nodes),
+                        "scored": int(scored.sum()), "correct": right})
+        if k == 0:
+            _room_picture(recognition, domain, folder / "room-1.png")
+            files["room-1.png"] = "the first room from above: each primitive's points in the colour of its recognised class"
+        report = store.write(recognition_anchors(recognition), domain, WriteContext(world="demo", robot=f"room{k + 1}"))
+        written += report.anchors
+    accuracy = float(np.mean(np.array(truth) == np.array(predicted))) if truth else float("nan")
+    out(f"  {len(truth)} primitives that match a true object: {100 * accuracy:.1f} % recognised right")
+
+    out("\n[4/5] The recognised rooms in the knowledge base")
+    store.add_ontology(domain)
+    query = _per_class_query(domain)
+    rows = store.query(query)
+    out(f"  {written} recognised objects written into {folder / 'store'}; per class (SPARQL, subclasses included):")
+    for r in rows:
+        out(f"    {r['cls'].rsplit('#', 1)[1]:<16} {r['n']}")
+    reasoning = _reason(domain, store, WriteContext(world="demo", robot="room1"), reasoner, out, "the first room's objects")
+
+    out("\n[5/5] The report")
+    evaluation = evaluate_labels(np.array(truth, np.int64), np.array(predicted, np.int64), domain.class_names)
+    for path in write_plots(evaluation, folder, title=f"{domain.name}: {100 * evaluation.micro_precision:.1f} %"):
+        files[path.name] = "confusion matrix" if "confusion" in path.name else "per-class precision and recall"
+    export_owl(store, domain, folder / "world.owl", WriteContext(world="demo", robot="room1"))
+    files["world.owl"] = "the first room's recognised objects as an OWL ontology importing the domain ontology"
+    files.update(_queries(folder, query, name="objects-per-class.rq"))
+    return {"seconds": {"CRF": round(train_s, 2)},
+            "accuracy": {"full": accuracy, "detections": len(truth)},
+            "frames": records, "anchors": written, "objects": int(batch.n_nodes), "reasoner": reasoning,
+            "files": files}
 
 
-def _perception(domain: DomainModel) -> str:
-    """Render one synthetic scene as a depth frame, segment it, and score the segments against the ground truth."""
-    import numpy as np
+def _room_picture(recognition: Any, domain: DomainModel, path: Path) -> None:
+    """Top-down scatter of a segmented room, coloured by the recognised class of each primitive."""
+    import matplotlib
 
-    from kbrec.perception import default_params, match_truth, render_scene, scene_camera, segment
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-    batch = SceneGenerator(domain, random_state=1).sample(1)
-    start = time.perf_counter()
-    frame = render_scene(batch, domain, scene_camera(batch, 0), random_state=0)
-    render_s = time.perf_counter() - start
-    params = default_params(domain)
-    seg = segment(frame.cloud, params, transform=np.eye(4))
-    found, total = match_truth(seg, frame.visible_points).recovered(200)
-    return (f"Perception: rendered a {len(frame.cloud)}-point depth frame of one synthetic scene in {render_s:.2f} s; "
-            f"segmented it ({params.mode}) into {seg.n_segments} primitives in {seg.seconds:.2f} s; {found} of {total} "
-            f"objects with >= 200 visible points came out as one primitive")
+    seg = recognition.segmentation
+    points, segment = seg.cloud.points, seg.segment_of
+    labels = recognition.scene.labels
+    fig, ax = plt.subplots(figsize=(8, 7), dpi=100)
+    ax.scatter(points[segment < 0, 0], points[segment < 0, 1], s=0.3, color="#dddddd", rasterized=True)
+    colours = plt.get_cmap("tab20")
+    for k, name in enumerate(domain.class_names):
+        mine = np.isin(segment, np.flatnonzero(labels == k))
+        if mine.any():
+            ax.scatter(points[mine, 0], points[mine, 1], s=0.5, color=colours(k % 20), label=name, rasterized=True)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{domain.name}: primitives by recognised class (grey: in no primitive)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), markerscale=12, fontsize=8)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, format="png")
+    plt.close(fig)
+
+
+def _per_class_query(domain: DomainModel) -> str:
+    root = domain.classes[0].iri.rsplit("#", 1)[0]
+    return ("PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>\n"
+            "PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
+            "# How many recognised objects of each class of the domain (subclasses included)?\n"
+            "SELECT ?cls (COUNT(DISTINCT ?a) AS ?n) WHERE {\n"
+            "  ?a a kbrec:Anchor , ?type . ?type rdfs:subClassOf* ?cls .\n"
+            f"  FILTER(STRSTARTS(STR(?cls), \"{root}#\"))\n"
+            "} GROUP BY ?cls ORDER BY DESC(?n) ?cls")
+
+
+# ---------------------------------------------------------------------------------------------------- files
+def _queries(folder: Path, query: str, name: str = "incomplete-place-settings.rq") -> dict[str, str]:
+    (folder / "queries").mkdir(exist_ok=True)
+    with atomic_write(folder / "queries" / name, "w") as f:
+        f.write(query)
+    return {f"queries/{name}": "the SPARQL query the demo asked (kbrec query --store STORE FILE.rq)"}
+
+
+def _frame_json(record: Any) -> dict[str, Any]:
+    return {"index": record.index, "detections": record.detections, "context": record.context,
+            "anchors": record.anchors, "new": record.new, "retired": record.retired,
+            "recognised": [{"anchor": a, "class": c, "probability": p} for a, c, p in record.recognised]}
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    import jsonschema
+
+    clean = json.loads(json.dumps(data, default=float, allow_nan=True).replace("NaN", "null"))
+    jsonschema.validate(clean, json.loads(REPORT_SCHEMA.read_text()))
+    with atomic_write(path, "w") as f:
+        json.dump(clean, f, indent=2)
+
+
+def _indent(text: str) -> str:
+    return "\n".join("  " + line for line in text.splitlines())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_demo())

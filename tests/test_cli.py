@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from kbrec.cli import main
-
-from .conftest import requires_java
 
 K = "https://w3id.org/kbrec/ontologies/core#"
 
@@ -76,21 +72,12 @@ def test_validate_json(mutated, capsys) -> None:
     assert report["conforms"] is False and report["problems"][0]["file"] == "office.owl"
 
 
-@requires_java
-def test_console_script_demo_runs_end_to_end() -> None:
-    done = subprocess.run([sys.executable, "-m", "kbrec.cli", "demo"], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    for name in ("office", "home", "tabletop"):
-        assert f"Domain {name}" in done.stdout
-    assert "Summary:" in done.stdout and "HermiT" in done.stdout
-
-
 def test_synth_writes_a_scene_file(tmp_path, capsys) -> None:
     from kbrec.scenes import read_scenes
 
     out = tmp_path / "office.jsonl"
     assert main(["synth", "office", "-n", "120", "--seed", "4", "-o", str(out), "-q"]) == 0
-    assert f"wrote 120 scenes" in capsys.readouterr().out
+    assert "wrote 120 scenes" in capsys.readouterr().out
     batch = read_scenes(out)
     assert batch.n_scenes == 120 and batch.class_names[0] == "ChairBackRest"
     again = tmp_path / "again.jsonl"

@@ -385,6 +385,11 @@ class World:
         """What is within the context range of the anchor."""
         return related(self, anchor_id, "near")
 
+    def related(self, anchor_id: str, relation: str) -> list[Anchor]:
+        """Anchors standing in ``relation`` (on, under, near, left, right, behind, front) to the anchor: "left" are
+        those to its left, seen from the support border nearest it."""
+        return related(self, anchor_id, relation)
+
     def nearest(self, class_name_or_iri: str, point: tuple[float, float, float], *,
                 min_probability: float = 0.5) -> tuple[Anchor, float] | None:
         """The nearest anchor of the class to ``point`` and its distance, or None."""

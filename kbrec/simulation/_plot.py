@@ -59,6 +59,8 @@ def plot_frame(frame: dict[str, Any], path: str | Path, *, title: str | None = N
     ax.plot([], [], color="#999999", lw=1, label="context edges (CRF)")
     ax.set_aspect("equal")
     pts = np.array([a.centroid[:2] for a in anchors] + [cam]) if anchors else cam[None]
+    if support.present[0]:  # the whole table in the picture
+        pts = np.concatenate([pts, support.vertices(0)])
     lo, hi = pts.min(axis=0) - 0.25, pts.max(axis=0) + 0.25
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
