@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 import time
 
 import numpy as np
@@ -114,27 +115,31 @@ def main() -> None:
     rng = np.random.default_rng(0)
     ten_k = anchors(domain, 10_000, rng, tables=667)  # 15 objects per table, as in the synthetic scenes
     ctx = WriteContext(robot="r1")
-    first = median_seconds(lambda: WorldStore().write(ten_k, domain, ctx), 5)
-    store = WorldStore()
     renamed = [dataclasses.replace(a, id=f"{a.id}-b") for a in ten_k]
-    store.write(ten_k, domain, ctx)
-    worlds = iter([renamed, ten_k] * 5)
-    full = median_seconds(lambda: store.write(next(worlds), domain, ctx), 5, warmup=0)
     step = [dataclasses.replace(a, centroid=(a.centroid[0] + 0.005, *a.centroid[1:]), last_seen=11.0, observations=4)
             if i % 10 == 0 else a for i, a in enumerate(ten_k)]
-    store.write(ten_k, domain, ctx)
-    worlds = iter([step, ten_k] * 5)
-    reports = []
-    incremental = median_seconds(lambda: reports.append(store.write(next(worlds), domain, ctx)), 5, warmup=0)
     build = median_seconds(lambda: anchor_ntriples(ten_k, domain, ctx), 3)
+    print(f"1. write 10,000 anchors into the embedded store, median of 5 (target <= 1 s); building the statements "
+          f"(relations included) takes {build:.2f} s of each write:")
+    with tempfile.TemporaryDirectory() as tmp:
+        folders = iter(range(100))
+        for where, make in (("in memory", WorldStore), ("in a folder (journal + fsync)",
+                                                        lambda: WorldStore(f"{tmp}/{next(folders)}"))):
+            first = median_seconds(lambda: make().write(ten_k, domain, ctx), 5)
+            store = make()
+            store.write(ten_k, domain, ctx)
+            worlds = iter([renamed, ten_k] * 5)
+            full = median_seconds(lambda: store.write(next(worlds), domain, ctx), 5, warmup=0)
+            store.write(ten_k, domain, ctx)
+            worlds, reports = iter([step, ten_k] * 5), []
+            incremental = median_seconds(lambda: reports.append(store.write(next(worlds), domain, ctx)), 5, warmup=0)
+            print(f"   {where}: into an empty graph {first:.2f} s; replacing every anchor {full:.2f} s; after 10 % of "
+                  f"them moved {incremental:.2f} s ({reports[0].changed:,} of {reports[0].quads:,} statements changed)")
+            store.close()
     diffuse = anchors(domain, 10_000, np.random.default_rng(0), tables=667, alpha=0.15)
     first_diffuse = median_seconds(lambda: WorldStore().write(diffuse, domain, ctx), 5)
-    print(f"1. write 10,000 anchors ({len(store):,} statements) into the embedded store, median of 5 (target <= 1 s):\n"
-          f"   into an empty graph {first:.2f} s; replacing every anchor {full:.2f} s; after 10 % of them moved "
-          f"{incremental:.2f} s ({reports[0].changed:,} statements changed); building the statements (relations "
-          f"included) takes {build:.2f} s of each\n"
-          f"   with diffuse class distributions (4.4 classes per anchor instead of 2.7) into an empty graph: "
-          f"{first_diffuse:.2f} s")
+    print(f"   with diffuse class distributions (4.4 classes per anchor instead of 2.7), in memory, into an empty "
+          f"graph: {first_diffuse:.2f} s")
 
     print(f"   into a local oxigraph server (one update request over loopback): {server_write(ten_k, domain):.2f} s "
           "(target <= 5 s)")

@@ -236,7 +236,7 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
     out("\n[4/5] The recognised rooms in the knowledge base")
     store.add_ontology(domain)
     query = _per_class_query(domain)
-    rows = store.query(query)
+    rows = store.query(query, namespace=domain.classes[0].iri.rsplit("#", 1)[0] + "#")  # a literal, bound
     out(f"  {written} recognised objects written into {folder / 'store'}; per class (SPARQL, subclasses included):")
     for r in rows:
         out(f"    {r['cls'].rsplit('#', 1)[1]:<16} {r['n']}")
@@ -284,13 +284,13 @@ def _room_picture(recognition: Any, domain: DomainModel, path: Path) -> None:
 
 
 def _per_class_query(domain: DomainModel) -> str:
-    root = domain.classes[0].iri.rsplit("#", 1)[0]
+    """Objects per class of the domain; bind ``namespace`` (the domain's class namespace) when running it."""
     return ("PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>\n"
             "PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
             "# How many recognised objects of each class of the domain (subclasses included)?\n"
             "SELECT ?cls (COUNT(DISTINCT ?a) AS ?n) WHERE {\n"
             "  ?a a kbrec:Anchor , ?type . ?type rdfs:subClassOf* ?cls .\n"
-            f"  FILTER(STRSTARTS(STR(?cls), \"{root}#\"))\n"
+            "  FILTER(STRSTARTS(STR(?cls), STR(?namespace)))\n"
             "} GROUP BY ?cls ORDER BY DESC(?n) ?cls")
 
 

@@ -11,6 +11,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 from base64 import b64encode
+from pathlib import Path
 from typing import Any
 
 from rdflib import Graph
@@ -18,19 +19,51 @@ from rdflib import Graph
 from kbrec._errors import KbrecError
 from kbrec.writeback._store import StoreBackend
 
-__all__ = ["SparqlStore", "StoreUnavailableError", "oxigraph_executable"]
+__all__ = ["SparqlStore", "StoreUnavailableError", "config_path", "oxigraph_executable", "store_credentials"]
 
 
 def oxigraph_executable() -> str | None:
     """The ``oxigraph`` server installed with this Python (its scripts folder), else on the PATH, else None."""
     import shutil
     import sys
-    from pathlib import Path
 
     beside = Path(sys.executable).parent / "oxigraph"
     return str(beside) if beside.exists() else shutil.which("oxigraph")
 
 _TRANSIENT = {408, 429, 500, 502, 503, 504}
+
+
+def config_path() -> Path:
+    """``$KBREC_STORE_CONFIG``, else ``$XDG_CONFIG_HOME/kbrec/stores.toml`` (``~/.config/kbrec/stores.toml``)."""
+    if os.environ.get("KBREC_STORE_CONFIG"):
+        return Path(os.environ["KBREC_STORE_CONFIG"])
+    return Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config") / "kbrec" / "stores.toml"
+
+
+def store_credentials(url: str) -> tuple[str, str] | None:
+    """(user, password) for a server: ``KBREC_STORE_USER`` / ``KBREC_STORE_PASSWORD`` when set, else the config
+    file's table for the URL (``["http://host:7878"]`` with ``user`` and ``password``), else None.
+
+    The config file must be readable by its owner only (``chmod 600``), like an SSH key.
+    """
+    import tomllib
+
+    if os.environ.get("KBREC_STORE_USER"):
+        return os.environ["KBREC_STORE_USER"], os.environ.get("KBREC_STORE_PASSWORD", "")
+    path = config_path()
+    if not path.exists():
+        return None
+    if path.stat().st_mode & 0o077:
+        raise KbrecError(f"{path}: holds store passwords but others may read it; run chmod 600 {path}")
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8")).get(url.rstrip("/"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise KbrecError(f"{path}: is not valid TOML ({exc}); see the README's shared-store section") from None
+    if table is None:
+        return None
+    if not isinstance(table, dict) or not isinstance(table.get("user"), str) or not isinstance(table.get("password"), str):
+        raise KbrecError(f"{path}: the table for {url} needs user = \"...\" and password = \"...\" (strings)")
+    return table["user"], table["password"]
 
 
 class StoreUnavailableError(KbrecError, ConnectionError):
@@ -50,8 +83,8 @@ class SparqlStore(StoreBackend):
         ``backoff`` × 2^attempt seconds in between.
     timeout : float, default=30.0
     credentials : tuple of (user, password), optional
-        HTTP basic authentication. By default read from the environment (``KBREC_STORE_USER``,
-        ``KBREC_STORE_PASSWORD``), never from the command line; never printed or logged.
+        HTTP basic authentication. By default from :func:`store_credentials` (the environment, then the config
+        file), never from the command line; never printed or logged.
     """
 
     def __init__(self, url: str, *, query_url: str | None = None, update_url: str | None = None, retries: int = 4,
@@ -64,8 +97,11 @@ class SparqlStore(StoreBackend):
         self.query_url = query_url or f"{base}/query"
         self.update_url = update_url or f"{base}/update"
         self.retries, self.backoff, self.timeout = retries, backoff, timeout
-        if credentials is None and os.environ.get("KBREC_STORE_USER"):
-            credentials = (os.environ["KBREC_STORE_USER"], os.environ.get("KBREC_STORE_PASSWORD", ""))
+        if parsed.username or parsed.password:
+            raise KbrecError(f"{parsed.scheme}://{parsed.hostname}: the URL carries credentials, which would stay in the "
+                             "shell history; put them in KBREC_STORE_USER / KBREC_STORE_PASSWORD or the config file")
+        if credentials is None:
+            credentials = store_credentials(base)
         self._auth = None if credentials is None else "Basic " + b64encode(":".join(credentials).encode()).decode()
 
     def __repr__(self) -> str:  # never shows the credentials

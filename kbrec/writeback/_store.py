@@ -22,6 +22,7 @@ from kbrec._errors import KbrecError
 from kbrec._resources import shapes_dir
 from kbrec.anchoring import Anchor
 from kbrec.domain import DomainModel
+from kbrec.writeback._journal import Journal
 from kbrec.writeback._triples import WriteContext, anchor_ntriples
 
 __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT",
@@ -129,7 +130,10 @@ class StoreBackend:
         problems = check_anchors(anchors)
         if problems:
             raise WriteBackError(f"{len(problems)} problem(s); nothing was written:\n  " + "\n  ".join(problems[:20]))
-        lines = anchor_ntriples(anchors, domain, context, support=support)
+        try:
+            lines = anchor_ntriples(anchors, domain, context, support=support)
+        except ValueError as exc:  # an anchor of a class the domain lacks, an ontology IRI that is not valid
+            raise WriteBackError(f"{exc}; nothing was written") from None
         text = "\n".join(lines)
         use_shacl = len(anchors) <= SHACL_LIMIT if shacl is None else shacl
         if use_shacl:
@@ -202,30 +206,74 @@ def where_group_start(sparql: str) -> int:
 
 
 class WorldStore(StoreBackend):
-    """The embedded store: pyoxigraph in memory or on disk, no server.
+    """The embedded store: Oxigraph in memory, no server; with a folder, it is durable and survives restarts.
 
     Parameters
     ----------
     path : str or Path, optional
-        A directory for an on-disk store that survives restarts; None keeps it in memory (tests).
+        A folder that keeps the store: a snapshot and a journal of every write since (see ``_journal``), locked
+        against a second process. None keeps it in memory only (tests).
+
+    Attributes
+    ----------
+    notes : tuple of str
+        What opening the folder repaired (a transaction torn by a crash, dropped).
     """
 
     def __init__(self, path: str | Path | None = None) -> None:
         self.path = None if path is None else Path(path)
-        try:
-            self.store = Store(str(self.path)) if self.path is not None else Store()
-        except OSError as exc:
-            raise KbrecError(f"{self.path}: cannot open the store ({exc}); is another process holding it?") from None
+        self.store = Store()
         self._written: dict[str, set[str] | list[str]] = {}  # graph -> the statements this store last wrote
         self._lock = threading.Lock()
+        self._journal: Journal | None = None
+        self._lockfile = None
+        self.notes: tuple[str, ...] = ()
+        if self.path is not None:
+            self._open_folder(self.path)
+
+    def _open_folder(self, folder: Path) -> None:
+        import fcntl
+
+        if folder.exists() and not folder.is_dir():
+            raise KbrecError(f"{folder}: is a file, not a store folder; give a folder (it is created if missing)")
+        if (folder / "CURRENT").exists():
+            raise KbrecError(f"{folder}: holds an Oxigraph RocksDB store, not a kbrec store folder; give a new folder")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            self._lockfile = open(folder / ".lock", "a+")
+            fcntl.flock(self._lockfile, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise KbrecError(f"{folder}: another process has this store open; use a SPARQL server (--store "
+                             "http://...) for several processes, or wait for it to finish") from None
+        except OSError as exc:
+            raise KbrecError(f"{folder}: cannot open the store ({exc})") from None
+        self._journal = Journal(folder)
+        self._journal.open(self.store)
+        self.notes = tuple(self._journal.notes)
 
     def _update(self, sparql: str) -> None:
         self.store.update(sparql)
-        self._flush()
+        self._durable("update", "", sparql)
 
-    def _flush(self) -> None:
-        if self.path is not None:
-            self.store.flush()
+    def _durable(self, kind: str, graph: str, payload: str) -> None:
+        """Journal a transaction that has just been applied in memory; compact the journal when it has grown."""
+        if self._journal is None:
+            return
+        self._journal.append(kind, graph, payload)
+        if self._journal.needs_compaction():
+            self._journal.compact(self.store)
+
+    def close(self) -> None:
+        """Release the folder (also done when the store is garbage-collected or the process ends)."""
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+        if self._lockfile is not None:
+            self._lockfile.close()
+            self._lockfile = None
+
+    def __del__(self) -> None:
+        self.close()
 
     def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
         """Three ways to one transaction: an empty graph is loaded with the N-Triples parser (several times faster
@@ -238,7 +286,7 @@ class WorldStore(StoreBackend):
             if old is None and next(self.store.quads_for_pattern(None, None, None, graph), None) is None:
                 # atomic, like every load; lenient: the IRIs were validated when the anchors were checked
                 self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
-                self._flush()
+                self._durable("load", graph.value, text)
                 changed = len(lines)
             else:
                 new = set(lines)

@@ -71,6 +71,14 @@ class WriteContext:
         return NamedNode(f"{self.prefix}robot/{self.robot}")
 
 
+def _iri(iri: str, what: str) -> str:
+    """``<iri>`` for N-Triples and SPARQL, validated by pyoxigraph: an ontology's IRI can never become statements."""
+    try:
+        return str(NamedNode(iri))
+    except ValueError as exc:
+        raise ValueError(f"the {what} has the IRI {iri!r}, which is not a valid IRI ({exc}); fix it in the ontology") from None
+
+
 def anchor_iri(context: WriteContext, anchor_id: str) -> NamedNode:
     """The stable IRI of an anchor of ``context.robot``."""
     return NamedNode(f"{context.prefix}{context.robot}/{anchor_id}")
@@ -128,7 +136,7 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
     The class distribution is written as one ``kbrec:ClassProbability`` node per class with a probability of at
     least ``min_probability`` (the recognised class always); classes below it are taken as 0.
     """
-    cls = {c.name: f"<{c.iri}>" for c in domain.classes}
+    cls = {c.name: _iri(c.iri, f"class {c.name} of the domain {domain.name}") for c in domain.classes}
     robot = f"<{context.robot_iri.value}>"
     activity = f"<{context.prefix}recognition/{context.robot}>"
     t, dbl = "<http://www.w3.org/1999/02/22-rdf-syntax-ns#type>", "^^<http://www.w3.org/2001/XMLSchema#double>"
@@ -166,7 +174,7 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
     if domain.support_class is not None and batch.supports.present[0]:
         s = f"<{support_iri(context).value}>"
         cx, cy, h = (float(v) for v in batch.supports.centre[0])
-        lines += [f"{s} {t} <{domain.support_class.iri}> .", f"{s} {t} <http://www.w3.org/2002/07/owl#NamedIndividual> .",
+        lines += [f"{s} {t} {_iri(domain.support_class.iri, f'support class of the domain {domain.name}')} .", f"{s} {t} <http://www.w3.org/2002/07/owl#NamedIndividual> .",
                   f'{s} {k}centroidX> "{cx!r}"{dbl} .', f'{s} {k}centroidY> "{cy!r}"{dbl} .',
                   f'{s} {k}centroidZ> "{h!r}"{dbl} .', f"{s} <{_PROV}wasAttributedTo> {robot} ."]
         lines += [f"{nodes[a]} {k}isOn> {s} ." for a in _on_support(batch, domain).tolist()]

@@ -114,3 +114,60 @@ def test_credentials_come_from_the_environment_and_are_never_shown(monkeypatch) 
     monkeypatch.setenv("KBREC_STORE_PASSWORD", "s3cret")
     store = SparqlStore("http://127.0.0.1:1")
     assert store._auth and "s3cret" not in repr(store) and "waiter" not in repr(store)
+
+
+def _recording_server(status: int):
+    """A loopback HTTP endpoint that records the Authorization header it gets and answers ``status`` (401 or an
+    empty SPARQL JSON result): it checks what kbrec's client sends, not a SPARQL implementation."""
+    import http.server
+    import threading
+
+    seen: list[str | None] = []
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_POST(self) -> None:  # noqa: N802 - the http.server API
+            self.rfile.read(int(self.headers.get("Content-Length", 0)))
+            seen.append(self.headers.get("Authorization"))
+            body = b'{"head": {"vars": []}, "results": {"bindings": []}}' if status == 200 else b"who are you?"
+            self.send_response(status)
+            self.send_header("Content-Type", "application/sparql-results+json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), Handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server, seen
+
+
+def test_credentials_from_the_config_file_are_sent_and_never_shown(tmp_path, monkeypatch) -> None:
+    import base64
+
+    from kbrec._errors import KbrecError
+
+    monkeypatch.delenv("KBREC_STORE_USER", raising=False)
+    server, seen = _recording_server(200)
+    url = f"http://127.0.0.1:{server.server_address[1]}"
+    config = tmp_path / "stores.toml"
+    config.write_text(f'["{url}"]\nuser = "waiter"\npassword = "s3cret"\n')
+    monkeypatch.setenv("KBREC_STORE_CONFIG", str(config))
+    config.chmod(0o644)
+    with pytest.raises(KbrecError, match="others may read it; run chmod 600"):
+        SparqlStore(url)
+    config.chmod(0o600)
+    SparqlStore(url, retries=0).query("ASK {}")
+    assert seen[-1] == "Basic " + base64.b64encode(b"waiter:s3cret").decode()
+    server.shutdown()
+
+    denied, _ = _recording_server(401)
+    config.write_text(f'["http://127.0.0.1:{denied.server_address[1]}"]\nuser = "waiter"\npassword = "s3cret"\n')
+    config.chmod(0o600)
+    with pytest.raises(KbrecError) as refused:
+        SparqlStore(f"http://127.0.0.1:{denied.server_address[1]}", retries=0).query("ASK {}")
+    assert "401" in str(refused.value) and "s3cret" not in str(refused.value) and "waiter" not in str(refused.value)
+    denied.shutdown()
+    with pytest.raises(KbrecError, match="carries credentials"):
+        SparqlStore("http://waiter:s3cret@127.0.0.1:7878")

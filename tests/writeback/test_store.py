@@ -224,3 +224,14 @@ def test_with_the_ontology_in_the_store_queries_follow_the_class_hierarchy(table
     assert {iri.rsplit("/", 1)[1] for iri in tableware} == expected
     store.add_ontology(tabletop)  # a second copy replaces the first
     assert len({r["a"] for r in store.query(query, cls=T + "Tableware")}) == len(expected)
+
+
+def test_an_ontology_iri_cannot_inject_statements(tabletop, world) -> None:
+    """Class IRIs come from a user's ontology: one that is not a valid IRI is refused, never written as text."""
+    evil = dataclasses.replace(tabletop.classes[0], iri="http://x/a> <http://evil/p> <http://evil/o")
+    domain = dataclasses.replace(tabletop, classes=(evil, *tabletop.classes[1:]))
+    anchors = [dataclasses.replace(a, class_name=evil.name) for a in world.anchors()[:2]]
+    store = WorldStore()
+    with pytest.raises(WriteBackError, match="not a valid IRI"):
+        store.write(anchors, domain)
+    assert len(store) == 0
