@@ -65,6 +65,9 @@ class WorldParams:
     min_context_observations : int, default=2
         Out-of-view anchors join the scene graph only once seen this often (a one-off detection may be a fragment
         or noise).
+    change_log : int, default=10000
+        How many changes ``changed_since`` can look back over (each holds an anchor snapshot, about 3 KB; a
+        robot seeing 15 objects per frame logs 15 changes per frame).
     """
 
     gate: float = 0.25
@@ -77,6 +80,7 @@ class WorldParams:
     use_confidence: bool = True
     merge_overlap: float = 0.6
     min_context_observations: int = 2
+    change_log: int = 10_000
 
     def __post_init__(self) -> None:
         for name in ("gate", "max_unseen"):
@@ -258,7 +262,7 @@ class World:
         self._tracks: dict[str, int] = {}
         self._last_warnings: list[str] = []
         self._class_iri = {c.name: c.iri for c in domain.classes}
-        self._changes: deque[Change] = deque(maxlen=100_000)
+        self._changes: deque[Change] = deque(maxlen=self.params.change_log)
         self._subscribers: list[Callable[[Change], None]] = []
 
     # ------------------------------------------------------------------ queries
@@ -396,7 +400,7 @@ class World:
         return nearest(self, class_name_or_iri, point, min_probability=min_probability)
 
     def changed_since(self, t: float) -> list[Change]:
-        """Changes (new, updated, retired) from time ``t`` on; the log keeps the last 100,000."""
+        """Changes (new, updated, retired) from time ``t`` on; the log keeps the last ``params.change_log``."""
         return changed_since(self, t)
 
     def _fuse_support(self, det: Detections) -> None:

@@ -30,6 +30,8 @@ __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
 SHACL_LIMIT = 500
+REBUILD_CHURN = 200_000
+"""The in-memory store is rebuilt once this many statements (and at least twice its size) were written."""
 """Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
 ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
 
@@ -225,6 +227,7 @@ class WorldStore(StoreBackend):
         self.store = Store()
         self._written: dict[str, set[str] | list[str]] = {}  # graph -> the statements this store last wrote
         self._lock = threading.Lock()
+        self._churn = 0  # statements removed or added since the store was last rebuilt
         self._journal: Journal | None = None
         self._lockfile = None
         self.notes: tuple[str, ...] = ()
@@ -301,7 +304,18 @@ class WorldStore(StoreBackend):
                 written = new
             if "_:" not in text:  # blank nodes cannot be deleted by DATA, nor matched by label; replace those whole
                 self._written[graph.value] = written  # a list until a difference is first needed
+            self._churn += changed
+            if self._churn > max(REBUILD_CHURN, 2 * len(self.store)):
+                self._rebuild()
             return changed
+
+    def _rebuild(self) -> None:
+        """Copy the live statements into a fresh in-memory store. Oxigraph's in-memory store keeps every term it
+        has ever seen (each write brings new timestamps and probabilities): about 30 bytes per written statement
+        that a long-running robot would never get back. The copy costs one dump and load of the live store."""
+        fresh = Store()
+        fresh.load(self.store.dump(format=RdfFormat.N_QUADS), format=RdfFormat.N_QUADS)
+        self.store, self._churn = fresh, 0
 
     def _select_bound(self, sparql: str, terms: dict[str, NamedNode | Literal]) -> list[dict[str, Any]]:
         """Bound variables are substituted before evaluation (SEP-0007), so Oxigraph plans with them as constants:
