@@ -205,6 +205,47 @@ def train_points(args: argparse.Namespace, domain: Any) -> int:
     return EXIT_OK
 
 
+def train_with_confidences(args: argparse.Namespace, domain: Any) -> int:
+    """``kbrec train ONTOLOGY --local POINTS.npz``: a CRF that uses the point recogniser's confidences (Eq. 6).
+
+    The point recogniser is run on ``--bank-scenes`` rendered synthetic frames; what it said about each object,
+    and how much of the object its segment showed, is the observation bank. Every synthetic training object is
+    then "perceived" through the bank (a partial-view box and a confidence vector of its class), so the CRF learns
+    how far to trust both, as the world model uses it.
+    """
+    import time
+
+    from tqdm import tqdm
+
+    from kbrec.anchoring import ObservationBank, train_crf
+    from kbrec.features import FeatureExtractor
+    from kbrec.perception import PointCloudRecognizer, rendered_objects
+
+    local = PointCloudRecognizer.load(args.local, domain=domain)
+    start = time.perf_counter()
+    with tqdm(total=args.bank_scenes * 2, desc="rendering the confidence bank", unit="frame", disable=None,
+              file=sys.stderr) as bar:
+        held = rendered_objects(domain, args.bank_scenes, views=2, random_state=args.seed + 1, progress=bar.update)
+    bank = ObservationBank.from_rendered(domain.class_names, local.predict_proba(held.graphs), held)
+    bank_s = time.perf_counter() - start
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = train_crf(domain, n_scenes=args.n, bank=bank, random_state=args.seed, confidence="log",
+                          feature_set=args.features)
+    for w in caught:
+        if issubclass(w.category, UserWarning):
+            print(f"kbrec train: warning: {w.message}", file=sys.stderr)
+    feature_set = FeatureExtractor(domain, args.features).feature_set
+    path = model.save(args.output, domain=domain, feature_set=feature_set.notation)
+    print(f"trained a CRF with local confidences on {args.n} synthetic scenes of {domain.name} (seed {args.seed}), "
+          f"perceived through {args.local}")
+    print(f"  confidence bank: {len(bank.labels)} rendered objects from {args.bank_scenes * 2} frames in {bank_s:.1f} s; "
+          f"fit {time.perf_counter() - start:.1f} s")
+    print(f"  model written to {path}; use it with kbrec recognize {path} --cloud CLOUD --local {args.local}")
+    return EXIT_OK
+
+
 def add_perception_commands(sub: argparse._SubParsersAction) -> None:
     """Register render, segment and recognize."""
     raw = argparse.RawDescriptionHelpFormatter

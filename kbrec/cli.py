@@ -172,6 +172,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
         except KbrecError as exc:
             print(f"kbrec train: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+    if args.local:
+        from kbrec._cli_perception import train_with_confidences
+
+        if args.recognizer != "crf" or args.scenes:
+            print("kbrec train: --local trains a CRF on synthetic scenes; drop --recognizer / --scenes", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        try:
+            return train_with_confidences(args, load_domain(args.ontology))
+        except KbrecError as exc:
+            print(f"kbrec train: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     params = {}
     if args.recognizer == "crf":
         params = {"inference": args.inference, "tying": args.tying}
@@ -359,7 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="examples:\n  kbrec train office -n 1500 --seed 0 -o office.npz\n"
                               "  kbrec train office --features '#1' -o office-unary.npz\n"
                               "  kbrec train tabletop --scenes labelled.jsonl --recognizer local -o local.npz\n"
-                              "  kbrec train tabletop --recognizer points -n 120 -o points.npz")
+                              "  kbrec train tabletop --recognizer points -n 120 -o points.npz\n"
+                              "  kbrec train tabletop --local points.npz -n 1500 -o tabletop-conf.npz")
     p.add_argument("ontology", metavar="ONTOLOGY", help="ontology file or shipped domain name")
     source = p.add_mutually_exclusive_group()
     source.add_argument("--scenes", metavar="FILE", help="labelled scene file to train on (instead of synthetic scenes)")
@@ -370,6 +382,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="crf (default), local, points (the point-cloud recogniser, trained on rendered synthetic frames), "
                         "or an installed plugin's name")
     p.add_argument("--views", type=int, default=2, help="points: camera views rendered per synthetic scene (default: 2)")
+    p.add_argument("--local", metavar="POINTS.npz",
+                   help="train the CRF to use this point recogniser's confidences (renders a confidence bank first)")
+    p.add_argument("--bank-scenes", type=int, default=20, metavar="N",
+                   help="with --local: synthetic scenes rendered (2 views each) for the confidence bank (default: 20)")
     p.add_argument("--inference", choices=["bp", "icm", "exact"], default="bp", help="CRF MAP inference (default: bp)")
     p.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
     p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")

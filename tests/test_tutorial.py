@@ -49,3 +49,11 @@ def test_the_robotics_engineer_recognises_a_cloud_and_a_detectors_boxes(work) ->
                  "SELECT ?a ?p WHERE { ?a a ?cls ; kbrec:recognitionProbability ?p ; kbrec:isOn ?table }",
                  "--bind", "cls=https://w3id.org/kbrec/ontologies/tabletop#Plate", "--format", "csv", cwd=work)
     assert rows.startswith("a,p") and "https://w3id.org/kbrec/world/default/robot/" in rows
+
+
+def test_a_crf_trained_with_the_point_recognisers_confidences_recognises_a_cloud(work) -> None:
+    kbrec("train", "tabletop", "--recognizer", "points", "-n", "8", "--views", "1", "-o", "points.npz", cwd=work)
+    out = kbrec("train", "tabletop", "--local", "points.npz", "--bank-scenes", "3", "-n", "150", "-o", "conf.npz", cwd=work)
+    assert "trained a CRF with local confidences" in out and "confidence bank:" in out
+    kbrec("render", "tabletop", "-o", "table.ply", "--seed", "5", cwd=work)
+    assert "scene table:" in kbrec("recognize", "conf.npz", "--cloud", "table.ply", "--local", "points.npz", cwd=work)
