@@ -87,13 +87,28 @@ class Detections:
         return Primitives.boxes(self.centroid, self.extents, self.axes)
 
 
+MAX_COORDINATE = 1e6
+"""Metres: detections with coordinates or extents beyond this are dropped."""
+
+
+def _numbers(values: object, what: str) -> NDArray[np.float64]:
+    try:
+        return np.array(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DetectionError(f"detections: {what} must be numbers ({exc})") from None
+
+
 def check_detections(det: Detections, n_classes: int) -> tuple[Detections, list[str], NDArray[np.intp]]:
     """Validate a frame: returns the usable detections (rows with bad geometry dropped, confidence rows normalised),
     notes saying what was changed, and the input index of each kept detection. Raises DetectionError when the frame
     as a whole is malformed."""
     notes: list[str] = []
     try:
-        centroid = np.asarray(det.centroid, dtype=np.float64).reshape(-1, 3)
+        centroid = np.asarray(det.centroid, dtype=np.float64)
+        if centroid.size == 0:
+            centroid = centroid.reshape(0, 3)
+        if centroid.ndim != 2 or centroid.shape[1] != 3:
+            raise ValueError(f"centroid has shape {centroid.shape}")
         n = len(centroid)
         axes = np.asarray(det.axes, dtype=np.float64).reshape(n, 3, 3)
         extents = np.asarray(det.extents, dtype=np.float64).reshape(n, 3)
@@ -101,7 +116,7 @@ def check_detections(det: Detections, n_classes: int) -> tuple[Detections, list[
         raise DetectionError(f"detections: centroid must be (n, 3), axes (n, 3, 3) and extents (n, 3) numbers ({exc})") from None
     conf = None
     if det.confidence is not None:
-        conf = np.array(det.confidence, dtype=np.float64)
+        conf = _numbers(det.confidence, "confidence")
         if conf.ndim != 2 or conf.shape[0] != n:
             raise DetectionError(f"detections: confidence must have shape ({n}, {n_classes}); got {conf.shape}")
         if conf.shape[1] != n_classes:
@@ -112,17 +127,20 @@ def check_detections(det: Detections, n_classes: int) -> tuple[Detections, list[
         raise DetectionError(f"detections: {len(track)} track ids for {n} detections")
     measured = {}
     for name, values in det.measured.items():
-        v = np.asarray(values, dtype=np.float64).reshape(-1)
+        v = _numbers(values, f"measured feature {name!r}").reshape(-1)
         if len(v) != n:
             raise DetectionError(f"detections: measured feature {name!r} has {len(v)} values for {n} detections")
         measured[name] = v
     ok = np.isfinite(centroid).all(axis=1) & np.isfinite(extents).all(axis=1) & np.isfinite(axes).all(axis=(1, 2))
     ok &= (extents >= 0).all(axis=1)
+    with np.errstate(invalid="ignore"):  # beyond 1,000 km: no sensor sees it, and squared distances would overflow
+        ok &= (np.abs(centroid) <= MAX_COORDINATE).all(axis=1) & (extents <= MAX_COORDINATE).all(axis=1)
     with np.errstate(invalid="ignore"):
         rot_ok = np.abs(np.einsum("nji,njk->nik", axes, axes) - np.eye(3)).max(axis=(1, 2)) < 1e-3
     ok &= rot_ok
     for i in np.flatnonzero(~ok):
-        notes.append(f"dropped detection {i}: NaN, infinite or negative geometry, or axes that are not a rotation")
+        notes.append(f"dropped detection {i}: NaN, infinite, negative or beyond-1000-km geometry, or axes that are "
+                     "not a rotation")
     if conf is not None:
         bad = ~(np.isfinite(conf).all(axis=1) & (conf >= 0).all(axis=1)) & ok
         for i in np.flatnonzero(bad):

@@ -187,8 +187,14 @@ class AnchorMatcher:
             m.platt_coef_, m.platt_intercept_ = (float(v) for v in meta["platt"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelFileError(f"{path}: incomplete anchor-matcher file ({exc}); train it again") from None
-        if m.support_vectors_.ndim != 2 or m.support_vectors_.shape[1] != len(PAIR_FEATURES) \
-                or len(m.dual_coef_) != len(m.support_vectors_) or m.mean_.shape != (len(PAIR_FEATURES),):
+        k = len(PAIR_FEATURES)
+        if m.support_vectors_.ndim != 2 or m.support_vectors_.shape[1] != k or m.dual_coef_.ndim != 1 \
+                or len(m.dual_coef_) != len(m.support_vectors_) or m.mean_.shape != (k,) or m.scale_.shape != (k,):
             raise ModelFileError(f"{path}: anchor-matcher arrays have inconsistent shapes; the file is corrupt: train it again")
+        numbers = [m.support_vectors_, m.dual_coef_, m.mean_, m.scale_,
+                   np.array([m.intercept_, m.gamma_, m.platt_coef_, m.platt_intercept_])]
+        if not all(np.isfinite(a).all() for a in numbers) or (m.scale_ <= 0).any():
+            raise ModelFileError(f"{path}: the anchor matcher holds NaN, infinite or non-positive scale values; the "
+                                 "file is corrupt: train it again")
         m.n_support_ = len(m.dual_coef_)
         return m

@@ -117,9 +117,17 @@ class ObservationBank:
             bank = cls(tuple(meta["classes"]), np.asarray(arrays["vectors"], float), np.asarray(arrays["labels"], np.int64),
                        np.asarray(arrays["extent_ratio"], float) if "extent_ratio" in arrays else None,
                        np.asarray(arrays["offset"], float) if "offset" in arrays else None)
-        except KeyError as exc:
-            raise ModelFileError(f"{path}: incomplete observation bank ({exc})") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{path}: incomplete observation bank ({exc}); collect it again") from None
+        if bank.labels.ndim != 1 or not all(isinstance(c, str) for c in bank.class_names):
+            raise ModelFileError(f"{path}: the observation bank's labels or class names are malformed; the file is corrupt")
         m = len(bank.labels)
-        if bank.vectors.shape != (m, len(bank.class_names)) or (bank.extent_ratio is not None and bank.extent_ratio.shape != (m, 3)):
+        if bank.vectors.shape != (m, len(bank.class_names)) or (bank.extent_ratio is not None and bank.extent_ratio.shape != (m, 3)) \
+                or (bank.offset is not None and bank.offset.shape[0] != m):
             raise ModelFileError(f"{path}: observation-bank arrays have inconsistent shapes; the file is corrupt")
+        arrays_ok = [a for a in (bank.vectors, bank.extent_ratio, bank.offset) if a is not None]
+        if m and ((bank.labels < 0).any() or (bank.labels >= len(bank.class_names)).any()
+                  or not all(np.isfinite(a).all() for a in arrays_ok)):
+            raise ModelFileError(f"{path}: the observation bank holds labels outside its classes or NaN values; the "
+                                 "file is corrupt: collect it again")
         return bank

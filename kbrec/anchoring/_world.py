@@ -318,7 +318,10 @@ class World:
         """
         start = time.perf_counter()
         det, notes, kept = check_detections(detections, len(self.class_names))
-        t = (0.0 if self._time is None else self._time + 1.0) if timestamp is None else float(timestamp)
+        try:
+            t = (0.0 if self._time is None else self._time + 1.0) if timestamp is None else float(timestamp)
+        except (TypeError, ValueError):
+            raise DetectionError(f"timestamp {timestamp!r} is not a number of seconds (the world is unchanged)") from None
         if not np.isfinite(t):
             raise DetectionError(f"timestamp {timestamp!r} is not a finite number")
         if self._time is not None and t < self._time:

@@ -6,6 +6,8 @@ property, what is wrong and how to fix it in Protégé.
 
 from __future__ import annotations
 
+import math
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -32,7 +34,10 @@ DEFAULT_CONTACT_TOLERANCE = 0.02  # metres; a geometric tolerance, used when a d
 
 
 def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    """A finite int or float: NaN, infinities and integers beyond the float range are not (``"1e400"^^xsd:double``)."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    return isinstance(value, int) and not isinstance(value, bool) and abs(value) <= sys.float_info.max
 
 
 class _Builder:
@@ -146,6 +151,10 @@ class _Builder:
                 parents[iri].append(str(row["parent"]))
         if not grouped:
             self.problem(f"the root class <{root}> is not declared; declare it as an owl:Class")
+        for cycle in _cycles({iri: [p for p in ps if p in grouped] for iri, ps in parents.items() if iri in grouped}):
+            chain = " SubClassOf ".join(local_name(c) for c in (*cycle, cycle[0]))
+            self.problem(f"class {self.where(cycle[0])} is its own superclass: {chain}. A cycle in the class hierarchy "
+                         "makes its classes one class; remove one of these rdfs:subClassOf axioms")
         out = []
         for iri, row in grouped.items():
             leaf = bool(row["isLeaf"]) and recognise and iri != root
@@ -181,7 +190,9 @@ class _Builder:
             what = f"typical value {local_name(prop)} of class {self.where(cls)}"
             value = row["value"]
             if not _is_number(value):
-                self.problem(f"{what} is {value!r}, not a number; write it as a decimal such as 0.7 (unit: {props[prop].unit or 'see the property'})")
+                kind = "a finite number" if isinstance(value, (int, float)) and not isinstance(value, bool) else "a number"
+                shown = f"an integer of {len(str(value))} digits" if isinstance(value, int) and kind != "a number" else repr(value)
+                self.problem(f"{what} is {shown}, not {kind}; write it as a decimal such as 0.7 (unit: {props[prop].unit or 'see the property'})")
                 continue
             q = self.check_value(table, row["variability"], what, "variability")
             if q is None:
@@ -261,6 +272,32 @@ class _Builder:
             out.append(FeatureSet(iri, str(rows[0]["notation"] or local_name(iri)), str(rows[0]["label"] or local_name(iri)),
                                   tuple(m.iri for m in members)))
         return out
+
+
+def _cycles(parents: dict[str, list[str]]) -> list[tuple[str, ...]]:
+    """Cycles of the child -> parent graph, each once (as found from its smallest member), in sorted order."""
+    remaining = {c: set(ps) for c, ps in parents.items()}
+    found = []
+    while True:
+        # Classes with no parent left cannot be on a cycle: peel them (and then their children) off.
+        changed = True
+        while changed:
+            changed = False
+            for c in [c for c, ps in remaining.items() if not ps & remaining.keys()]:
+                del remaining[c]
+                changed = True
+        if not remaining:
+            return found
+        # Every class left has a parent left, so walking up from one must come back to a class already met.
+        path, node = [], min(remaining)
+        while node not in path:
+            path.append(node)
+            node = min(remaining[node] & remaining.keys())
+        cycle = path[path.index(node):]
+        start = cycle.index(min(cycle))
+        found.append(tuple(cycle[start:] + cycle[:start]))
+        for c in cycle:
+            del remaining[c]
 
 
 _QV_PROPS = {"occurrence": "occurrenceProbability", "relation": "relationProbability", "deviation": "deviationFactor"}

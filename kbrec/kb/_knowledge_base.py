@@ -9,6 +9,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from decimal import Decimal
 from pathlib import Path
+from xml.parsers import expat
 
 import pyoxigraph as ox
 from oxrdflib import OxigraphStore
@@ -92,11 +93,14 @@ class KnowledgeBase:
         Dataset over an Oxigraph store whose default graph is the union of the named graphs.
     documents : tuple of OntologyDocument
         The loaded files, the one asked for first.
+    oxigraph : pyoxigraph.Store, optional
+        The Oxigraph store under ``dataset``, for N-Triples exactly as the files wrote each literal.
     """
 
-    def __init__(self, dataset: Dataset, documents: tuple[OntologyDocument, ...]) -> None:
+    def __init__(self, dataset: Dataset, documents: tuple[OntologyDocument, ...], *, oxigraph: ox.Store | None = None) -> None:
         self.dataset = dataset
         self.documents = documents
+        self.oxigraph = oxigraph
 
     @property
     def root(self) -> OntologyDocument:
@@ -144,6 +148,21 @@ class KnowledgeBase:
                 graph.add((s, p, o))
         return graph
 
+    def document_ntriples(self, doc: OntologyDocument, *, without: tuple[str, ...] = ()) -> bytes:
+        """One document's triples as N-Triples, leaving out those whose predicate is in ``without``.
+
+        From Oxigraph, literals keep the lexical form the file gave them (rdflib's serialiser writes ``"INF"`` as
+        ``"inf"`` and a decimal beyond the float range as ``"inf"``).
+        """
+        if self.oxigraph is None:
+            graph = self.document_graph(doc)
+            for predicate in without:
+                graph.remove((None, URIRef(predicate), None))
+            return graph.serialize(format="nt", encoding="utf-8")
+        skip = {ox.NamedNode(p) for p in without}
+        quads = self.oxigraph.quads_for_pattern(None, None, None, ox.NamedNode(doc.graph_name))
+        return ox.serialize((q.triple for q in quads if q.predicate not in skip), format=ox.RdfFormat.N_TRIPLES)
+
     def document_graph(self, doc: OntologyDocument) -> Graph:
         """A plain in-memory copy of one document's triples."""
         graph = Graph()
@@ -152,9 +171,34 @@ class KnowledgeBase:
         return graph
 
 
+def _xml_problem(path: Path) -> str | None:
+    """Why ``path`` is not well-formed XML, or None.
+
+    expat judges before Oxigraph parses the RDF: Oxigraph's RDF/XML parser accepts a document cut off after any
+    complete element (a truncated file loses its axioms silently) and expands nested entities without limit (the
+    "billion laughs" document exhausts memory). expat (2.4 and later) stops entity amplification, and resolves no
+    external entity or DTD, so nothing is read from disk or the network.
+    """
+    parser = expat.ParserCreate()
+    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    try:
+        with open(path, "rb") as fh:
+            parser.ParseFile(fh)
+    except expat.ExpatError as exc:
+        where = f"line {exc.lineno}, column {exc.offset + 1}: {expat.ErrorString(exc.code)}"
+        cut = exc.code in (expat.errors.codes[expat.errors.XML_ERROR_NO_ELEMENTS],
+                           expat.errors.codes[expat.errors.XML_ERROR_UNCLOSED_TOKEN])
+        return f"{where}; the file is truncated" if cut else where
+    return None
+
+
 def _parse_document(dataset: Dataset, path: Path) -> OntologyDocument:
     if not path.is_file():
         raise OntologyLoadError(str(path), "no such file; check the path (shipped domains: office, home, tabletop)")
+    problem = _xml_problem(path)
+    if problem:
+        raise OntologyLoadError(str(path), f"not well-formed RDF/XML: {problem}. Open it in Protégé or an XML editor to find "
+                                "the broken element")
     graph = dataset.graph(URIRef(path.as_uri()))
     try:
         graph.parse(path, format="ox-xml")
@@ -182,7 +226,8 @@ def load_ontology(path: str | Path) -> KnowledgeBase:
     OntologyLoadError
         The file is missing or not RDF/XML, or an import does not resolve to a local file.
     """
-    dataset = Dataset(store=OxigraphStore(), default_union=True)
+    oxigraph = ox.Store()
+    dataset = Dataset(store=OxigraphStore(store=oxigraph), default_union=True)
     root = Path(path).resolve()
     documents: list[OntologyDocument] = []
     loaded: dict[str, OntologyDocument] = {}
@@ -205,7 +250,7 @@ def load_ontology(path: str | Path) -> KnowledgeBase:
             target = _resolve_import(file, iri)
             if all(target != d.path for d in documents) and all(target != p for p, _ in pending):
                 pending.append((target, (*chain, here)))
-    return KnowledgeBase(dataset, tuple(documents))
+    return KnowledgeBase(dataset, tuple(documents), oxigraph=oxigraph)
 
 
 def _resolve_import(importer: Path, iri: str) -> Path:
@@ -230,6 +275,8 @@ def _scan_folder_cached(folder: Path, stamp: tuple[tuple[str, float], ...]) -> d
     for name, _ in stamp:
         path = folder / name
         graph = Graph()
+        if _xml_problem(path):
+            continue
         try:
             graph.parse(path, format="ox-xml")
         except Exception:  # noqa: BLE001 - a broken neighbour file only means it cannot resolve an import

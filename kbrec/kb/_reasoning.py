@@ -70,13 +70,16 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
 
     start = time.perf_counter()
     world = owlready2.World()
-    # Imports first, so that owlready2 finds each imported ontology already loaded and never goes to the network.
+    # owlready2 gets the triples kbrec parsed (N-Triples, without owl:imports): it then never parses the RDF/XML
+    # itself, and never resolves an import, which it would fetch from the network when the import names the
+    # ontology by another IRI than its file's (a version IRI, an IRI the catalog maps). Imports first.
     # owlready2 prints parser tracebacks through sys.excepthook; kbrec reports the error itself.
     try:
         with contextlib.redirect_stderr(io.StringIO()):
             for doc in reversed(kb.documents):
-                with open(doc.path, "rb") as fh:
-                    world.get_ontology(doc.iri or doc.path.as_uri()).load(fileobj=fh, only_local=True)
+                data = kb.document_ntriples(doc, without=(str(OWL.imports),))
+                world.get_ontology(doc.iri or doc.path.as_uri()).load(fileobj=io.BytesIO(data), format="ntriples",
+                                                                      only_local=True)
             if extra is not None and len(extra):
                 data = extra.serialize(format="nt", encoding="utf-8")
                 world.get_ontology("urn:kbrec:extra").load(fileobj=io.BytesIO(data), format="ntriples", only_local=True)
@@ -92,7 +95,7 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
     try:
         with world.get_ontology("urn:kbrec:inferences"):
             owlready2.sync_reasoner_hermit(world, infer_property_values=False, debug=0)
-        unsatisfiable = tuple(sorted(c.iri for c in world.inconsistent_classes() if hasattr(c, "iri")))
+        unsatisfiable = tuple(sorted(c.iri for c in world.inconsistent_classes() if hasattr(c, "iri") and c.iri != str(OWL.Nothing)))
         if extra is not None:
             wanted = {str(x) for x in extra.subjects(RDF.type, None)}
             for individual in world.individuals():
@@ -101,9 +104,20 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
     except owlready2.OwlReadyInconsistentOntologyError as exc:
         consistent = False
         messages.append(str(exc).strip().splitlines()[0] if str(exc).strip() else "HermiT: inconsistent ontology")
+    except owlready2.OwlReadyJavaError as exc:  # HermiT itself failed, e.g. on a datatype OWL 2 does not define
+        raise OntologyLoadError(str(kb.root.path), f"HermiT cannot reason over it: {_java_reason(str(exc))}") from None
     finally:
         world.close()
     return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start, "", inferred)
+
+
+def _java_reason(text: str) -> str:
+    """The line of a Java error output that says what went wrong (its first exception message)."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    for line in lines:
+        if "Exception" in line and ":" in line and not line.startswith("at "):
+            return line.split(": ", 1)[-1][:300] if line.split(": ", 1)[0].endswith("Exception") else line[:300]
+    return lines[-1][:300] if lines else "no message"
 
 
 _ZERO = re.compile(r"Lexical value of the literal '([-+]?0*\.?0*(?:[eE][-+]?\d+)?)' does not match its datatype \(http://www.w3.org/2001/XMLSchema#(?:double|float|decimal)\)")

@@ -10,8 +10,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import open3d as o3d
@@ -87,16 +89,181 @@ def read_cloud(path: str | Path) -> Cloud:
     if path.suffix.lower() not in _SUFFIXES:
         raise CloudError(f"{path}: unknown point-cloud type {path.suffix!r}; use .ply, .pcd, .xyz or .xyzrgb "
                          "(or an RGB-D frame with --depth and --intrinsics)")
-    with _quiet_open3d():
-        tpc = o3d.t.io.read_point_cloud(str(path))
-    if "positions" not in tpc.point or len(tpc.point.positions) == 0:
+    problem = _incomplete(path)
+    if problem:
+        raise CloudError(f"{path}: {problem}; the file is truncated or its header is wrong (write it again)")
+    try:
+        with _quiet_open3d():
+            if path.suffix.lower() == ".ply":  # the tensor reader, for kbrec's own "truth" vertex property
+                tpc = o3d.t.io.read_point_cloud(str(path))
+                fields = {k: tpc.point[k].numpy() for k in ("positions", "colors", "truth") if k in tpc.point}
+            else:
+                # The legacy reader: open3d 0.20's tensor reader corrupts the heap on some damaged XYZ files (a NUL
+                # byte inside a line) and has open crash reports for PCD files (isl-org/Open3D#6062, #6437).
+                pc = o3d.io.read_point_cloud(str(path))
+                fields = {"positions": np.asarray(pc.points)}
+                if pc.has_colors():
+                    fields["colors"] = np.asarray(pc.colors)
+    except (RuntimeError, MemoryError) as exc:  # malformed headers, failed allocations
+        raise CloudError(f"{path}: open3d cannot read it as a {path.suffix} file ({_open3d_message(exc)})") from None
+    if len(fields.get("positions", ())) == 0:
         raise CloudError(f"{path}: no points could be read; the file is empty or not a valid {path.suffix} file")
-    points = tpc.point.positions.numpy().astype(np.float64)
-    colors = tpc.point.colors.numpy().astype(np.float64) if "colors" in tpc.point else None
+    points = fields["positions"].astype(np.float64)
+    colors = fields["colors"].astype(np.float64) if "colors" in fields else None
     if colors is not None and colors.max(initial=0.0) > 1.0:
         colors = colors / 255.0
-    truth = tpc.point.truth.numpy().reshape(-1).astype(np.int64) if "truth" in tpc.point else None
+    truth = None
+    if "truth" in fields:
+        raw = fields["truth"].reshape(-1)
+        if raw.dtype.kind == "f" and not (np.isfinite(raw).all() and np.all(raw == np.round(raw)) and np.abs(raw).max(initial=0) < 2**62):
+            raise CloudError(f"{path}: the 'truth' vertex property must hold integer object indices (-1 for background)")
+        truth = raw.astype(np.int64)
     return Cloud(points, colors, truth, str(path))
+
+
+def _open3d_message(exc: Exception) -> str:
+    """open3d's error text without its colour codes and C++ source location."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    text = re.sub(r"\[Open3D Error\] \(.*?\) \S+:\d+: ", "", text).strip()
+    return text.splitlines()[0][:200] if text else type(exc).__name__
+
+
+_PLY_TYPES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _incomplete(path: Path) -> str | None:
+    """Why a PLY or PCD file cannot hold the points its header declares, or None (also for other formats, and for
+    PLY headers this check does not understand: open3d judges those). open3d fills points missing from a truncated
+    file with zeros, and allocates what a header declares (a damaged PCD header made it take 21 GB), so headers
+    are checked here first."""
+    suffix = path.suffix.lower()
+    with open(path, "rb") as fh:
+        if suffix == ".ply":
+            if fh.readline(64).strip() != b"ply":
+                return None  # RPly says "wrong magic number"
+            header, stop = _header(fh, b"end_header")
+        elif suffix == ".pcd":
+            header, stop = _header(fh, b"DATA")
+        else:
+            return None
+        if header is None:
+            return f"the header has no {stop.decode()} line"
+        size = path.stat().st_size - fh.tell()
+        if suffix == ".ply":
+            return _ply_incomplete(header, fh, size)
+        return _pcd_incomplete({w[0]: w[1:] for w in header if w and not w[0].startswith(b"#")}, fh, size)
+
+
+def _header(fh: BinaryIO, last: bytes) -> tuple[list[list[bytes]] | None, bytes]:
+    """Header lines as lists of words, up to and including the line starting with ``last`` (None when missing)."""
+    lines: list[list[bytes]] = []
+    for _ in range(10_000):
+        line = fh.readline(4096)
+        if not line:
+            break
+        words = line.split()
+        lines.append(words)
+        if words and words[0] == last:
+            return lines, last
+    return None, last
+
+
+def _count(word: bytes) -> int | None:
+    try:
+        value = int(word)
+    except ValueError:
+        return None
+    return value if value >= 0 else None
+
+
+def _data_lines(fh: BinaryIO, needed: int, fields: int | None) -> str | None:
+    """Why ``fh`` does not go on with ``needed`` non-empty lines, the last of them with at least ``fields`` numbers
+    (None: not checked), or None."""
+    found, last = 0, b""
+    for line in fh:
+        if line.strip():
+            found, last = found + 1, line
+            if found >= needed:
+                break
+    if found < needed:
+        return f"only {found} data lines follow it"
+    if fields is not None and needed and len(last.split()) < fields:
+        return "its last data line is cut short"
+    return None
+
+
+def _ply_incomplete(header: list[list[bytes]], fh: BinaryIO, size: int) -> str | None:
+    fmt = next((w[1] for w in header if len(w) >= 2 and w[0] == b"format"), None)
+    elements: list[tuple[bytes, int, list[int | None]]] = []
+    for words in header:
+        if len(words) >= 3 and words[0] == b"element":
+            count = _count(words[2])
+            if count is None:
+                return f"element {words[1].decode(errors='replace')!r} has the count {words[2].decode(errors='replace')!r}"
+            elements.append((words[1], count, []))
+        elif len(words) >= 3 and words[0] == b"property" and elements:
+            elements[-1][2].append(None if words[1] == b"list" else _PLY_TYPES.get(words[1].decode(errors="replace")))
+    if not any(name == b"vertex" for name, _, _ in elements):
+        return None
+    if sum(count for _, count, _ in elements) > size:  # every row takes a byte at least
+        return f"the header declares {sum(count for _, count, _ in elements)} rows of data, but only {size} bytes follow it"
+    needed = 0
+    for name, count, sizes in elements:  # everything up to the vertices must be there
+        if fmt == b"ascii":
+            needed += count
+        elif None in sizes or not sizes:
+            return None  # variable-size rows before the vertices: cannot tell from the header
+        else:
+            needed += count * sum(sizes)  # type: ignore[arg-type]
+        if name == b"vertex":
+            break
+    vertices, sizes = next((count, sizes) for name, count, sizes in elements if name == b"vertex")
+    if fmt == b"ascii":
+        short = _data_lines(fh, needed, None if None in sizes else len(sizes))
+        if short:
+            return f"the header declares {vertices} vertices, but {short}"
+    elif fmt in (b"binary_little_endian", b"binary_big_endian") and size < needed:
+        return f"the header declares {vertices} vertices ({needed} bytes), but only {size} bytes follow it"
+    return None
+
+
+_PCD_SIZES = {b"1", b"2", b"4", b"8"}
+
+
+def _pcd_incomplete(data: dict[bytes, list[bytes]], fh: BinaryIO, size: int) -> str | None:
+    fields = data.get(b"FIELDS", [])
+    sizes, types = data.get(b"SIZE", []), data.get(b"TYPE", [])
+    counts = data.get(b"COUNT", [b"1"] * len(fields))
+    width, height = (_count(data[k][0]) if data.get(k) else None for k in (b"WIDTH", b"HEIGHT"))
+    if not fields or not (len(sizes) == len(types) == len(counts) == len(fields)) or width is None or height is None:
+        return "the header lacks FIELDS, SIZE, TYPE, WIDTH or HEIGHT, or their entries do not match in number"
+    repeat = [_count(c) for c in counts]
+    if not set(sizes) <= _PCD_SIZES or not set(types) <= {b"F", b"I", b"U"} or None in repeat or 0 in repeat:
+        return "the header has a SIZE, TYPE or COUNT that is not one of 1, 2, 4, 8 / F, I, U / a positive count"
+    points = _count(data[b"POINTS"][0]) if data.get(b"POINTS") else width * height
+    if points is None or points != width * height:
+        return f"the header declares {data[b'POINTS'][0].decode(errors='replace')} points, not WIDTH x HEIGHT = {width * height}"
+    point_size = sum(int(a) * c for a, c in zip(sizes, repeat))  # type: ignore[operator]
+    kind = data[b"DATA"][0] if data.get(b"DATA") else b""
+    if kind == b"ascii":
+        short = _data_lines(fh, points, sum(repeat))  # type: ignore[arg-type]
+        if short:
+            return f"the header declares {points} points, but {short}"
+    elif kind == b"binary":
+        if size < points * point_size:
+            return f"the header declares {points} points ({points * point_size} bytes), but only {size} bytes follow it"
+    elif kind == b"binary_compressed":
+        head = fh.read(8)
+        if len(head) < 8:
+            return "the compressed data has no size header"
+        compressed, raw = int.from_bytes(head[:4], "little"), int.from_bytes(head[4:], "little")
+        # LZF expands at most about 100-fold; a larger claim is a damaged header (open3d would allocate it)
+        if size - 8 < compressed or raw != points * point_size or raw > 128 * compressed + 4096:
+            return f"the header declares {points} points, but the compressed data is short or of another size"
+    else:
+        return f"DATA {kind.decode(errors='replace')!r} is not ascii, binary or binary_compressed"
+    return None
 
 
 def write_cloud(path: str | Path, cloud: Cloud) -> Path:

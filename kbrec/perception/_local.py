@@ -31,7 +31,7 @@ from kbrec.perception._render import render_scene, scene_camera
 from kbrec.perception._segment import segment
 from kbrec.perception._cloud import CloudError
 from kbrec.perception._truth import match_truth
-from kbrec.recognizers._model_io import check_domain, load_model_file, save_model_file
+from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._train import TrainingReport
 from kbrec.recognizers._validation import check_graphs, check_params
@@ -178,18 +178,22 @@ class PointCloudRecognizer:
             params = dict(meta["params"])
             params["hidden"] = tuple(params["hidden"])
             model = cls(**params)
-            model.classes_, model.unary_names_ = tuple(meta["classes"]), tuple(meta["unary_names"])
+            check_params(model)
+            model.classes_, model.unary_names_ = names(meta["classes"], "classes"), names(meta["unary_names"], "unary_names")
             model.temperature_ = float(meta["temperature"])
             n = int(meta["n_layers"])
-            model.weights_ = [np.asarray(arrays[f"w{i}"], float) for i in range(n)]
-            model.biases_ = [np.asarray(arrays[f"b{i}"], float) for i in range(n)]
+            if n < 1:
+                raise ValueError(f"n_layers is {n}")
+            model.weights_ = [float_array(arrays, f"w{i}", 2) for i in range(n)]
+            model.biases_ = [float_array(arrays, f"b{i}", 1) for i in range(n)]
             model.scaler_ = Standardizer.from_arrays(arrays, "unary")
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{path}: incomplete point-recogniser model file ({exc}); train it again") from None
+        except MALFORMED as exc:
+            raise ModelFileError(f"{path}: corrupt or incomplete point-recogniser model file ({type(exc).__name__}: {exc}); "
+                                 "train it again") from None
         shapes_ok = model.weights_[0].shape[0] == model.scaler_.n_out and model.weights_[-1].shape[1] == len(model.classes_) \
             and all(a.shape[1] == b.shape[0] for a, b in zip(model.weights_[:-1], model.weights_[1:])) \
             and all(w.shape[1] == len(b) for w, b in zip(model.weights_, model.biases_))
-        if not shapes_ok or not (model.temperature_ > 0):
+        if not shapes_ok or not (np.isfinite(model.temperature_) and model.temperature_ > 0):
             raise ModelFileError(f"{path}: point-recogniser arrays have inconsistent shapes; the file is corrupt: train it again")
         model.segmentation_ = meta.get("segmentation")
         model.n_iter_ = 0

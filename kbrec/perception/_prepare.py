@@ -17,6 +17,7 @@ from kbrec.perception._params import SegmentationParams
 __all__ = ["PreparedCloud", "prepare", "voxel_down_sample", "fit_plane", "ransac_plane", "find_floor", "level_transform", "apply_transform", "CloudWarning"]
 
 Array = NDArray[np.float64]
+_STRAY = 1e4  # metres beyond the cloud's 1-99 % range: a point that far out is a stray return
 
 
 class CloudWarning(UserWarning):
@@ -172,6 +173,25 @@ def voxel_down_sample(cloud: Cloud, voxel_size: float, outlier_neighbours: int =
     return Cloud(points, colors, labels, cloud.source)
 
 
+def _checked(cloud: Cloud) -> Cloud:
+    """The cloud with float points (n, 3), float colours (n, 3) or None and integer truth (n,) or None."""
+    src = cloud.source
+    try:
+        pts = np.asarray(cloud.points, dtype=np.float64)
+        colors = None if cloud.colors is None else np.asarray(cloud.colors, dtype=np.float64)
+        truth = None if cloud.truth is None else np.asarray(cloud.truth)
+    except (TypeError, ValueError) as exc:
+        raise CloudError(f"{src}: points and colours must be arrays of numbers ({exc})") from None
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise CloudError(f"{src}: points must have shape (n, 3); got {pts.shape}")
+    if colors is not None and colors.shape != pts.shape:
+        raise CloudError(f"{src}: colours must have shape {pts.shape}, one RGB triple per point; got {colors.shape}")
+    if truth is not None and (truth.shape != (len(pts),) or truth.dtype.kind not in "iu"):
+        raise CloudError(f"{src}: truth must hold one integer object index per point, shape ({len(pts)},); got "
+                         f"{truth.dtype} of shape {truth.shape}")
+    return Cloud(pts, colors, None if truth is None else truth.astype(np.int64), src)
+
+
 def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None = None,
             random_state: RandomState = 0, voxel_size: float | None = None) -> PreparedCloud:
     """Clean, check, down-sample and level ``cloud``; a ``voxel_size`` other than ``params.voxel_size`` asks for a coarse
@@ -184,11 +204,10 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     """
     src = cloud.source
     notes: list[str] = []
+    cloud = _checked(cloud)
+    pts = cloud.points
     if len(cloud) == 0:
         raise CloudError(f"{src}: the point cloud is empty; nothing to segment")
-    pts = np.asarray(cloud.points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise CloudError(f"{src}: points must have shape (n, 3); got {pts.shape}")
     finite = np.isfinite(pts).all(axis=1)
     if cloud.colors is not None:
         finite &= np.isfinite(cloud.colors).all(axis=1)
@@ -208,6 +227,10 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     if span < 0.02:
         raise CloudError(f"{src}: the cloud spans only {span:.4f} units; if it is in metres it is too small to segment, "
                          "otherwise give its scale (--scale)")
+    stray = ((pts < lo - _STRAY) | (pts > hi + _STRAY)).any(axis=1)
+    if stray.any():  # a few wild returns (beyond the 1-99 % range): no view reaches them, and voxel grids overflow
+        notes.append(f"dropped {int(stray.sum())} of {len(pts)} points more than {_STRAY:.0f} m beyond the rest of the cloud")
+        cloud, pts = cloud.take(~stray), pts[~stray]
     rng = check_random_state(random_state)
     if len(pts) > params.max_points:
         keep = np.sort(rng.choice(len(pts), params.max_points, replace=False))

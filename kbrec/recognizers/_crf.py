@@ -25,13 +25,14 @@ from kbrec._errors import ConvergenceWarning, ModelFileError, NotFittedError
 from kbrec._random import RandomState
 from kbrec.features import GraphFeatures
 from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_bp
-from kbrec.recognizers._model_io import check_domain, load_model_file, save_model_file
+from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 
 __all__ = ["CRFRecognizer"]
 
 _EPS = 1e-6
+_Z_LIMIT = 1e6  # standard deviations; see CRFRecognizer._design
 
 
 class CRFRecognizer:
@@ -110,9 +111,13 @@ class CRFRecognizer:
         return theta
 
     def _design(self, graphs: GraphFeatures) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
-        """Standardised unary and pairwise features, and the confidence term (None when no object has one)."""
-        xu = self.unary_scaler_.transform(graphs.node_features)
-        xp = self.pairwise_scaler_.transform(graphs.edge_features)
+        """Standardised unary and pairwise features, and the confidence term (None when no object has one).
+
+        Features are clipped to +-``_Z_LIMIT`` standard deviations: further out they tell the CRF nothing more, and
+        they would overflow the float32 potentials of approximate inference (NaN messages).
+        """
+        xu = np.clip(self.unary_scaler_.transform(graphs.node_features), -_Z_LIMIT, _Z_LIMIT)
+        xp = np.clip(self.pairwise_scaler_.transform(graphs.edge_features), -_Z_LIMIT, _Z_LIMIT)
         if graphs.confidence is None or self.confidence == "ignore":
             return xu, xp, None
         k = len(self.classes_)
@@ -294,17 +299,18 @@ class CRFRecognizer:
             check_domain(meta, domain, str(path))
         try:
             model = cls(**{k: v for k, v in meta["params"].items() if k in cls._parameter_constraints})
-            model.classes_ = tuple(meta["classes"])
-            model.unary_names_ = tuple(meta["unary_names"])
-            model.pairwise_names_ = tuple(meta["pairwise_names"])
+            check_params(model)
+            model.classes_ = names(meta["classes"], "classes")
+            model.unary_names_ = names(meta["unary_names"], "unary_names")
+            model.pairwise_names_ = names(meta["pairwise_names"], "pairwise_names")
             model.n_iter_ = int(meta["n_iter"])
             model.unary_scaler_ = Standardizer.from_arrays(arrays, "unary")
             model.pairwise_scaler_ = Standardizer.from_arrays(arrays, "pairwise")
             k = len(model.classes_)
-            w, b = np.asarray(arrays["unary_weights"], float), np.asarray(arrays["unary_bias"], float)
-            t, bb = np.asarray(arrays["pairwise_weights"], float), np.asarray(arrays["pairwise_bias"], float)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{path}: incomplete CRF model file ({exc}); train it again") from None
+            w, b = float_array(arrays, "unary_weights", 2), float_array(arrays, "unary_bias", 1)
+            t, bb = float_array(arrays, "pairwise_weights", 3), float_array(arrays, "pairwise_bias", 2)
+        except MALFORMED as exc:
+            raise ModelFileError(f"{path}: corrupt or incomplete CRF model file ({type(exc).__name__}: {exc}); train it again") from None
         if w.shape != (k, model.unary_scaler_.n_out) or b.shape != (k,) or t.shape != (k, k, model.pairwise_scaler_.n_out) or bb.shape != (k, k):
             raise ModelFileError(f"{path}: CRF arrays have inconsistent shapes; the file is corrupt: train it again")
         model.unary_weights_, model.unary_bias_, model.pairwise_weights_, model.pairwise_bias_ = w, b, t, bb

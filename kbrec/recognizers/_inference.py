@@ -342,6 +342,9 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
     if not 0.0 <= damping < 1.0:
         raise ValueError(f"damping must be in [0, 1), got {damping}")
     n, k = unary.shape
+    if not (np.isfinite(unary).all() and np.isfinite(pairwise).all()):
+        raise InferenceError("loopy BP needs finite log-potentials, but some are NaN or infinite (features too large for "
+                             "the potentials' precision?); check the features, or clip them")
     if len(edges) == 0:
         beliefs = np.exp(unary - logsumexp(unary, axis=1, keepdims=True))
         return BPResult(beliefs, _rowargmax(unary), True, 0, 0.0)
@@ -421,7 +424,7 @@ def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_
             return it, delta
         if it == _OSCILLATION_CHECK and damping < _SAFE_DAMPING:
             damping = _SAFE_DAMPING  # still running after this many iterations: most likely oscillating, so damp more
-        running = np.repeat(scene_change >= tol, lengths)
+        running = np.repeat(~(scene_change < tol), lengths)  # a NaN change is not convergence
         if 2 * np.count_nonzero(running) < len(edges):
             rows = np.flatnonzero(running)
             nodes, inverse = np.unique(edges[rows], return_inverse=True)

@@ -11,7 +11,7 @@ from sklearn.linear_model import LogisticRegression
 
 from kbrec._errors import ModelFileError, NotFittedError
 from kbrec.features import GraphFeatures
-from kbrec.recognizers._model_io import check_domain, load_model_file, save_model_file
+from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 
@@ -91,12 +91,13 @@ class LocalRecognizer:
             check_domain(meta, domain, str(path))
         try:
             model = cls(**meta["params"])
-            model.classes_, model.unary_names_ = tuple(meta["classes"]), tuple(meta["unary_names"])
+            check_params(model)
+            model.classes_, model.unary_names_ = names(meta["classes"], "classes"), names(meta["unary_names"], "unary_names")
             model.scaler_ = Standardizer.from_arrays(arrays, "unary")
-            model.coef_, model.intercept_ = np.asarray(arrays["coef"], float), np.asarray(arrays["intercept"], float)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{path}: incomplete local model file ({exc}); train it again") from None
-        if model.coef_.shape != (len(model.classes_), model.scaler_.n_out):
+            model.coef_, model.intercept_ = float_array(arrays, "coef", 2), float_array(arrays, "intercept", 1)
+        except MALFORMED as exc:
+            raise ModelFileError(f"{path}: corrupt or incomplete local model file ({type(exc).__name__}: {exc}); train it again") from None
+        if model.coef_.shape != (len(model.classes_), model.scaler_.n_out) or model.intercept_.shape != (len(model.classes_),):
             raise ModelFileError(f"{path}: local model arrays have inconsistent shapes; the file is corrupt: train it again")
         model.n_iter_ = 0
         return model

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,8 @@ import numpy as np
 from kbrec._atomic import atomic_write
 from kbrec._errors import ModelFileError
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "save_model_file", "load_model_file", "check_domain"]
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "MALFORMED", "save_model_file", "load_model_file", "check_domain", "float_array",
+           "names"]
 
 MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 1
 
@@ -28,22 +30,49 @@ def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np
     return path
 
 
+# What converting a corrupt file's content raises: loaders turn these into a ModelFileError naming the file.
+MALFORMED = (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError)
+
+
 def load_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: no such model file")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a single .npy array
+            raise ValueError("a single NumPy array, not an .npz archive")
+        with data:
             arrays = {k: data[k] for k in data.files}
         meta = json.loads(str(arrays.pop("__metadata__")))
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, json.JSONDecodeError) as exc:
+    # zipfile raises NotImplementedError for an unknown compression method and zlib.error for a damaged deflate stream
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, NotImplementedError, zlib.error, RecursionError) as exc:
         raise ModelFileError(f"{path}: not a readable kbrec model file ({type(exc).__name__}: {exc}); it may be truncated "
                              "or corrupt: train it again with 'kbrec train'") from None
+    if not isinstance(meta, dict):
+        raise ModelFileError(f"{path}: not a kbrec model file (its metadata is a JSON {type(meta).__name__}, not an object)")
     if meta.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{path}: not a kbrec model file (format {meta.get('format')!r})")
     if meta.get("version") != MODEL_VERSION:
         raise ModelFileError(f"{path}: model file version {meta.get('version')!r}; this kbrec reads version {MODEL_VERSION}")
     return meta, arrays
+
+
+def float_array(arrays: dict[str, np.ndarray], name: str, ndim: int) -> np.ndarray:
+    """``arrays[name]`` as a finite float array of ``ndim`` dimensions; ValueError (one of MALFORMED) otherwise."""
+    a = np.asarray(arrays[name], dtype=np.float64)
+    if a.ndim != ndim:
+        raise ValueError(f"array {name!r} has {a.ndim} dimension(s), not {ndim}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"array {name!r} holds NaN or infinite values")
+    return a
+
+
+def names(value: Any, what: str) -> tuple[str, ...]:
+    """A metadata list of names as a tuple of str; TypeError (one of MALFORMED) for anything else."""
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise TypeError(f"{what} must be a list of names, got {value!r}")
+    return tuple(value)
 
 
 def check_domain(meta: dict[str, Any], domain: Any, path: str, *, ontology_features: bool = True) -> None:

@@ -56,5 +56,13 @@ class Standardizer:
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, NDArray], prefix: str) -> Standardizer:
-        return cls(np.asarray(arrays[f"{prefix}_mean"], float), np.asarray(arrays[f"{prefix}_scale"], float),
-                   np.asarray(arrays[f"{prefix}_indicators"], np.int64))
+        """The standardiser a model file stored; ValueError when its arrays do not fit together (a corrupt file)."""
+        mean, scale = np.asarray(arrays[f"{prefix}_mean"], float), np.asarray(arrays[f"{prefix}_scale"], float)
+        raw = np.asarray(arrays[f"{prefix}_indicators"])
+        if mean.ndim != 1 or scale.shape != mean.shape or raw.ndim != 1 or raw.dtype.kind not in "iu":
+            raise ValueError(f"{prefix} standardiser arrays of shapes {mean.shape}, {scale.shape}, {raw.shape} do not fit together")
+        indicators = raw.astype(np.int64)
+        if not (np.isfinite(mean).all() and np.isfinite(scale).all() and (scale > 0).all()) \
+                or ((indicators < 0) | (indicators >= len(mean))).any():
+            raise ValueError(f"{prefix} standardiser arrays hold impossible values (NaN, scales <= 0, indicator columns out of range)")
+        return cls(mean, scale, indicators)

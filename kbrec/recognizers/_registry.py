@@ -9,7 +9,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from kbrec._errors import KbrecError
+from kbrec._errors import KbrecError, ModelFileError
 from kbrec.features import GraphFeatures
 from kbrec.recognizers._crf import CRFRecognizer
 from kbrec.recognizers._local import LocalRecognizer
@@ -64,6 +64,8 @@ def load_model(path: str | Path, *, domain: Any = None) -> Recognizer:
     """Load any model file, dispatching on the recogniser it names; ``domain`` checks it matches the ontology."""
     meta, _ = load_model_file(path)
     name = meta.get("recognizer")
+    if not isinstance(name, str):
+        raise ModelFileError(f"{path}: the model file names no recogniser (got {name!r}); it is corrupt: train it again")
     cls = _BUILTIN.get(name) or (_plugins()[name].load() if name in _plugins() else None)
     if cls is None:
         raise KbrecError(f"{path}: model of recognizer {name!r}, which is not installed; available: {', '.join(available_recognizers())}")

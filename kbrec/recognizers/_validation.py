@@ -21,7 +21,7 @@ def check_params(estimator: Any) -> None:
         else:
             lo, hi = allowed
             if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool) \
-                    or (lo is not None and value < lo) or (hi is not None and value > hi):
+                    or (lo is not None and not value >= lo) or (hi is not None and not value <= hi):  # NaN fails both
                 bounds = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
                 raise ValueError(f"The {param!r} parameter of {name} must be a number {bounds}. Got {value!r}.")
 

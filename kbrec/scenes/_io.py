@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,8 +73,8 @@ def _path(prefix: str, parts: Iterable[Any]) -> str:
 def _explain(error: jsonschema.ValidationError, prefix: str) -> list[str]:
     # A oneOf over geometries: report the branch the object asked for by its "type".
     if error.validator == "oneOf" and error.context and isinstance(error.instance, dict):
-        kinds = {"box": 0, "patch": 1}
-        branch = kinds.get(error.instance.get("type"))
+        kind = error.instance.get("type")
+        branch = {"box": 0, "patch": 1}.get(kind) if isinstance(kind, str) else None  # "type" may be a list, or a dict
         if branch is not None:
             sub = [e for e in error.context if e.relative_schema_path and e.relative_schema_path[0] == branch]
             if sub:
@@ -99,9 +100,14 @@ def _schema_problems(instance: Any, part: str, prefix: str) -> list[str]:
 
 
 def _finite(values: Any) -> bool:
-    """True when every number in a (nested) list is finite; pure Python, as it runs once per object."""
-    if isinstance(values, (int, float)):
+    """True when every number in a (nested) list is a finite float; pure Python, as it runs once per object.
+
+    JSON integers have no size limit: one beyond the float range (``1`` followed by 400 zeros) is not finite either.
+    """
+    if isinstance(values, float):
         return math.isfinite(values)
+    if isinstance(values, int):
+        return abs(values) <= sys.float_info.max
     return all(_finite(v) for v in values)
 
 
@@ -176,8 +182,10 @@ class _ChunkBuilder:
             for name, value in features.items():
                 if value is None:
                     continue
-                if not math.isfinite(value):
-                    problems.append(f"{at}.features.{name}: {value} is not a finite number (leave the feature out when unknown)")
+                if not _finite(value):
+                    shown = value if isinstance(value, float) else "an integer beyond the float range"
+                    problems.append(f"{at}.features.{name}: {shown} is not a finite number (leave the feature out when unknown)")
+                    continue
                 measured[name] = float(value)
             conf = _confidence(obj.get("confidence"), self.classes, f"{at}.confidence", problems)
             rows.append((obj["id"], label, geometry, measured, conf, str(obj.get("track", ""))))
@@ -252,7 +260,8 @@ class _ChunkBuilder:
 def _counter_clockwise(points: list[list[float]]) -> list[list[float]]:
     pts = np.asarray(points, dtype=float)
     x, y = pts[:, 0], pts[:, 1]
-    signed = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    with np.errstate(over="ignore", invalid="ignore"):  # coordinates near the float limit: keep the given order
+        signed = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
     return points if signed >= 0 else points[::-1]
 
 
@@ -276,39 +285,56 @@ def _geometry(g: dict[str, Any], where: str, problems: list[str]) -> tuple[bool,
             axes = _IDENTITY
         return False, centroid, axes, list(map(float, g["extents"])), math.nan
     normal = np.asarray(g["normal"], dtype=float)
-    norm = np.linalg.norm(normal)
-    if norm < 1e-9:
+    scale = float(np.abs(normal).max())
+    unit = normal / scale if scale > 0 else normal  # scaled first: the squares of a normal of 1e300 overflow
+    if scale * np.linalg.norm(unit) < 1e-9:
         problems.append(f"{where}.normal: the zero vector is not a normal")
         return True, centroid, _IDENTITY, [0.0] * 3, math.nan
-    normal /= norm
-    if "polygon" in g and "extents" not in g:  # extents and axis, when given, say the patch's rectangle exactly
-        pts = np.asarray(g["polygon"], dtype=float)
-        flat = pts - pts.mean(axis=0)
-        flat -= np.outer(flat @ normal, normal)
-        _, _, vt = np.linalg.svd(flat, full_matrices=False)
-        u = vt[0] - normal * (vt[0] @ normal)
-        u /= np.linalg.norm(u)
-        v = np.cross(normal, u)
-        uv = np.stack([flat @ u, flat @ v], axis=1)
-        extents = [float(np.ptp(uv[:, 0])), float(np.ptp(uv[:, 1]))]
-        area = float(0.5 * abs(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1])))
-        area = float(g.get("area", area))
-    else:
-        axis = np.asarray(g.get("axis", [0.0, 0.0, 0.0]), dtype=float)
-        axis -= normal * (axis @ normal)
-        if np.linalg.norm(axis) < 1e-9:
-            axis = np.cross([0.0, 0.0, 1.0], normal)
-            if np.linalg.norm(axis) < 1e-9:
-                axis = np.array([1.0, 0.0, 0.0])
-        u = axis / np.linalg.norm(axis)
-        v = np.cross(normal, u)
-        extents = list(map(float, g["extents"]))
-        area = float(g.get("area", math.nan))
-        if "polygon" in g and "area" not in g:
+    normal = unit / np.linalg.norm(unit)
+    # Coordinates near the float limit overflow in the sums below; the result is checked instead.
+    with np.errstate(over="ignore", invalid="ignore"):
+        if "polygon" in g and "extents" not in g:  # extents and axis, when given, say the patch's rectangle exactly
             pts = np.asarray(g["polygon"], dtype=float)
-            xy = np.stack([(pts - pts.mean(axis=0)) @ u, (pts - pts.mean(axis=0)) @ v], axis=1)
-            area = float(0.5 * abs(np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])))
-    return True, centroid, np.stack([u, v, normal], axis=1), [extents[0], extents[1], 0.0], area
+            flat = pts - pts.mean(axis=0)
+            flat -= np.outer(flat @ normal, normal)
+            try:
+                _, _, vt = np.linalg.svd(flat, full_matrices=False)
+            except np.linalg.LinAlgError:
+                vt = np.full((3, 3), np.nan)
+            u = _in_plane_axis(vt[0], normal)  # all points identical: any in-plane axis (extents 0)
+            v = np.cross(normal, u)
+            uv = np.stack([flat @ u, flat @ v], axis=1)
+            extents = [float(np.ptp(uv[:, 0])), float(np.ptp(uv[:, 1]))]
+            area = float(0.5 * abs(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1])))
+            area = float(g.get("area", area))
+        else:
+            u = _in_plane_axis(np.asarray(g.get("axis", [0.0, 0.0, 0.0]), dtype=float), normal)
+            v = np.cross(normal, u)
+            extents = list(map(float, g["extents"]))
+            area = float(g.get("area", math.nan))
+            if "polygon" in g and "area" not in g:
+                pts = np.asarray(g["polygon"], dtype=float)
+                xy = np.stack([(pts - pts.mean(axis=0)) @ u, (pts - pts.mean(axis=0)) @ v], axis=1)
+                area = float(0.5 * abs(np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])))
+    axes = np.stack([u, v, normal], axis=1)
+    if not (np.isfinite(axes).all() and math.isfinite(extents[0]) and math.isfinite(extents[1]) and not math.isinf(area)):
+        problems.append(f"{where}.polygon: coordinates too large to derive the patch's axes, extents and area from "
+                        "(give lengths in metres)")
+        return True, centroid, _IDENTITY, [0.0] * 3, math.nan
+    return True, centroid, axes, [extents[0], extents[1], 0.0], area
+
+
+def _in_plane_axis(direction: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """``direction`` projected into the plane of unit ``normal`` and normalised; when that leaves (almost) nothing, the
+    horizontal in-plane direction (or x for a horizontal plane). NaN in, NaN out."""
+    axis = direction - normal * (direction @ normal)
+    if not np.linalg.norm(axis) >= 1e-9:
+        if not np.isfinite(axis).all():
+            return axis
+        axis = np.cross([0.0, 0.0, 1.0], normal)
+        if np.linalg.norm(axis) < 1e-9:
+            axis = np.array([1.0, 0.0, 0.0])
+    return axis / np.linalg.norm(axis)
 
 
 def _confidence(value: Any, classes: list[str], where: str, problems: list[str]) -> list[float] | None:
@@ -319,16 +345,16 @@ def _confidence(value: Any, classes: list[str], where: str, problems: list[str])
         if unknown:
             problems.append(f"{where}: unknown class(es) {', '.join(map(repr, unknown))}; known: {', '.join(classes)}")
             return None
-        vector = [float(value.get(c, 0.0)) for c in classes]
+        raw = [value.get(c, 0.0) for c in classes]
     else:
         if len(value) != len(classes):
             problems.append(f"{where}: {len(value)} values for {len(classes)} classes (the header's 'classes' order)")
             return None
-        vector = [float(v) for v in value]
-    if not _finite(vector):
+        raw = value
+    if not _finite(raw):
         problems.append(f"{where}: NaN or infinite confidence")
         return None
-    return vector
+    return [float(v) for v in raw]
 
 
 def make_header(domain: str | None = None, classes: tuple[str, ...] | list[str] | None = None, **extra: object) -> dict[str, object]:
@@ -342,32 +368,55 @@ def make_header(domain: str | None = None, classes: tuple[str, ...] | list[str] 
     return header
 
 
+_BOM = b"\xef\xbb\xbf"
+
+
+def _decode(raw: bytes, path: Path, line: int) -> str:
+    """One line (``line`` > 0) or the whole file (``line`` 0) as text: scene files are UTF-8."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        where = f"line {line}" if line else f"byte {exc.start + 1}"
+        raise SceneFileError(str(path), [f"{where}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); a scene file is JSON "
+                                         "saved as UTF-8"]) from None
+
+
+def _parse(text: str, path: Path, line: int) -> Any:
+    """``json.loads`` with each way it fails as a SceneFileError naming the line (``line`` 0: the whole file)."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneFileError(str(path), [f"line {line or exc.lineno}: not valid JSON ({exc.msg} at column {exc.colno}); "
+                                         "the file may be truncated"]) from None
+    except RecursionError:
+        raise SceneFileError(str(path), [f"line {line or 1}: JSON nested too deeply to read (lists or objects thousands "
+                                         "of levels inside each other)"]) from None
+
+
+def _header_line(raw: bytes) -> dict[str, Any] | None:
+    """The first line as a JSON Lines header, or None when it is not one (a single JSON document, or no JSON)."""
+    try:
+        head = json.loads(raw.removeprefix(_BOM).decode("utf-8"))
+    except (ValueError, RecursionError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        return None
+    return head if isinstance(head, dict) and "format" in head else None
+
+
 def _open_records(path: Path) -> tuple[dict[str, Any], Iterator[tuple[int, Any]]]:
     """The header and an iterator of (line number, scene) for JSON Lines or a single JSON document."""
-    fh = open(path, encoding="utf-8")
+    fh = open(path, "rb")
     first = fh.readline()
-    try:
-        head = json.loads(first)
-    except json.JSONDecodeError:
-        head = None
-    if isinstance(head, dict) and "format" in head:
+    head = _header_line(first)
+    if head is not None:
         def lines() -> Iterator[tuple[int, Any]]:
             with fh:
-                for number, line in enumerate(fh, start=2):
-                    if not line.strip():
-                        continue
-                    try:
-                        yield number, json.loads(line)
-                    except json.JSONDecodeError as exc:
-                        raise SceneFileError(str(path), [f"line {number}: not valid JSON ({exc.msg} at column {exc.colno}); "
-                                                         "the file may be truncated"]) from None
+                for number, raw in enumerate(fh, start=2):
+                    if raw.strip():
+                        yield number, _parse(_decode(raw, path, number), path, number)
         return head, lines()
-    rest = first + fh.read()
-    fh.close()
-    try:
-        doc = json.loads(rest)
-    except json.JSONDecodeError as exc:
-        raise SceneFileError(str(path), [f"line {exc.lineno}: not valid JSON ({exc.msg}); the file may be truncated"]) from None
+    with fh:
+        rest = (first + fh.read()).removeprefix(_BOM)
+    doc = _parse(_decode(rest, path, 0), path, 0)
     if not isinstance(doc, dict) or "header" not in doc or "scenes" not in doc:
         raise SceneFileError(str(path), ["expected JSON Lines whose first line is a header with \"format\": \"kbrec-scenes\", "
                                          "or one JSON object with \"header\" and \"scenes\""])
@@ -448,12 +497,9 @@ def read_header(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise SceneFileError(str(path), ["no such file"])
-    with open(path, encoding="utf-8") as fh:
-        try:
-            header = json.loads(fh.readline())
-        except json.JSONDecodeError:
-            header = None
-    if not (isinstance(header, dict) and "format" in header):
+    with open(path, "rb") as fh:
+        header = _header_line(fh.readline())
+    if header is None:
         header, _ = _open_records(path)  # a single JSON document: its "header" member
     problems = _schema_problems(header, "header", "header")
     if problems:
