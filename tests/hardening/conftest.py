@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
@@ -46,3 +48,15 @@ def mutated_bytes(draw: st.DrawFn, original: bytes) -> bytes:
         elif kind == "repeat":
             data[at:at] = data[at:at + draw(st.integers(1, 256))]
     return bytes(data)
+
+
+def member_paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    """Every path (keys and indices) to a member of a JSON document, the document itself first."""
+    out = [prefix]
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out += member_paths(v, (*prefix, k))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            out += member_paths(v, (*prefix, i))
+    return out

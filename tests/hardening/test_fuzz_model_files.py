@@ -23,7 +23,7 @@ from kbrec._errors import KbrecError, ModelFileError
 from kbrec.anchoring import AnchorMatcher, ObservationBank
 from kbrec.perception import DESCRIPTOR_NAMES, PointCloudRecognizer, descriptor_graphs
 from kbrec.recognizers import CRFRecognizer, LocalRecognizer, load_model
-from tests.hardening.conftest import NASTY_NUMBERS, fuzz, mutated_bytes
+from tests.hardening.conftest import NASTY_NUMBERS, fuzz, member_paths, mutated_bytes
 from tests.recognizers.conftest import random_graphs
 
 KINDS = ("crf", "local", "points", "matcher", "bank")
@@ -162,17 +162,6 @@ junk = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st
                     max_leaves=5)
 
 
-def _paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    out = [prefix]
-    if isinstance(doc, dict):
-        for k, v in doc.items():
-            out += _paths(v, (*prefix, k))
-    elif isinstance(doc, list):
-        for i, v in enumerate(doc):
-            out += _paths(v, (*prefix, i))
-    return out
-
-
 @st.composite
 def rewritten(draw: st.DrawFn, kind: str) -> bytes:
     """The model file with one metadata member or one array changed: deleted, retyped, reshaped, emptied or NaN."""
@@ -180,7 +169,7 @@ def rewritten(draw: st.DrawFn, kind: str) -> bytes:
         arrays = {k: f[k] for k in f.files}
     meta = copy.deepcopy(json.loads(str(arrays.pop("__metadata__"))))
     if draw(st.booleans()):
-        path = draw(st.sampled_from([p for p in _paths(meta) if p and p[0] not in ("format", "version")]))
+        path = draw(st.sampled_from([p for p in member_paths(meta) if p and p[0] not in ("format", "version")]))
         parent = functools.reduce(lambda node, key: node[key], path[:-1], meta)
         if draw(st.integers(0, 2)) == 0:
             del parent[path[-1]]

@@ -17,7 +17,7 @@ from hypothesis import event, example, given
 from hypothesis import strategies as st
 
 from kbrec.scenes import SceneBatch, SceneFileError, make_header, read_header, read_scenes, write_scenes
-from tests.hardening.conftest import NASTY_NUMBERS, fuzz, mutated_bytes
+from tests.hardening.conftest import NASTY_NUMBERS, fuzz, member_paths, mutated_bytes
 
 CLASSES = ["Mug", "Plate", "Fork"]
 HEADER = {"format": "kbrec-scenes", "version": 1, "classes": CLASSES}
@@ -144,17 +144,6 @@ def valid_document(draw: st.DrawFn) -> dict[str, Any]:
     return {"header": head, "scenes": [draw(valid_scene(i, labelled)) for i in range(draw(st.integers(1, 3)))]}
 
 
-def _paths(doc: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    out = [prefix]
-    if isinstance(doc, dict):
-        for k, v in doc.items():
-            out += _paths(v, (*prefix, k))
-    elif isinstance(doc, list):
-        for i, v in enumerate(doc):
-            out += _paths(v, (*prefix, i))
-    return out
-
-
 @st.composite
 def mutated_document(draw: st.DrawFn) -> tuple[dict[str, Any], int]:
     """A valid document after 0-2 edits of single members: deleted, emptied, duplicated (duplicate ids), or replaced
@@ -162,7 +151,7 @@ def mutated_document(draw: st.DrawFn) -> tuple[dict[str, Any], int]:
     doc = copy.deepcopy(draw(valid_document()))
     edits = draw(st.integers(0, 2))
     for _ in range(edits):
-        path = draw(st.sampled_from([p for p in _paths(doc) if p]))
+        path = draw(st.sampled_from([p for p in member_paths(doc) if p]))
         parent = functools.reduce(lambda node, key: node[key], path[:-1], doc)
         key = path[-1]
         op = draw(st.sampled_from(["delete", "empty", "duplicate", "number", "junk"]))
