@@ -351,6 +351,18 @@ class WorldStore(StoreBackend):
         names = [v.value for v in result.variables]
         return [{n: (None if solution[n] is None else _python(solution[n])) for n in names} for solution in result]
 
+    def rdflib(self) -> Any:
+        """The store as an rdflib ``Dataset`` (through oxrdflib, no copy), for code that wants rdflib's API.
+
+        Read from it only: a change made through rdflib bypasses the journal and the write-back checks, so it would
+        not survive a restart. Write with :meth:`write`. After very many writes the store is rebuilt (see
+        ``REBUILD_CHURN``); a long-lived view should be asked for again now and then.
+        """
+        from oxrdflib import OxigraphStore
+        from rdflib import Dataset
+
+        return Dataset(store=OxigraphStore(store=self.store))
+
     def graph_quads(self, graph: str) -> list[Quad]:
         return list(self.store.quads_for_pattern(None, None, None, NamedNode(graph)))
 

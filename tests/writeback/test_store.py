@@ -235,3 +235,14 @@ def test_an_ontology_iri_cannot_inject_statements(tabletop, world) -> None:
     with pytest.raises(WriteBackError, match="not a valid IRI"):
         store.write(anchors, domain)
     assert len(store) == 0
+
+
+def test_rdflib_sees_the_same_store_without_a_copy(tabletop, world) -> None:
+    store = WorldStore()
+    ctx = WriteContext(robot="r1")
+    store.write(world.anchors(), tabletop, ctx, support=world.support)
+    dataset = store.rdflib()
+    anchors = set(dataset.graph(URIRef(ctx.graph.value)).subjects(RDF.type, URIRef(K + "Anchor")))
+    assert len(anchors) == len(world)
+    store.write(world.anchors()[:2], tabletop, ctx, support=world.support)  # later writes show at once
+    assert len(set(dataset.graph(URIRef(ctx.graph.value)).subjects(RDF.type, URIRef(K + "Anchor")))) == 2
