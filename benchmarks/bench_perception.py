@@ -20,7 +20,6 @@ import open3d as o3d
 from _common import median_seconds
 
 from kbrec import load_domain
-from kbrec.geometry import Camera
 from kbrec.perception import (
     Cloud,
     PointCloudRecognizer,
