@@ -209,7 +209,7 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
     batch = SceneGenerator(domain, random_state=101).sample(frames)
     store = WorldStore(folder / "store")
     truth, predicted, records, files = [], [], [], {}
-    written = 0
+    written, best = 0, None
     for k in range(frames):
         frame = render_scene(batch, domain, scene_camera(batch, k, azimuth=0.7 * k), scene=k, random_state=k)
         recognition = recognize_cloud(frame.cloud, domain, model, transform=np.eye(4))  # rendered in the world frame
@@ -225,11 +225,13 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
             f"{right} of {int(scored.sum())} matched primitives right")
         records.append({"index": k, "points": len(frame.cloud), "primitives": int(recognition.scene.n_nodes),
                         "scored": int(scored.sum()), "correct": right})
-        if k == 0:
-            _room_picture(recognition, domain, folder / "room-1.png")
-            files["room-1.png"] = "the first room from above: each primitive's points in the colour of its recognised class"
+        if best is None or recognition.scene.n_nodes > best[1].scene.n_nodes:
+            best = (k, recognition)
         report = store.write(recognition_anchors(recognition), domain, WriteContext(world="demo", robot=f"room{k + 1}"))
         written += report.anchors
+    k, recognition = best
+    _room_picture(recognition, domain, folder / "room.png", title=f"room {k + 1}")
+    files["room.png"] = f"room {k + 1} (the one with the most primitives) from above, by recognised class"
     accuracy = float(np.mean(np.array(truth) == np.array(predicted))) if truth else float("nan")
     out(f"  {len(truth)} primitives that match a true object: {100 * accuracy:.1f} % recognised right")
 
@@ -255,7 +257,7 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
             "files": files}
 
 
-def _room_picture(recognition: Any, domain: DomainModel, path: Path) -> None:
+def _room_picture(recognition: Any, domain: DomainModel, path: Path, *, title: str) -> None:
     """Top-down scatter of a segmented room, coloured by the recognised class of each primitive."""
     import matplotlib
 
@@ -275,7 +277,7 @@ def _room_picture(recognition: Any, domain: DomainModel, path: Path) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{domain.name}: primitives by recognised class (grey: in no primitive)")
+    ax.set_title(f"{domain.name}, {title}: primitives by recognised class (grey: in no primitive)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), markerscale=12, fontsize=8)
     fig.tight_layout()
     with atomic_write(path, "wb") as f:

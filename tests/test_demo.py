@@ -102,5 +102,5 @@ def test_the_office_story_writes_its_report(tmp_path) -> None:
     assert run_demo("office", report=tmp_path, stops=2, quick=True, reasoner="none", out=lines.append) == 0
     data = json.loads((tmp_path / "report.json").read_text())
     jsonschema.validate(data, json.loads(REPORT_SCHEMA.read_text()))
-    assert len(data["frames"]) == 2 and (tmp_path / "room-1.png").stat().st_size > 10_000
+    assert len(data["frames"]) == 2 and (tmp_path / "room.png").stat().st_size > 10_000
     assert "incomplete_place_settings" not in data
