@@ -313,10 +313,25 @@ def _frame_json(record: Any) -> dict[str, Any]:
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     import jsonschema
 
-    clean = json.loads(json.dumps(data, default=float, allow_nan=True).replace("NaN", "null"))
+    clean = _plain(data)
     jsonschema.validate(clean, json.loads(REPORT_SCHEMA.read_text()))
     with atomic_write(path, "w") as f:
         json.dump(clean, f, indent=2)
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready: NumPy numbers as Python ones, NaN and infinities as null, tuples as lists."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
 
 
 def _indent(text: str) -> str:
