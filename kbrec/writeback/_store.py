@@ -1,6 +1,6 @@
-"""The embedded world store: pyoxigraph in memory or on disk. Each robot's anchors live in their own named graph,
-and a write replaces that graph in one transaction, so a reader (or a store reopened after a crash) sees the old
-world or the new one, never half of either."""
+"""The world stores: the embedded one (Oxigraph in memory, durable in a folder through a journal) and the base that
+the SPARQL-server store shares. Each robot's anchors live in their own named graph, and a write replaces that
+graph at once, so a reader (or a store reopened after a crash) sees the old world or the new one, never half."""
 
 from __future__ import annotations
 
@@ -31,7 +31,9 @@ __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
 SHACL_LIMIT = 500
 REBUILD_CHURN = 200_000
-"""The in-memory store is rebuilt once this many statements (and at least twice its size) were written."""
+"""The in-memory store is rebuilt once this many statements, and at least 4 times its size, were written (added or
+removed) since the last rebuild: the dead terms stay within a few times the live store, and a robot that replaces
+its whole world every time pays for one rebuild every second write at the most."""
 """Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
 ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
 
@@ -226,7 +228,7 @@ class WorldStore(StoreBackend):
         self.path = None if path is None else Path(path)
         self.store = Store()
         self._written: dict[str, set[str] | list[str]] = {}  # graph -> the statements this store last wrote
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # writes, and the reads that must not see a write half-done
         self._churn = 0  # statements removed or added since the store was last rebuilt
         self._journal: Journal | None = None
         self._lockfile = None
@@ -279,33 +281,35 @@ class WorldStore(StoreBackend):
         self.close()
 
     def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
-        """Three ways to one transaction: an empty graph is loaded with the N-Triples parser (several times faster
-        than SPARQL's); a graph this store wrote itself gets only the difference (``DELETE DATA`` + ``INSERT DATA``
-        in one update), when that is smaller than the whole; otherwise the graph is dropped and refilled. The
-        store holds its directory's lock, so no other process can have changed a graph it wrote."""
+        """Two ways to replace a graph. A graph this store wrote itself gets only the difference (``DELETE DATA`` +
+        ``INSERT DATA`` in one update, one Oxigraph transaction) when that is smaller than the whole. Otherwise the
+        graph is cleared and loaded with the N-Triples parser, several times faster than parsing the statements as
+        SPARQL: two Oxigraph transactions, made one by the store's lock, which every read through this store takes,
+        and by the journal, whose one record for them replays both or neither. The store holds its folder's lock,
+        so no other process can have changed a graph it wrote."""
         with self._lock:
             old = self._written.pop(graph.value, None)
             written: set[str] | list[str] = lines
-            if old is None and next(self.store.quads_for_pattern(None, None, None, graph), None) is None:
-                # atomic, like every load; lenient: the IRIs were validated when the anchors were checked
-                self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
-                self._durable("load", graph.value, text)
-                changed = len(lines)
-            else:
+            changed = None
+            if old is not None:
                 new = set(lines)
-                old = set(old) if old is not None else None
-                removed, added = (old - new, new - old) if old is not None else (set(), new)
-                if old is not None and len(removed) + len(added) < len(new):
+                old = set(old)
+                removed, added = old - new, new - old
+                if len(removed) + len(added) < len(new):
                     self._update(f"DELETE DATA {{ GRAPH {graph} {{\n{chr(10).join(removed)}\n}} }} ;\n"
                                  f"INSERT DATA {{ GRAPH {graph} {{\n{chr(10).join(added)}\n}} }}")
-                    changed = len(removed) + len(added)
-                else:
-                    changed = super()._replace(graph, lines, text)
-                written = new
+                    changed, written = len(removed) + len(added), new
+            if changed is None:
+                if self.store.contains_named_graph(graph):
+                    self.store.clear_graph(graph)
+                # lenient: the IRIs were validated when the anchors were checked
+                self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
+                self._durable("load", graph.value, text)
+                changed = len(lines) + (len(old) if old is not None else 0)
             if "_:" not in text:  # blank nodes cannot be deleted by DATA, nor matched by label; replace those whole
                 self._written[graph.value] = written  # a list until a difference is first needed
             self._churn += changed
-            if self._churn > max(REBUILD_CHURN, 2 * len(self.store)):
+            if self._churn > REBUILD_CHURN and self._churn > 4 * len(self.store):
                 self._rebuild()
             return changed
 
@@ -333,6 +337,10 @@ class WorldStore(StoreBackend):
         return super()._select_bound(sparql, values)
 
     def _select(self, sparql: str, substitutions: dict | None = None) -> list[dict[str, Any]]:
+        with self._lock:
+            return self._select_unlocked(sparql, substitutions)
+
+    def _select_unlocked(self, sparql: str, substitutions: dict | None) -> list[dict[str, Any]]:
         from pyoxigraph import QueryBoolean, QuerySolutions
 
         try:
@@ -355,7 +363,8 @@ class WorldStore(StoreBackend):
         """The store as an rdflib ``Dataset`` (through oxrdflib, no copy), for code that wants rdflib's API.
 
         Read from it only: a change made through rdflib bypasses the journal and the write-back checks, so it would
-        not survive a restart. Write with :meth:`write`. After very many writes the store is rebuilt (see
+        not survive a restart. Write with :meth:`write`. Its reads do not take the store's lock, so one made during a
+        whole-graph replacement can see the graph empty; read through :meth:`query` for isolated reads. After very many writes the store is rebuilt (see
         ``REBUILD_CHURN``); a long-lived view should be asked for again now and then.
         """
         from oxrdflib import OxigraphStore
@@ -364,7 +373,8 @@ class WorldStore(StoreBackend):
         return Dataset(store=OxigraphStore(store=self.store))
 
     def graph_quads(self, graph: str) -> list[Quad]:
-        return list(self.store.quads_for_pattern(None, None, None, NamedNode(graph)))
+        with self._lock:
+            return list(self.store.quads_for_pattern(None, None, None, NamedNode(graph)))
 
     def graph(self, graph: str) -> Graph:
         return _to_rdflib(self.graph_quads(graph))

@@ -246,3 +246,30 @@ def test_rdflib_sees_the_same_store_without_a_copy(tabletop, world) -> None:
     assert len(anchors) == len(world)
     store.write(world.anchors()[:2], tabletop, ctx, support=world.support)  # later writes show at once
     assert len(set(dataset.graph(URIRef(ctx.graph.value)).subjects(RDF.type, URIRef(K + "Anchor")))) == 2
+
+
+def test_readers_never_see_a_whole_graph_replacement_half_done(tabletop, world) -> None:
+    """A full replacement is a clear and a load; a reader in another thread must see the old world or the new."""
+    import threading
+
+    base = world.anchors()
+    n = len(base)
+    versions = [[dataclasses.replace(a, id=f"{a.id}-v{k}") for a in base] for k in range(2)]  # nothing in common
+    store = WorldStore()
+    ctx = WriteContext(robot="r1")
+    store.write(versions[0], tabletop, ctx, shacl=False)
+    counts: list[int] = []
+    done = threading.Event()
+
+    def read() -> None:
+        while not done.is_set():
+            counts.append(store.query(PREFIX + "SELECT (COUNT(?a) AS ?n) WHERE { ?a a kbrec:Anchor }")[0]["n"])
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    for k in range(30):
+        report = store.write(versions[(k + 1) % 2], tabletop, ctx, shacl=False)
+        assert report.changed > report.quads  # the whole graph, not a difference
+    done.set()
+    reader.join()
+    assert counts and set(counts) == {n}
