@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import os
 import re
+import threading
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 from pyoxigraph import NamedNode, RdfFormat, Store
@@ -23,6 +25,16 @@ from kbrec._atomic import atomic_write
 from kbrec._errors import KbrecError
 
 __all__ = ["Journal"]
+
+
+@dataclass
+class _Pending:
+    """A journal record being written: the bytes, where they start, and how the write went."""
+
+    record: bytes
+    offset: int
+    thread: threading.Thread | None = None
+    error: OSError | None = None
 
 _HEADER = re.compile(rb"KBJ1 (load|update) (\d+) ([0-9a-f]{8}) (\S*)\n")
 _SNAPSHOT = re.compile(r"snapshot-(\d{6})\.nq")
@@ -85,16 +97,44 @@ class Journal:
 
     def append(self, kind: str, graph: str, payload: str) -> None:
         """Make one transaction durable: its record is written and fsync'ed before this returns."""
+        self.finish(self.begin(kind, graph, payload, background=False))
+
+    def begin(self, kind: str, graph: str, payload: str, *, background: bool = True) -> _Pending:
+        """Start writing a transaction's record (in a thread: the caller applies the transaction meanwhile, as
+        Oxigraph's loader releases the GIL); ``finish`` waits for it, ``abort`` takes it back."""
         body = payload.encode("utf-8")
-        record = f"KBJ1 {kind} {len(body)} {zlib.crc32(body):08x} {graph}\n".encode() + body + b"\n"
+        pending = _Pending(f"KBJ1 {kind} {len(body)} {zlib.crc32(body):08x} {graph}\n".encode() + body + b"\n",
+                           self._size)
+        if background:
+            pending.thread = threading.Thread(target=self._write, args=(pending,), daemon=True)
+            pending.thread.start()
+        else:
+            self._write(pending)
+        return pending
+
+    def _write(self, pending: _Pending) -> None:
         try:
-            self._log.write(record)
+            self._log.write(pending.record)
             self._log.flush()
             os.fsync(self._log.fileno())
         except OSError as exc:
-            raise KbrecError(f"{self.folder}: could not write the store's journal ({exc}); the change is in memory "
-                             "only and is lost when the process ends. Free disk space and write again") from None
-        self._size += len(record)
+            pending.error = exc
+
+    def finish(self, pending: _Pending) -> None:
+        if pending.thread is not None:
+            pending.thread.join()
+        if pending.error is not None:
+            raise KbrecError(f"{self.folder}: could not write the store's journal ({pending.error}); the change is in "
+                             "memory only and is lost when the process ends. Free disk space and write again")
+        self._size = pending.offset + len(pending.record)
+
+    def abort(self, pending: _Pending) -> None:
+        """The transaction failed in memory: cut its record off the journal again."""
+        if pending.thread is not None:
+            pending.thread.join()
+        self._log.truncate(pending.offset)
+        self._log.flush()
+        os.fsync(self._log.fileno())
 
     def needs_compaction(self) -> bool:
         return self._size > self.compact_bytes

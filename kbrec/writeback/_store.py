@@ -300,11 +300,7 @@ class WorldStore(StoreBackend):
                                  f"INSERT DATA {{ GRAPH {graph} {{\n{chr(10).join(added)}\n}} }}")
                     changed, written = len(removed) + len(added), new
             if changed is None:
-                if self.store.contains_named_graph(graph):
-                    self.store.clear_graph(graph)
-                # lenient: the IRIs were validated when the anchors were checked
-                self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
-                self._durable("load", graph.value, text)
+                self._load_whole(graph, text)
                 changed = len(lines) + (len(old) if old is not None else 0)
             if "_:" not in text:  # blank nodes cannot be deleted by DATA, nor matched by label; replace those whole
                 self._written[graph.value] = written  # a list until a difference is first needed
@@ -312,6 +308,23 @@ class WorldStore(StoreBackend):
             if self._churn > REBUILD_CHURN and self._churn > 4 * len(self.store):
                 self._rebuild()
             return changed
+
+    def _load_whole(self, graph: NamedNode, text: str) -> None:
+        """Clear ``graph`` and load ``text`` into it, while the journal record for both is written alongside."""
+        pending = self._journal.begin("load", graph.value, text) if self._journal is not None else None
+        try:
+            if self.store.contains_named_graph(graph):
+                self.store.clear_graph(graph)
+            # lenient: the IRIs were validated when the anchors were checked
+            self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
+        except BaseException:
+            if pending is not None:
+                self._journal.abort(pending)
+            raise
+        if pending is not None:
+            self._journal.finish(pending)
+            if self._journal.needs_compaction():
+                self._journal.compact(self.store)
 
     def _rebuild(self) -> None:
         """Copy the live statements into a fresh in-memory store. Oxigraph's in-memory store keeps every term it

@@ -84,7 +84,9 @@ def test_a_writer_killed_mid_write_leaves_the_old_world_or_the_new_one(tmp_path)
         child = subprocess.Popen([sys.executable, str(script), str(tmp_path / "kb")], stdout=subprocess.PIPE,
                                  stderr=subprocess.PIPE, text=True)
         assert child.stdout.readline().strip() == "ready", child.stderr.read()
-        time.sleep(rng.uniform(0.0, 1.5))  # each write takes a few hundred ms: the kill lands anywhere in one
+        for _ in range(kill % 3):  # let it finish 0, 1 or 2 writes first, so the kills fall into different writes
+            child.stdout.readline()
+        time.sleep(rng.uniform(0.0, 0.3))  # a write takes a few hundred ms: the kill lands somewhere in the next
         os.kill(child.pid, signal.SIGKILL)
         child.wait(timeout=30)
         store = WorldStore(tmp_path / "kb")  # reopens (RocksDB recovers its write-ahead log)
