@@ -66,28 +66,13 @@ def anchors(domain, n: int, rng: np.random.Generator, tables: int, alpha: float 
 
 def server_write(ten_k: list[Anchor], domain) -> float:
     """Median of 3 writes of the 10,000 anchors into an oxigraph server process started on a free loopback port."""
-    import socket
-    import subprocess
+    from bench_load import oxigraph_server
 
-    from kbrec.writeback import SparqlStore, StoreUnavailableError, oxigraph_executable
+    from kbrec.writeback import SparqlStore
 
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    proc = subprocess.Popen([oxigraph_executable(), "serve", "--bind", f"127.0.0.1:{port}", "--union-default-graph"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        store = SparqlStore(f"http://127.0.0.1:{port}", retries=0)
-        for _ in range(200):
-            try:
-                store.query("ASK {}")
-                break
-            except StoreUnavailableError:
-                time.sleep(0.05)
+    with oxigraph_server() as url:
+        store = SparqlStore(url, retries=0)
         return median_seconds(lambda: store.write(ten_k, domain, WriteContext(robot="r1")), 3, warmup=0)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
 
 
 def rdflib_with_time_limit(graph, query: str, bindings: dict, limit: float) -> float | None:
