@@ -6,20 +6,23 @@
 2. A typical scene query (objects of a class on a given support, with their probabilities) over a store of about
    1,000,000 triples, Oxigraph against rdflib's default in-memory store on the same data and the same bound class
    (median of 20 and of 3); target <= 50 ms and >= 50x faster.
-3. HermiT and owlrl over the tabletop ontology plus 1,000 written-back anchors; target <= 10 s.
+3. HermiT over the tabletop ontology plus 1,000 written-back anchors, target <= 10 s; owlrl on the same.
 
-    .venv/bin/python benchmarks/bench_writeback.py
+    .venv/bin/python benchmarks/bench_writeback.py [writes] [queries] [reasoning]
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import statistics
 import tempfile
 import time
 
 import numpy as np
 from _common import median_seconds
 from rdflib import URIRef
+from rdflib.plugins.sparql import prepareQuery
 
 from kbrec import load_domain
 from kbrec._resources import shipped_ontology
@@ -95,40 +98,54 @@ def rdflib_with_time_limit(graph, query: str, bindings: dict, limit: float) -> f
     return parent.recv()
 
 
-def main() -> None:
-    domain = load_domain("tabletop")
-    rng = np.random.default_rng(0)
+def writes(domain, rng: np.random.Generator) -> list[Anchor]:
+    """Part 1: 10,000 anchors into the embedded store, in memory and in a folder, then into an oxigraph server."""
     ten_k = anchors(domain, 10_000, rng, tables=667)  # 15 objects per table, as in the synthetic scenes
     ctx = WriteContext(robot="r1")
     renamed = [dataclasses.replace(a, id=f"{a.id}-b") for a in ten_k]
     step = [dataclasses.replace(a, centroid=(a.centroid[0] + 0.005, *a.centroid[1:]), last_seen=11.0, observations=4)
             if i % 10 == 0 else a for i, a in enumerate(ten_k)]
     build = median_seconds(lambda: anchor_ntriples(ten_k, domain, ctx), 3)
-    print(f"1. write 10,000 anchors into the embedded store, median of 5 (target <= 1 s); building the statements "
-          f"(relations included) takes {build:.2f} s of each write:")
+    print(f"1. write 10,000 anchors into the embedded store, median (mean) of 5 (target <= 1 s); building the "
+          f"statements (relations included) takes {build:.2f} s of each write:")
     with tempfile.TemporaryDirectory() as tmp:
         folders = iter(range(100))
         for where, make in (("in memory", WorldStore), ("in a folder (journal + fsync)",
                                                         lambda: WorldStore(f"{tmp}/{next(folders)}"))):
-            first = median_seconds(lambda: make().write(ten_k, domain, ctx), 5)
+            first = timings(lambda: make().write(ten_k, domain, ctx), 5)
             store = make()
             store.write(ten_k, domain, ctx)
             worlds = iter([renamed, ten_k] * 5)
-            full = median_seconds(lambda: store.write(next(worlds), domain, ctx), 5, warmup=0)
+            full = timings(lambda: store.write(next(worlds), domain, ctx), 5, warmup=0)
             store.write(ten_k, domain, ctx)
             worlds, reports = iter([step, ten_k] * 5), []
-            incremental = median_seconds(lambda: reports.append(store.write(next(worlds), domain, ctx)), 5, warmup=0)
-            print(f"   {where}: into an empty graph {first:.2f} s; replacing every anchor {full:.2f} s; after 10 % of "
-                  f"them moved {incremental:.2f} s ({reports[0].changed:,} of {reports[0].quads:,} statements changed)")
+            incremental = timings(lambda: reports.append(store.write(next(worlds), domain, ctx)), 5, warmup=0)
+            print(f"   {where}: into an empty graph {first}; replacing every anchor {full}; after 10 % of them moved "
+                  f"{incremental} ({reports[0].changed:,} of {reports[0].quads:,} statements changed)")
             store.close()
     diffuse = anchors(domain, 10_000, np.random.default_rng(0), tables=667, alpha=0.15)
     first_diffuse = median_seconds(lambda: WorldStore().write(diffuse, domain, ctx), 5)
     print(f"   with diffuse class distributions (4.4 classes per anchor instead of 2.7), in memory, into an empty "
           f"graph: {first_diffuse:.2f} s")
-
     print(f"   into a local oxigraph server (one update request over loopback): {server_write(ten_k, domain):.2f} s "
           "(target <= 5 s)")
+    return ten_k
 
+
+def timings(fn, repeats: int, warmup: int = 1) -> str:
+    """``median (mean) s`` of ``repeats`` calls: the mean shows what an occasional slower write costs."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return f"{statistics.median(times):.2f} ({statistics.mean(times):.2f}) s"
+
+
+def queries(domain, rng: np.random.Generator) -> None:
+    """Part 2: the scene query over a million triples, Oxigraph against rdflib's memory store."""
     big, k = WorldStore(), 0
     while len(big) < 1_000_000:  # one world per table, as a waiter robot keeps them: 15 objects on a table
         table = anchors(domain, 15, rng, tables=1)
@@ -144,16 +161,19 @@ def main() -> None:
         rows = big.query(QUERY, **on_support)
         if len(rows) >= 3:
             break
-    ox = median_seconds(lambda: big.query(QUERY, **on_support), 20)
+    ox = median_seconds(lambda: big.query(QUERY, **on_support), 50)
     start = time.perf_counter()
     g = _to_rdflib(list(big.store.quads_for_pattern(None, None, None)))
     load_s = time.perf_counter() - start
     bound = {name: URIRef(v) for name, v in on_support.items()}
     rd_rows = list(g.query(QUERY, initBindings=bound))
-    rd = median_seconds(lambda: list(g.query(QUERY, initBindings=bound)), 3)
-    print(f"   on one given table: Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows) vs rdflib's memory store "
-          f"{1000 * rd:.1f} ms ({len(rd_rows)} rows; loading it took {load_s:.0f} s): {rd / ox:.0f}x "
-          "(target <= 50 ms, >= 50x)")
+    rd = median_seconds(lambda: list(g.query(QUERY, initBindings=bound)), 5)
+    prepared = prepareQuery(QUERY)
+    rd_prepared = median_seconds(lambda: list(g.query(prepared, initBindings=bound)), 5)
+    print(f"   on one given table: Oxigraph {1000 * ox:.2f} ms ({len(rows)} rows, median of 50) vs rdflib's memory "
+          f"store {1000 * rd:.1f} ms ({len(rd_rows)} rows, median of 5; loading it took {load_s:.0f} s): "
+          f"{rd / ox:.0f}x (target <= 50 ms, >= 50x); rdflib with the query prepared once (parsed and "
+          f"translated): {1000 * rd_prepared:.1f} ms, {rd_prepared / ox:.0f}x")
     by_class = QUERY.replace("?a kbrec:isOn ?support ;", "?support a ?supportClass . ?a kbrec:isOn ?support ;")
     on_tables = dict(cls=tableware, supportClass="https://w3id.org/kbrec/ontologies/tabletop#Table")
     n_rows = len(big.query(by_class, **on_tables))
@@ -162,6 +182,9 @@ def main() -> None:
     rd_text = f"{rd:.1f} s, {rd / ox:.0f}x" if rd is not None else f"not finished after 120 s: > {120 / ox:,.0f}x"
     print(f"   on every table: Oxigraph {1000 * ox:.1f} ms ({n_rows} rows); rdflib {rd_text}")
 
+
+def reasoning(domain, rng: np.random.Generator) -> None:
+    """Part 3: HermiT and owlrl over the tabletop ontology and 1,000 written-back anchors."""
     kb = load_ontology(shipped_ontology("tabletop"))
     small = WorldStore()
     small.write(anchors(domain, 1000, rng, tables=50), domain)
@@ -169,7 +192,24 @@ def main() -> None:
     for reasoner in ("hermit", "owlrl"):
         result = check_consistency(kb, reasoner=reasoner, extra=extra)
         print(f"3. {result.reasoner} over tabletop + 1,000 anchors ({len(extra)} triples): "
-              f"{'consistent' if result.consistent else 'INCONSISTENT'} in {result.seconds:.1f} s (target <= 10 s)")
+              f"{'consistent' if result.consistent else 'INCONSISTENT'} in {result.seconds:.1f} s"
+              + (" (target <= 10 s)" if reasoner == "hermit" else " (the pure-Python fallback, measured alongside)"))
+
+
+PARTS = {"writes": writes, "queries": queries, "reasoning": reasoning}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("parts", nargs="*", metavar="PART",
+                        help=f"which parts to run: {', '.join(PARTS)} (default: all, about 8 minutes)")
+    args = parser.parse_args()
+    unknown = sorted(set(args.parts) - set(PARTS))
+    if unknown:
+        parser.error(f"unknown part(s) {', '.join(unknown)}; choose from {', '.join(PARTS)}")
+    domain = load_domain("tabletop")
+    for name in args.parts or PARTS:
+        PARTS[name](domain, np.random.default_rng({"writes": 0, "queries": 1, "reasoning": 2}[name]))
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 
 from kbrec.synth._generate import SampledRelations, SceneGenerator, generate_scenes, truncated_normal
 from kbrec.synth._plan import GenerationPlan, SynthesisError, compile_plan
-from kbrec.synth._relations import relation_holds
+from kbrec.synth._relations import directed_relations, relation_holds
 from kbrec.synth._write import write_synthetic
 
-__all__ = ["GenerationPlan", "SampledRelations", "SceneGenerator", "SynthesisError", "compile_plan", "generate_scenes",
+__all__ = ["GenerationPlan", "directed_relations", "SampledRelations", "SceneGenerator", "SynthesisError", "compile_plan", "generate_scenes",
            "relation_holds", "truncated_normal", "write_synthetic"]

@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 from kbrec.geometry import border_frame, box_gap, is_on, is_under
 from kbrec.scenes import SceneBatch
 
-__all__ = ["relation_holds"]
+__all__ = ["directed_relations", "relation_holds"]
 
 
 def relation_holds(batch: SceneBatch, subject: NDArray[np.int64], target: NDArray[np.int64], kind: NDArray[np.str_],
@@ -41,11 +41,23 @@ def relation_holds(batch: SceneBatch, subject: NDArray[np.int64], target: NDArra
         elif k == "near":
             out[sel] = close[sel]
         else:
-            lat, ah = lateral[sel], ahead[sel]
-            dominant = {"left": lat > np.abs(ah), "right": -lat > np.abs(ah),
-                        "behind": ah > np.abs(lat), "front": -ah > np.abs(lat)}[str(k)]
-            out[sel] = dominant & close[sel]
+            out[sel] = _dominant(lateral[sel], ahead[sel])[str(k)] & close[sel]
     return out
+
+
+def directed_relations(batch: SceneBatch, subject: NDArray[np.int64], target: NDArray[np.int64], *,
+                       contact_tolerance: float) -> dict[str, NDArray[np.bool_]]:
+    """For pairs already known to be within the context range (``features.context_edges``): which of on, under,
+    left, right, behind and front hold of each (subject, target), as ``relation_holds`` decides them."""
+    p = batch.primitives
+    out = {"on": is_on(p, subject, target, contact_tolerance), "under": is_under(p, subject, target, contact_tolerance)}
+    return out | _dominant(*_offset_in_frame(batch, subject, target))
+
+
+def _dominant(lateral: NDArray, ahead: NDArray) -> dict[str, NDArray[np.bool_]]:
+    """Which direction dominates each offset (lateral > 0 is to the left)."""
+    return {"left": lateral > np.abs(ahead), "right": -lateral > np.abs(ahead),
+            "behind": ahead > np.abs(lateral), "front": -ahead > np.abs(lateral)}
 
 
 def _offset_in_frame(batch: SceneBatch, i: NDArray[np.int64], j: NDArray[np.int64]) -> tuple[NDArray, NDArray]:

@@ -29,10 +29,13 @@ __all__ = ["Journal"]
 
 @dataclass
 class _Pending:
-    """A journal record being written: the bytes, where they start, and how the write went."""
+    """A journal record being written: what it holds, where it starts, its length once written, how it went."""
 
-    record: bytes
+    kind: str
+    graph: str
+    payload: str
     offset: int
+    length: int = 0
     thread: threading.Thread | None = None
     error: OSError | None = None
 
@@ -102,9 +105,7 @@ class Journal:
     def begin(self, kind: str, graph: str, payload: str, *, background: bool = True) -> _Pending:
         """Start writing a transaction's record (in a thread: the caller applies the transaction meanwhile, as
         Oxigraph's loader releases the GIL); ``finish`` waits for it, ``abort`` takes it back."""
-        body = payload.encode("utf-8")
-        pending = _Pending(f"KBJ1 {kind} {len(body)} {zlib.crc32(body):08x} {graph}\n".encode() + body + b"\n",
-                           self._size)
+        pending = _Pending(kind, graph, payload, self._size)
         if background:
             pending.thread = threading.Thread(target=self._write, args=(pending,), daemon=True)
             pending.thread.start()
@@ -113,8 +114,13 @@ class Journal:
         return pending
 
     def _write(self, pending: _Pending) -> None:
+        body = pending.payload.encode("utf-8")  # here, not in begin: a whole graph's text is tens of MB
+        header = f"KBJ1 {pending.kind} {len(body)} {zlib.crc32(body):08x} {pending.graph}\n".encode()
+        pending.length = len(header) + len(body) + 1
         try:
-            self._log.write(pending.record)
+            self._log.write(header)
+            self._log.write(body)
+            self._log.write(b"\n")
             self._log.flush()
             os.fsync(self._log.fileno())
         except OSError as exc:
@@ -124,9 +130,14 @@ class Journal:
         if pending.thread is not None:
             pending.thread.join()
         if pending.error is not None:
+            try:  # a record cut short would hide every later one at the next open
+                self._log.truncate(pending.offset)
+                self._log.seek(pending.offset)
+            except OSError:
+                pass
             raise KbrecError(f"{self.folder}: could not write the store's journal ({pending.error}); the change is in "
                              "memory only and is lost when the process ends. Free disk space and write again")
-        self._size = pending.offset + len(pending.record)
+        self._size = pending.offset + pending.length
 
     def abort(self, pending: _Pending) -> None:
         """The transaction failed in memory: cut its record off the journal again."""

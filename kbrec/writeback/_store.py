@@ -30,12 +30,12 @@ __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
 SHACL_LIMIT = 500
+"""Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
+ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
 REBUILD_CHURN = 200_000
 """The in-memory store is rebuilt once this many statements, and at least 4 times its size, were written (added or
 removed) since the last rebuild: the dead terms stay within a few times the live store, and a robot that replaces
 its whole world every time pays for one rebuild every second write at the most."""
-"""Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
-ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
 
 
 class WriteBackError(KbrecError, ValueError):
@@ -67,15 +67,18 @@ def check_anchors(anchors: Sequence[Anchor]) -> list[str]:
     c = np.array([a.centroid for a in anchors], float)
     e = np.array([a.extents for a in anchors], float)
     p = np.array([a.probability for a in anchors], float)
-    dist = [np.array(list(a.distribution.values()), float) for a in anchors]
+    sizes = np.array([len(a.distribution) for a in anchors])
+    values = np.fromiter((v for a in anchors for v in a.distribution.values()), float, count=int(sizes.sum()))
+    owner = np.repeat(np.arange(len(anchors)), sizes)
+    bad_values = np.bincount(owner, weights=~(np.isfinite(values) & (values >= -1e-9)), minlength=len(anchors))
+    sums = np.bincount(owner, weights=np.where(np.isfinite(values), values, 0.0), minlength=len(anchors))
     first = np.array([a.first_seen for a in anchors], float)
     last = np.array([a.last_seen for a in anchors], float)
     obs = np.array([a.observations for a in anchors])
     checks = [(~np.isfinite(c).all(axis=1), "centroid is not finite"),
               (~np.isfinite(e).all(axis=1) | (e < 0).any(axis=1), "extents are not finite numbers >= 0"),
               (~((p >= 0) & (p <= 1)), "recognition probability is not in [0, 1]"),
-              (np.array([not (np.isfinite(d).all() and (d >= -1e-9).all() and abs(d.sum() - 1) < 1e-3) for d in dist]),
-               "class distribution is not probabilities summing to 1"),
+              ((bad_values > 0) | ~(np.abs(sums - 1) < 1e-3), "class distribution is not probabilities summing to 1"),
               (obs < 1, "has no observation"), (~(first <= last), "is last seen before it was first seen")]
     for bad, what in checks:
         problems += [f"anchor {ids[i]}: {what}" for i in np.flatnonzero(bad)]
@@ -227,9 +230,10 @@ class WorldStore(StoreBackend):
     def __init__(self, path: str | Path | None = None) -> None:
         self.path = None if path is None else Path(path)
         self.store = Store()
-        self._written: dict[str, set[str] | list[str]] = {}  # graph -> the statements this store last wrote
+        self._written: dict[str, set[str]] = {}  # graph -> the statements this store last wrote
         self._lock = threading.RLock()  # writes, and the reads that must not see a write half-done
         self._churn = 0  # statements removed or added since the store was last rebuilt
+        self._unprojected: dict[str, set[str]] = {}  # query -> the variables pyoxigraph would not substitute in it
         self._journal: Journal | None = None
         self._lockfile = None
         self.notes: tuple[str, ...] = ()
@@ -283,40 +287,56 @@ class WorldStore(StoreBackend):
     def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
         """Two ways to replace a graph. A graph this store wrote itself gets only the difference (``DELETE DATA`` +
         ``INSERT DATA`` in one update, one Oxigraph transaction) when that is smaller than the whole. Otherwise the
-        graph is cleared and loaded with the N-Triples parser, several times faster than parsing the statements as
-        SPARQL: two Oxigraph transactions, made one by the store's lock, which every read through this store takes,
-        and by the journal, whose one record for them replays both or neither. The store holds its folder's lock,
-        so no other process can have changed a graph it wrote."""
+        graph is loaded whole with the N-Triples parser, several times faster than parsing the statements as SPARQL
+        (see ``_load_whole``). The store holds its folder's lock, so no other process can have changed a graph it
+        wrote."""
         with self._lock:
             old = self._written.pop(graph.value, None)
-            written: set[str] | list[str] = lines
+            new = set(lines)
             changed = None
-            if old is not None:
-                new = set(lines)
-                old = set(old)
+            if old is not None and _difference_may_pay(lines, old):
                 removed, added = old - new, new - old
                 if len(removed) + len(added) < len(new):
                     self._update(f"DELETE DATA {{ GRAPH {graph} {{\n{chr(10).join(removed)}\n}} }} ;\n"
                                  f"INSERT DATA {{ GRAPH {graph} {{\n{chr(10).join(added)}\n}} }}")
-                    changed, written = len(removed) + len(added), new
+                    changed = len(removed) + len(added)
             if changed is None:
-                self._load_whole(graph, text)
-                changed = len(lines) + (len(old) if old is not None else 0)
+                old_size = len(old) if old is not None else self._graph_size(graph)
+                changed = len(lines) + old_size
+                self._load_whole(graph, text, old_size, len(lines))
+            else:
+                self._churn += changed
+                if self._churn > REBUILD_CHURN and self._churn > 4 * len(self.store):
+                    self._rebuild()
             if "_:" not in text:  # blank nodes cannot be deleted by DATA, nor matched by label; replace those whole
-                self._written[graph.value] = written  # a list until a difference is first needed
-            self._churn += changed
-            if self._churn > REBUILD_CHURN and self._churn > 4 * len(self.store):
-                self._rebuild()
+                self._written[graph.value] = new
             return changed
 
-    def _load_whole(self, graph: NamedNode, text: str) -> None:
-        """Clear ``graph`` and load ``text`` into it, while the journal record for both is written alongside."""
+    def _graph_size(self, graph: NamedNode) -> int:
+        rows = self.store.query(f"SELECT (COUNT(*) AS ?n) WHERE {{ GRAPH {graph} {{ ?s ?p ?o }} }}")
+        return int(next(iter(rows))[0].value)
+
+    def _load_whole(self, graph: NamedNode, text: str, old_size: int, new_size: int) -> None:
+        """Make ``text`` the whole of ``graph``, while the journal record for it is written alongside.
+
+        When the graph is most of the store (a robot's own world), a fresh store is filled with the other graphs
+        and ``text`` and swapped in at once: readers see the old world or the new one, and the replaced statements
+        leave no dead terms behind (Oxigraph's in-memory store keeps those until the store is dropped). Otherwise
+        the graph is cleared and loaded in place, two Oxigraph transactions made one by the store's lock, which
+        every read through this store takes. Either way the journal has one record for it, replayed whole or not
+        at all."""
         pending = self._journal.begin("load", graph.value, text) if self._journal is not None else None
-        try:
-            if self.store.contains_named_graph(graph):
-                self.store.clear_graph(graph)
-            # lenient: the IRIs were validated when the anchors were checked
-            self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
+        size = len(self.store)
+        churn = self._churn + old_size + new_size
+        try:  # copying the other graphs costs less than the dead statements an in-place load leaves, or is due
+            if size - old_size < old_size + new_size or (churn > REBUILD_CHURN and churn > 4 * size):
+                self._swap_in(graph, text)
+            else:
+                if old_size:
+                    self.store.clear_graph(graph)
+                # lenient: the IRIs were validated when the anchors were checked
+                self.store.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
+                self._churn = churn
         except BaseException:
             if pending is not None:
                 self._journal.abort(pending)
@@ -326,13 +346,32 @@ class WorldStore(StoreBackend):
             if self._journal.needs_compaction():
                 self._journal.compact(self.store)
 
-    def _rebuild(self) -> None:
-        """Copy the live statements into a fresh in-memory store. Oxigraph's in-memory store keeps every term it
-        has ever seen (each write brings new timestamps and probabilities): about 30 bytes per written statement
-        that a long-running robot would never get back. The copy costs one dump and load of the live store."""
-        fresh = Store()
-        fresh.load(self.store.dump(format=RdfFormat.N_QUADS), format=RdfFormat.N_QUADS)
+    def _swap_in(self, graph: NamedNode, text: str) -> None:
+        """A fresh store with every graph but ``graph`` copied and ``graph`` loaded from ``text``, made current."""
+        fresh = self._copy(leave_out=graph)
+        fresh.load(text, format=RdfFormat.N_TRIPLES, to_graph=graph, lenient=True)
         self.store, self._churn = fresh, 0
+
+    def _copy(self, leave_out: NamedNode | None = None) -> Store:
+        """A fresh in-memory store with the live statements of every graph (but ``leave_out``)."""
+        from pyoxigraph import DefaultGraph
+
+        fresh = Store()
+        for g in [DefaultGraph(), *self.store.named_graphs()]:
+            if g == leave_out:
+                continue
+            if not isinstance(g, DefaultGraph):
+                fresh.add_graph(g)
+            fresh.load(self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=g), format=RdfFormat.N_TRIPLES,
+                       to_graph=g)
+        return fresh
+
+    def _rebuild(self) -> None:
+        """Copy the live statements into a fresh in-memory store. Oxigraph's in-memory store keeps every term and
+        statement it has ever held (each write brings new timestamps and probabilities): about 30 bytes per written
+        statement that a long-running robot would never get back. The copy costs one dump and load of the live
+        store."""
+        self.store, self._churn = self._copy(), 0
 
     def _select_bound(self, sparql: str, terms: dict[str, NamedNode | Literal]) -> list[dict[str, Any]]:
         """Bound variables are substituted before evaluation (SEP-0007), so Oxigraph plans with them as constants:
@@ -340,13 +379,18 @@ class WorldStore(StoreBackend):
         pyoxigraph substitutes only projected variables; each one it refuses goes into VALUES instead."""
         from pyoxigraph import Variable
 
-        substituted, values = dict(terms), {}
+        refused = self._unprojected.get(sparql, set())
+        values = {n: t for n, t in terms.items() if n in refused}
+        substituted = {n: t for n, t in terms.items() if n not in refused}
         while substituted:
             try:
                 prepared = self._bind_values(sparql, values) if values else sparql
                 return self._select(prepared, {Variable(n): t for n, t in substituted.items()})
-            except _NotProjected as refused:
-                values[refused.variable] = substituted.pop(refused.variable)
+            except _NotProjected as refusal:
+                values[refusal.variable] = substituted.pop(refusal.variable)
+                if len(self._unprojected) >= 256:  # remembered so that a repeated query is parsed once, not twice
+                    self._unprojected.clear()
+                self._unprojected.setdefault(sparql, set()).add(refusal.variable)
         return super()._select_bound(sparql, values)
 
     def _select(self, sparql: str, substitutions: dict | None = None) -> list[dict[str, Any]]:
@@ -370,20 +414,19 @@ class WorldStore(StoreBackend):
         if not isinstance(result, QuerySolutions):
             raise KbrecError("only SELECT and ASK queries are answered here; use CONSTRUCT through the store itself")
         names = [v.value for v in result.variables]
-        return [{n: (None if solution[n] is None else _python(solution[n])) for n in names} for solution in result]
+        return [{n: None if t is None else _python(t) for n, t in zip(names, solution)} for solution in result]
 
     def rdflib(self) -> Any:
         """The store as an rdflib ``Dataset`` (through oxrdflib, no copy), for code that wants rdflib's API.
 
         Read from it only: a change made through rdflib bypasses the journal and the write-back checks, so it would
-        not survive a restart. Write with :meth:`write`. Its reads do not take the store's lock, so one made during a
-        whole-graph replacement can see the graph empty; read through :meth:`query` for isolated reads. After very many writes the store is rebuilt (see
-        ``REBUILD_CHURN``); a long-lived view should be asked for again now and then.
+        not survive a restart. Write with :meth:`write`. The view follows the store when a write swaps in a fresh
+        Oxigraph store (see ``_load_whole``). Its reads do not take the store's lock, so one made while a graph is
+        cleared and loaded in place can see it empty; read through :meth:`query` for isolated reads.
         """
-        from oxrdflib import OxigraphStore
         from rdflib import Dataset
 
-        return Dataset(store=OxigraphStore(store=self.store))
+        return Dataset(store=_following_store_class()(self))
 
     def graph_quads(self, graph: str) -> list[Quad]:
         with self._lock:
@@ -396,6 +439,32 @@ class WorldStore(StoreBackend):
         return len(self.store)
 
 
+def _difference_may_pay(lines: list[str], old: set[str], every: int = 64) -> bool:
+    """Whether the difference to ``old`` may be smaller than ``lines`` itself, judged from every 64th line: it is
+    when more than half of ``old`` is kept. Saves computing the difference of a world that was replaced."""
+    sample = lines[::every]
+    kept = sum(line in old for line in sample) * len(lines) / max(len(sample), 1)
+    return kept > 0.4 * len(old)
+
+
+@lru_cache(maxsize=1)
+def _following_store_class() -> type:
+    """An oxrdflib store that always reads the world store's current Oxigraph store (oxrdflib reaches its store
+    through the ``_inner`` property only)."""
+    from oxrdflib import OxigraphStore
+
+    class FollowingStore(OxigraphStore):
+        def __init__(self, world: WorldStore) -> None:
+            super().__init__()
+            self._world = world
+
+        @property
+        def _inner(self) -> Store:
+            return self._world.store
+
+    return FollowingStore
+
+
 class _NotProjected(Exception):
     """pyoxigraph refused to substitute ``variable``: the query does not project it."""
 
@@ -405,8 +474,6 @@ class _NotProjected(Exception):
 
 
 def _python(term: Any) -> Any:
-    from pyoxigraph import Literal
-
     if isinstance(term, Literal):
         dt = term.datatype.value if term.datatype else ""
         if dt.endswith(("#double", "#float", "#decimal")):

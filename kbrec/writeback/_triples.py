@@ -18,7 +18,7 @@ from kbrec.domain import DomainModel
 from kbrec.features import context_edges
 from kbrec.geometry import Supports, border_distance, bottom
 from kbrec.scenes import SceneBatch
-from kbrec.synth import relation_holds
+from kbrec.synth import directed_relations
 
 __all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES", "support_iri"]
 
@@ -114,17 +114,16 @@ def _relations(batch: SceneBatch, domain: DomainModel) -> tuple[np.ndarray, ...]
     none = (np.zeros(0, int), np.zeros(0, int), np.zeros(0, str))
     if batch.n_nodes < 2:
         return none
-    pairs = context_edges(batch.node_ptr, batch.primitives, domain.context_range)
+    pairs = context_edges(batch.node_ptr, batch.primitives, domain.context_range)  # each pair is near
     if not len(pairs):
         return none
-    directed = [k for k in RELATION_PROPERTIES if k != "near"]
-    i = np.tile(np.concatenate([pairs[:, 0], pairs[:, 1]]), len(directed))
-    j = np.tile(np.concatenate([pairs[:, 1], pairs[:, 0]]), len(directed))
-    kinds = np.repeat(directed, 2 * len(pairs))
-    holds = relation_holds(batch, i, j, kinds, context_range=domain.context_range,
-                           contact_tolerance=domain.contact_tolerance)
-    return (np.concatenate([pairs[:, 0], i[holds]]), np.concatenate([pairs[:, 1], j[holds]]),
-            np.concatenate([np.full(len(pairs), "near"), kinds[holds]]))
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    holds = directed_relations(batch, i, j, contact_tolerance=domain.contact_tolerance)
+    kinds = [k for k in RELATION_PROPERTIES if k != "near"]
+    return (np.concatenate([pairs[:, 0], *(i[holds[k]] for k in kinds)]),
+            np.concatenate([pairs[:, 1], *(j[holds[k]] for k in kinds)]),
+            np.concatenate([np.full(len(pairs), "near"), *(np.full(holds[k].sum(), k) for k in kinds)]))
 
 
 def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: WriteContext, *, support: object = None,

@@ -68,6 +68,33 @@ def test_a_second_write_replaces_the_robots_world_and_leaves_others(tabletop, wo
     assert [r["n"] for r in store.query(count)] == [3, 5]
 
 
+def test_whole_replacements_in_place_and_into_a_fresh_store_keep_the_other_graphs(tmp_path, tabletop, world) -> None:
+    """A whole replacement of a graph that is most of the store swaps in a fresh Oxigraph store holding the other
+    graphs; of a small graph, it clears and loads in place. Either way the others stay, also after a restart."""
+    anchors = world.anchors()
+    store = WorldStore(tmp_path / "kb")
+    for robot in ("r1", "r2", "r3"):
+        store.write(anchors, tabletop, WriteContext(robot=robot))
+    small = [dataclasses.replace(a, id=f"{a.id}-s") for a in anchors[:2]]
+    big = [dataclasses.replace(a, id=f"{a.id}-b{k}") for k in range(4) for a in anchors]
+    before = store.store
+    store.write(small, tabletop, WriteContext(robot="r2"))  # renamed: whole, in place (the others are larger)
+    assert store.store is before
+    store.write(big, tabletop, WriteContext(robot="r3"))  # whole, and most of the store: a fresh store
+    assert store.store is not before
+
+    def assert_holds_what_was_written(s: WorldStore) -> None:
+        for robot, written in {"r1": anchors, "r2": small, "r3": big}.items():
+            fresh = WorldStore()
+            fresh.write(written, tabletop, WriteContext(robot=robot))
+            graph = WriteContext(robot=robot).graph.value
+            assert _triples(s, graph) == _triples(fresh, graph), robot
+
+    assert_holds_what_was_written(store)
+    store.close()
+    assert_holds_what_was_written(WorldStore(tmp_path / "kb"))
+
+
 def test_the_support_is_an_individual_and_what_stands_on_it_is_on_it(tabletop, world) -> None:
     from kbrec.writeback import support_iri
 
@@ -110,7 +137,7 @@ def test_incremental_and_full_rewrites_leave_exactly_what_a_fresh_write_would(tm
     del store
     reopened = WorldStore(tmp_path / "kb")  # knows nothing of what it wrote before: replaces the graph whole
     third = reopened.write(anchors, tabletop, ctx, support=world.support)
-    assert third.changed == third.quads
+    assert third.changed == second.quads + third.quads  # all it found removed, all of the new world added
     fresh = WorldStore()
     fresh.write(anchors, tabletop, ctx, support=world.support)
     assert _triples(reopened, ctx.graph.value) == _triples(fresh, ctx.graph.value)
@@ -171,6 +198,10 @@ def test_bindings_constrain_projected_unprojected_and_aggregated_variables_alike
     assert sorted({r["a"].rsplit("/", 1)[1] for r in projected}) == expected
     assert sorted({r["a"].rsplit("/", 1)[1] for r in hidden}) == expected
     assert count == [{"n": len(expected)}]  # bound before the count, not joined after it
+    other = min({a.class_name for a in world.anchors()}, key=lambda c: sum(a.class_name == c for a in world.anchors()))
+    again = store.query(PREFIX + rdfs + f"SELECT ?a WHERE {pattern}", cls=T + other)  # the refusal remembered
+    assert sorted(r["a"].rsplit("/", 1)[1] for r in again) == sorted(a.id for a in world.anchors()
+                                                                     if a.class_name == other)
 
 
 def test_the_on_disk_store_survives_a_restart(tmp_path, tabletop, world) -> None:
@@ -246,6 +277,10 @@ def test_rdflib_sees_the_same_store_without_a_copy(tabletop, world) -> None:
     assert len(anchors) == len(world)
     store.write(world.anchors()[:2], tabletop, ctx, support=world.support)  # later writes show at once
     assert len(set(dataset.graph(URIRef(ctx.graph.value)).subjects(RDF.type, URIRef(K + "Anchor")))) == 2
+    renamed = [dataclasses.replace(a, id=f"{a.id}-b") for a in world.anchors()]
+    store.write(renamed, tabletop, ctx, support=world.support)  # whole, into a fresh Oxigraph store: still followed
+    seen = set(dataset.graph(URIRef(ctx.graph.value)).subjects(RDF.type, URIRef(K + "Anchor")))
+    assert {str(a).rsplit("/", 1)[1] for a in seen} == {a.id for a in renamed}
 
 
 def test_readers_never_see_a_whole_graph_replacement_half_done(tabletop, world) -> None:
