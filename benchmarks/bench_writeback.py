@@ -29,7 +29,7 @@ from kbrec._resources import shipped_ontology
 from kbrec.anchoring import Anchor
 from kbrec.kb import check_consistency, load_ontology
 from kbrec.geometry import Supports
-from kbrec.writeback import WorldStore, WriteContext, anchor_ntriples, support_iri
+from kbrec.writeback import WorldStore, WriteContext, anchor_ntriples, support_iri, write_inferences
 from kbrec.writeback._store import _to_rdflib
 
 QUERY = """PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>
@@ -194,6 +194,11 @@ def reasoning(domain, rng: np.random.Generator) -> None:
         print(f"3. {result.reasoner} over tabletop + 1,000 anchors ({len(extra)} triples): "
               f"{'consistent' if result.consistent else 'INCONSISTENT'} in {result.seconds:.1f} s"
               + (" (target <= 10 s)" if reasoner == "hermit" else " (the pure-Python fallback, measured alongside)"))
+        start = time.perf_counter()
+        report = write_inferences(small, domain, reasoner=reasoner)
+        print(f"   and with the entailed types and relations collected and written into the store "
+              f"(write_inferences): {time.perf_counter() - start:.1f} s ({report.types:,} types, "
+              f"{report.relations:,} relations)")
 
 
 PARTS = {"writes": writes, "queries": queries, "reasoning": reasoning}

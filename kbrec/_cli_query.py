@@ -1,4 +1,5 @@
-"""``kbrec query``: SPARQL over the world store (registered by :mod:`kbrec.cli`)."""
+"""``kbrec query`` and ``kbrec reason``: SPARQL over the world store, and a reasoner's entailments written into it
+(registered by :mod:`kbrec.cli`)."""
 
 from __future__ import annotations
 
@@ -10,12 +11,19 @@ from pathlib import Path
 
 from kbrec._errors import KbrecError
 
-__all__ = ["add_query_command"]
+__all__ = ["add_query_command", "add_reason_command"]
+
+
+def _existing_store(spec: str | None):
+    from kbrec.writeback import open_store
+
+    if spec is None or not (spec.startswith(("http://", "https://")) or Path(spec).exists()):
+        raise KbrecError(f"{spec}: no store there; write one first (kbrec simulate --store DIR) or give its "
+                         "directory or a SPARQL server URL")
+    return open_store(spec)
 
 
 def _cmd_query(args: argparse.Namespace) -> int:
-    from kbrec.writeback import open_store
-
     try:
         text = Path(args.query).read_text(encoding="utf-8") if args.query.endswith(".rq") else args.query
         bindings = {}
@@ -24,10 +32,7 @@ def _cmd_query(args: argparse.Namespace) -> int:
             if not sep:
                 raise KbrecError(f"--bind {item!r}: write NAME=VALUE (an IRI or a plain value)")
             bindings[name] = value
-        if args.store is None or not (args.store.startswith(("http://", "https://")) or Path(args.store).exists()):
-            raise KbrecError(f"{args.store}: no store there; write one first (kbrec simulate --store DIR) or give its "
-                             "directory or a SPARQL server URL")
-        rows = open_store(args.store).query(text, **bindings)
+        rows = _existing_store(args.store).query(text, **bindings)
     except OSError as exc:
         print(f"kbrec query: {exc}", file=sys.stderr)
         return 2
@@ -67,3 +72,45 @@ def add_query_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bind", action="append", metavar="NAME=VALUE", help="bind ?NAME to VALUE (repeatable)")
     p.add_argument("--format", choices=["table", "json", "csv"], default="table", help="output format (default: table)")
     p.set_defaults(func=_cmd_query)
+
+
+def _cmd_reason(args: argparse.Namespace) -> int:
+    from kbrec import load_domain
+    from kbrec.writeback import WriteContext, write_inferences
+
+    try:
+        domain = load_domain(args.ontology)
+        context = WriteContext(world=args.world, robot=args.robot)
+        report = write_inferences(_existing_store(args.store), domain, context, reasoner=args.reasoner)
+    except (KbrecError, ValueError) as exc:
+        print(f"kbrec reason: {exc}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    if report.result.note:
+        print(f"  ({report.result.note})")
+    return 0 if report.result.consistent else 1
+
+
+def add_reason_command(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reason", help="reason over a robot's written-back world and write the entailments next to it",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Run the OWL reasoner over the domain ontology and one robot's world in the store, and write\n"
+                                   "what it entails about the anchors into the named graph <world>/graph/<robot>/inferred:\n"
+                                   "their inferred classes (a complete place setting, every superclass) and the relations\n"
+                                   "that follow from the property axioms (isNearTo both ways, isUnder from isOn,\n"
+                                   "kbrec:spatialRelation). Queries see them at once. The robot's next write drops them,\n"
+                                   "so they never describe an older world; reason again after it.\n"
+                                   "Exit code 1 when the world is inconsistent with the ontology (nothing is written then).",
+                       epilog="examples:\n"
+                              "  kbrec reason tabletop --store world/\n"
+                              "  kbrec query --store world/ 'PREFIX t: <https://w3id.org/kbrec/ontologies/tabletop#>\n"
+                              "      SELECT ?plate WHERE { ?plate a t:CompletePlaceSetting }'\n"
+                              "  kbrec reason my_domain.owl --store http://localhost:7878 --world cafe --robot waiter2")
+    p.add_argument("ontology", metavar="ONTOLOGY", help="the domain the world was recognised in: a shipped name "
+                   "(tabletop, office, home) or an ontology file")
+    p.add_argument("--store", metavar="DIR|URL", help="the on-disk store (a directory), or a SPARQL 1.1 server's URL")
+    p.add_argument("--world", default="default", help="the world's name, as written (default: default)")
+    p.add_argument("--robot", default="robot", help="the robot whose world to reason over (default: robot)")
+    p.add_argument("--reasoner", choices=["auto", "hermit", "owlrl"], default="auto",
+                   help="'auto' (HermiT when Java is found, else owlrl, and it says so), 'hermit' or 'owlrl'")
+    p.set_defaults(func=_cmd_reason)

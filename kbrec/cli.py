@@ -435,9 +435,10 @@ def build_parser() -> argparse.ArgumentParser:
     from kbrec._cli_simulate import add_simulate_command
 
     add_simulate_command(sub)
-    from kbrec._cli_query import add_query_command
+    from kbrec._cli_query import add_query_command, add_reason_command
 
     add_query_command(sub)
+    add_reason_command(sub)
 
     p = sub.add_parser("demo", help="the main job: the whole story on one domain (tabletop: the waiter robot)",
                        description="The whole story on one domain, on the embedded store, with nothing to download\n"

@@ -169,22 +169,28 @@ def _true_incomplete_settings(story: Any, domain: DomainModel, query: str) -> li
 
 def _reason(domain: DomainModel, store: Any, ctx: Any, reasoner: str, out: Callable[[str], None],
             what: str = "the recognised table") -> dict[str, Any]:
-    from kbrec.kb import check_consistency, load_ontology
+    from kbrec.writeback import write_inferences
 
     if reasoner == "none":
         out("  reasoner: skipped (--reasoner none)")
         return {"reasoner": None, "consistent": None, "complete_place_settings": []}
-    try:
-        result = check_consistency(load_ontology(domain.source), reasoner=reasoner,  # type: ignore[arg-type]
-                                   extra=store.graph(ctx.graph.value))
+    try:  # the entailments go into the store next to the world, so SPARQL sees them
+        report = write_inferences(store, domain, ctx, reasoner=reasoner)  # type: ignore[arg-type]
     except KbrecError as exc:
         out(f"  reasoner: not run ({exc})")
         return {"reasoner": None, "consistent": None, "complete_place_settings": []}
-    complete = sorted(iri.rsplit("/", 1)[1] for iri, types in result.inferred_types.items()
-                      if T + "CompletePlaceSetting" in types)
-    settings = f"; complete place settings it classified: {', '.join(complete) or 'none'}" if "Plate" in domain.class_names else ""
+    result = report.result
+    settings = ""
+    complete: list[str] = []
+    if "Plate" in domain.class_names:
+        rows = store.query(f"SELECT ?a WHERE {{ GRAPH <{report.graph}> {{ ?a a <{T}CompletePlaceSetting> }} }}")
+        complete = sorted(r["a"].rsplit("/", 1)[1] for r in rows)
+        settings = f"; complete place settings it classified: {', '.join(complete) or 'none'}"
     out(f"  {result.reasoner}: domain ontology + {what} {'consistent' if result.consistent else 'INCONSISTENT'} "
         f"({result.seconds:.1f} s){settings}")
+    if result.consistent:
+        out(f"  entailments written next to the world: {report.types} types, {report.relations} relations "
+            f"(graph {report.graph.removeprefix('https://w3id.org/kbrec/world/')})")
     return {"reasoner": result.reasoner, "consistent": result.consistent, "complete_place_settings": complete}
 
 

@@ -83,6 +83,14 @@ def test_kbrec_query_on_the_demo_store_gives_the_reported_answer(report) -> None
     rows = json.loads(done.stdout)
     got = sorted((r["plate"].rsplit("/", 1)[1], r["lacks"]) for r in rows)
     assert got == sorted((r["anchor"], r["lacks"]) for r in data["incomplete_place_settings"]["sparql"])
+    complete = subprocess.run([sys.executable, "-m", "kbrec.cli", "query", "--store", str(folder / "store"),
+                               "PREFIX t: <https://w3id.org/kbrec/ontologies/tabletop#> SELECT ?plate WHERE "
+                               "{ ?plate a t:CompletePlaceSetting }", "--format", "json"],
+                              capture_output=True, text=True, timeout=120)  # the reasoner's entailments, stored
+    assert complete.returncode == 0, complete.stderr
+    if data["reasoner"]["reasoner"] is not None:
+        assert (sorted(r["plate"].rsplit("/", 1)[1] for r in json.loads(complete.stdout))
+                == data["reasoner"]["complete_place_settings"])
 
 
 @requires_java

@@ -33,7 +33,11 @@ class ReasonerResult:
     seconds: float
     note: str = ""
     inferred_types: dict[str, tuple[str, ...]] = field(default_factory=dict)
-    """Named classes of each individual of ``extra`` after reasoning (asserted and inferred)."""
+    """Named classes of each individual of ``extra`` after reasoning, asserted and inferred, superclasses included."""
+    inferred_relations: tuple[tuple[str, str, str], ...] = ()
+    """Object property assertions between the named individuals of ``extra`` that the reasoner entails and
+    ``extra`` does not assert (symmetric, inverse and super-properties), as (subject, property, object) IRIs;
+    only when asked for with ``relations=True``."""
 
     @property
     def ok(self) -> bool:
@@ -48,24 +52,34 @@ def java_available() -> bool:
 
 
 def check_consistency(kb: KnowledgeBase, *, reasoner: Literal["auto", "hermit", "owlrl"] = "auto",
-                      extra: Graph | None = None) -> ReasonerResult:
+                      extra: Graph | None = None, relations: bool = False) -> ReasonerResult:
     """Classify the knowledge base (plus optional ``extra`` triples) and report consistency and unsatisfiable classes.
 
     ``auto`` uses HermiT when Java is available and otherwise owlrl, with a ``ReasonerUnavailableWarning``.
+    ``relations`` also collects the object property assertions the reasoner entails among ``extra``'s named
+    individuals (``ReasonerResult.inferred_relations``; with HermiT it costs about 2.5 s per 1,000 individuals).
     """
     if reasoner not in ("auto", "hermit", "owlrl"):
         raise ValueError(f"reasoner not supported: {reasoner!r}; use 'auto', 'hermit' or 'owlrl'")
     if reasoner == "hermit" or (reasoner == "auto" and java_available()):
-        return _hermit(kb, extra)
+        return _hermit(kb, extra, relations)
     note = "Java not found on PATH: used owlrl (OWL 2 RL rules, weaker than HermiT's full OWL 2 DL reasoning)"
     if reasoner == "auto":
         warnings.warn(ReasonerUnavailableWarning(note + "; install Java 17+ for HermiT"), stacklevel=2)
     else:
         note = "owlrl (OWL 2 RL rules) as asked"
-    return _owlrl(kb, extra, note)
+    return _owlrl(kb, extra, note, relations)
 
 
-def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
+def _named_individuals(extra: Graph | None) -> set[str]:
+    return set() if extra is None else {str(s) for s in extra.subjects(RDF.type, OWL.NamedIndividual)}
+
+
+def _new_relations(entailed: set[tuple[str, str, str]], extra: Graph) -> tuple[tuple[str, str, str], ...]:
+    return tuple(sorted(t for t in entailed if (URIRef(t[0]), URIRef(t[1]), URIRef(t[2])) not in extra))
+
+
+def _hermit(kb: KnowledgeBase, extra: Graph | None, relations: bool = False) -> ReasonerResult:
     import owlready2
 
     start = time.perf_counter()
@@ -92,15 +106,26 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
     consistent, messages = True, []
     unsatisfiable: tuple[str, ...] = ()
     inferred: dict[str, tuple[str, ...]] = {}
+    entailed: set[tuple[str, str, str]] = set()
     try:
         with world.get_ontology("urn:kbrec:inferences"):
-            owlready2.sync_reasoner_hermit(world, infer_property_values=False, debug=0)
+            owlready2.sync_reasoner_hermit(world, infer_property_values=relations, debug=0)
         unsatisfiable = tuple(sorted(c.iri for c in world.inconsistent_classes() if hasattr(c, "iri") and c.iri != str(OWL.Nothing)))
         if extra is not None:
             wanted = {str(x) for x in extra.subjects(RDF.type, None)}
             for individual in world.individuals():
                 if individual.iri in wanted:
-                    inferred[individual.iri] = tuple(sorted({c.iri for c in individual.is_a if hasattr(c, "iri")}))
+                    inferred[individual.iri] = tuple(sorted({c.iri for c in individual.INDIRECT_is_a
+                                                             if hasattr(c, "iri")}))
+        if relations and extra is not None:  # INDIRECT_ values follow symmetry, inverses and sub-properties
+            named = _named_individuals(extra)
+            properties = list(world.object_properties())
+            for individual in world.individuals():
+                if individual.iri in named:
+                    for prop in properties:
+                        entailed.update((individual.iri, prop.iri, v.iri)
+                                        for v in getattr(individual, "INDIRECT_" + prop.python_name)
+                                        if getattr(v, "iri", None) in named)
     except owlready2.OwlReadyInconsistentOntologyError as exc:
         consistent = False
         messages.append(str(exc).strip().splitlines()[0] if str(exc).strip() else "HermiT: inconsistent ontology")
@@ -108,7 +133,9 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None) -> ReasonerResult:
         raise OntologyLoadError(str(kb.root.path), f"HermiT cannot reason over it: {_java_reason(str(exc))}") from None
     finally:
         world.close()
-    return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start, "", inferred)
+    new = _new_relations(entailed, extra) if relations and extra is not None and consistent else ()
+    return ReasonerResult("HermiT", consistent, unsatisfiable, tuple(messages), time.perf_counter() - start, "", inferred,
+                          new)
 
 
 def _java_reason(text: str) -> str:
@@ -129,7 +156,7 @@ def _zero_false_alarm(message: str) -> bool:
     return bool(m) and any(ch == "0" for ch in m.group(1))
 
 
-def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str) -> ReasonerResult:
+def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str, relations: bool = False) -> ReasonerResult:
     import owlrl
 
     start = time.perf_counter()
@@ -149,4 +176,11 @@ def _owlrl(kb: KnowledgeBase, extra: Graph | None, note: str) -> ReasonerResult:
     if extra is not None:
         for subject in {x for x in extra.subjects(RDF.type, None) if isinstance(x, URIRef)}:
             inferred[str(subject)] = tuple(sorted({str(c) for c in graph.objects(subject, RDF.type) if isinstance(c, URIRef)}))
-    return ReasonerResult("owlrl", not messages, unsatisfiable, messages, time.perf_counter() - start, note, inferred)
+    new: tuple[tuple[str, str, str], ...] = ()
+    if relations and extra is not None and not messages:
+        named = _named_individuals(extra)
+        properties = {p for p in graph.subjects(RDF.type, OWL.ObjectProperty) if not str(p).startswith(str(OWL))}
+        new = _new_relations({(str(s), str(p), str(o)) for s, p, o in graph if p in properties and str(s) in named
+                              and isinstance(o, URIRef) and str(o) in named}, extra)
+    return ReasonerResult("owlrl", not messages, unsatisfiable, messages, time.perf_counter() - start, note, inferred,
+                          new)

@@ -147,14 +147,16 @@ class StoreBackend:
             conforms, _, report = pyshacl.validate(Graph().parse(data=text, format="nt"), shacl_graph=_shapes())
             if not conforms:
                 raise WriteBackError(f"the anchors violate shapes/writeback.ttl; nothing was written:\n{report}")
-        changed = self._replace(context.graph, lines, text)
+        changed = self._replace(context.graph, lines, text, stale=context.inferred_graph)
         return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl,
                            changed)
 
-    def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
-        """Make ``lines`` (N-Triples) the whole content of ``graph`` in one transaction; returns the statements
-        removed plus added. One update is one transaction: readers see the previous world or this one."""
-        self._update(f"DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{text}\n}} }}")
+    def _replace(self, graph: NamedNode, lines: list[str], text: str, stale: NamedNode | None = None) -> int:
+        """Make ``lines`` (N-Triples) the whole content of ``graph`` in one transaction, and drop the graph
+        ``stale`` (the inferences about the old content); returns the statements removed plus added. One update is
+        one transaction: readers see the previous world or this one."""
+        drop = f"DROP SILENT GRAPH {stale} ;\n" if stale is not None else ""
+        self._update(f"{drop}DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{text}\n}} }}")
         return len(lines)
 
     def add_ontology(self, domain: DomainModel) -> str:
@@ -284,13 +286,17 @@ class WorldStore(StoreBackend):
     def __del__(self) -> None:
         self.close()
 
-    def _replace(self, graph: NamedNode, lines: list[str], text: str) -> int:
+    def _replace(self, graph: NamedNode, lines: list[str], text: str, stale: NamedNode | None = None) -> int:
         """Two ways to replace a graph. A graph this store wrote itself gets only the difference (``DELETE DATA`` +
         ``INSERT DATA`` in one update, one Oxigraph transaction) when that is smaller than the whole. Otherwise the
         graph is loaded whole with the N-Triples parser, several times faster than parsing the statements as SPARQL
         (see ``_load_whole``). The store holds its folder's lock, so no other process can have changed a graph it
-        wrote."""
+        wrote. The graph ``stale`` is dropped first, in a transaction of its own: a crash between the two leaves
+        the old world without its inferences, never the new world with the old ones."""
         with self._lock:
+            if stale is not None and self.store.contains_named_graph(stale):
+                self._update(f"DROP SILENT GRAPH {stale}")
+                self._written.pop(stale.value, None)
             old = self._written.pop(graph.value, None)
             new = set(lines)
             changed = None

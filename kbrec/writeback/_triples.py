@@ -67,6 +67,12 @@ class WriteContext:
         return NamedNode(f"{self.prefix}graph/{self.robot}")
 
     @property
+    def inferred_graph(self) -> NamedNode:
+        """Where a reasoner's entailments about the robot's world go (``write_inferences``); a write of the world
+        drops them, so they are never stale."""
+        return NamedNode(f"{self.prefix}graph/{self.robot}/inferred")
+
+    @property
     def robot_iri(self) -> NamedNode:
         return NamedNode(f"{self.prefix}robot/{self.robot}")
 

@@ -171,3 +171,19 @@ def test_credentials_from_the_config_file_are_sent_and_never_shown(tmp_path, mon
     denied.shutdown()
     with pytest.raises(KbrecError, match="carries credentials"):
         SparqlStore("http://waiter:s3cret@127.0.0.1:7878")
+
+
+def test_both_backends_take_entailments_and_drop_them_with_the_next_write(backend, tabletop) -> None:
+    from kbrec.writeback import write_inferences
+
+    from .test_inference import COMPLETE, settings
+    from .test_place_settings import TABLE
+
+    anchors = settings(tabletop)
+    backend.write(anchors, tabletop, WriteContext(robot="r1"), support=TABLE)
+    report = write_inferences(backend, tabletop, WriteContext(robot="r1"), reasoner="owlrl")
+    assert report.relations > 0
+    assert [r["a"].rsplit("/", 1)[1] for r in backend.query(COMPLETE)] == ["anchor-000000"]
+    backend.write(anchors[:4], tabletop, WriteContext(robot="r1"), support=TABLE)
+    assert backend.query(COMPLETE) == []
+    assert backend.query(f"ASK {{ GRAPH <{WriteContext(robot='r1').inferred_graph.value}> {{ ?s ?p ?o }} }}") == [{"ask": False}]
