@@ -20,7 +20,7 @@ import tempfile
 import time
 
 import numpy as np
-from _common import median_seconds
+from _common import median_seconds, run_times
 from rdflib import URIRef
 from rdflib.plugins.sparql import prepareQuery
 
@@ -134,13 +134,7 @@ def writes(domain, rng: np.random.Generator) -> list[Anchor]:
 
 def timings(fn, repeats: int, warmup: int = 1) -> str:
     """``median (mean) s`` of ``repeats`` calls: the mean shows what an occasional slower write costs."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
+    times = run_times(fn, repeats, warmup)
     return f"{statistics.median(times):.2f} ({statistics.mean(times):.2f}) s"
 
 
