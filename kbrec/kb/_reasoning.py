@@ -9,7 +9,7 @@ import re
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from rdflib import Graph, Namespace, URIRef
 from rdflib.namespace import OWL, RDF, RDFS
@@ -79,6 +79,25 @@ def _new_relations(entailed: set[tuple[str, str, str]], extra: Graph) -> tuple[t
     return tuple(sorted(t for t in entailed if (URIRef(t[0]), URIRef(t[1]), URIRef(t[2])) not in extra))
 
 
+def _relating_properties(world: Any, extra: Graph, named: set[str]) -> list[Any]:
+    """The object properties that can relate two of ``extra``'s named individuals: those asserted between them,
+    their super-properties and inverses (and theirs). The ontology knows none of these individuals, so no other
+    property can get a value among them; asking owlready2 only for these halves the time."""
+    declared = set(world.object_properties())
+    used = {str(p) for s, p, o in extra if str(s) in named and str(o) in named}
+    todo = [p for p in declared if p.iri in used]
+    found: set[Any] = set()
+    while todo:
+        prop = todo.pop()
+        if prop in found or prop not in declared:  # ancestors end at owlready2's own base classes
+            continue
+        found.add(prop)
+        todo += list(prop.ancestors())
+        if getattr(prop, "inverse", None) is not None:
+            todo.append(prop.inverse)
+    return sorted(found, key=lambda p: p.iri)
+
+
 def _hermit(kb: KnowledgeBase, extra: Graph | None, relations: bool = False) -> ReasonerResult:
     import owlready2
 
@@ -119,7 +138,7 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None, relations: bool = False) -> 
                                                              if hasattr(c, "iri")}))
         if relations and extra is not None:  # INDIRECT_ values follow symmetry, inverses and sub-properties
             named = _named_individuals(extra)
-            properties = list(world.object_properties())
+            properties = _relating_properties(world, extra, named)
             for individual in world.individuals():
                 if individual.iri in named:
                     for prop in properties:
