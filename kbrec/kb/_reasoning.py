@@ -57,7 +57,7 @@ def check_consistency(kb: KnowledgeBase, *, reasoner: Literal["auto", "hermit", 
 
     ``auto`` uses HermiT when Java is available and otherwise owlrl, with a ``ReasonerUnavailableWarning``.
     ``relations`` also collects the object property assertions the reasoner entails among ``extra``'s named
-    individuals (``ReasonerResult.inferred_relations``; with HermiT it costs about 2.5 s per 1,000 individuals).
+    individuals (``ReasonerResult.inferred_relations``; with HermiT, owlready2 needs 2.5-3.5 s per 1,000 anchors for them).
     """
     if reasoner not in ("auto", "hermit", "owlrl"):
         raise ValueError(f"reasoner not supported: {reasoner!r}; use 'auto', 'hermit' or 'owlrl'")
@@ -82,7 +82,7 @@ def _new_relations(entailed: set[tuple[str, str, str]], extra: Graph) -> tuple[t
 def _relating_properties(world: Any, extra: Graph, named: set[str]) -> list[Any]:
     """The object properties that can relate two of ``extra``'s named individuals: those asserted between them,
     their super-properties and inverses (and theirs). The ontology knows none of these individuals, so no other
-    property can get a value among them; asking owlready2 only for these halves the time."""
+    property can get a value among them; asking owlready2 only for these saves a third of its time."""
     declared = set(world.object_properties())
     used = {str(p) for s, p, o in extra if str(s) in named and str(o) in named}
     todo = [p for p in declared if p.iri in used]
