@@ -201,7 +201,7 @@ PARTS = {"writes": writes, "queries": queries, "reasoning": reasoning}
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("parts", nargs="*", metavar="PART",
-                        help=f"which parts to run: {', '.join(PARTS)} (default: all, about 8 minutes)")
+                        help=f"which parts to run: {', '.join(PARTS)} (default: all, about 9 minutes)")
     args = parser.parse_args()
     unknown = sorted(set(args.parts) - set(PARTS))
     if unknown:

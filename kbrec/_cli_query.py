@@ -102,7 +102,8 @@ def add_reason_command(sub: argparse._SubParsersAction) -> None:
                                    "so they never describe an older world; reason again after it.\n"
                                    "Exit code 1 when the world is inconsistent with the ontology (nothing is written then).",
                        epilog="examples:\n"
-                              "  kbrec reason tabletop --store world/\n"
+                              "  kbrec simulate --store world/          # writes the robot 'waiter'\n"
+                              "  kbrec reason tabletop --store world/ --robot waiter\n"
                               "  kbrec query --store world/ 'PREFIX t: <https://w3id.org/kbrec/ontologies/tabletop#>\n"
                               "      SELECT ?plate WHERE { ?plate a t:CompletePlaceSetting }'\n"
                               "  kbrec reason my_domain.owl --store http://localhost:7878 --world cafe --robot waiter2")
