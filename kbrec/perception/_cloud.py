@@ -283,6 +283,8 @@ def write_cloud(path: str | Path, cloud: Cloud) -> Path:
             ok = o3d.t.io.write_point_cloud(str(tmp), tpc, write_ascii=False)
         if not ok:
             raise CloudError(f"{path}: open3d could not write the point cloud")
+        with open(tmp, "rb") as written:  # on disk before the rename, as atomic_write does for kbrec's own files
+            os.fsync(written.fileno())
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
