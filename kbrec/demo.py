@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from kbrec._atomic import atomic_write
-from kbrec._errors import KbrecError, ReasonerUnavailableWarning
+from kbrec._errors import ConvergenceWarning, KbrecError, ReasonerUnavailableWarning
 from kbrec._resources import ontologies_dir
 from kbrec.domain import DomainModel, describe
 
@@ -195,6 +195,12 @@ def _reason(domain: DomainModel, store: Any, ctx: Any, reasoner: str, out: Calla
 
 
 # ---------------------------------------------------------------------------------------------------- office, home
+VIEWS = 4
+"""Viewpoints tried per room in the office and home demos."""
+IN_VIEW_POINTS = 200
+"""Returns an object must give to count as in view (the segmentation benchmark's threshold)."""
+
+
 def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quick: bool,
            out: Callable[[str], None]) -> dict[str, Any]:
     from kbrec.anchoring import train_crf
@@ -211,14 +217,21 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
     train_s = time.perf_counter() - start
     out(f"  {train_s:.1f} s")
     frames = max(1, min(stops, 4 if quick else 6))
-    out(f"\n[3/5] {frames} new synthetic rooms, each rendered as a depth frame, segmented and recognised")
+    out(f"\n[3/5] {frames} new synthetic rooms, each rendered as a depth frame, segmented and recognised; each seen "
+        f"from the best of {VIEWS} viewpoints around it (the one with the most objects in view)")
     batch = SceneGenerator(domain, random_state=101).sample(frames)
     store = WorldStore(folder / "store")
     truth, predicted, records, files = [], [], [], {}
     written, best = 0, None
     for k in range(frames):
-        frame = render_scene(batch, domain, scene_camera(batch, k, azimuth=0.7 * k), scene=k, random_state=k)
-        recognition = recognize_cloud(frame.cloud, domain, model, transform=np.eye(4))  # rendered in the world frame
+        views = [render_scene(batch, domain, scene_camera(batch, k, azimuth=0.7 * k + 2 * np.pi * v / VIEWS),
+                              scene=k, random_state=k) for v in range(VIEWS)]
+        frame = max(views, key=lambda f: int((f.visible_points >= IN_VIEW_POINTS).sum()))  # a synthetic room's
+        # objects lie anywhere, walls included: from a fixed side the camera often sees one wall's back
+        with warnings.catch_warnings(record=True) as caught:  # said in the room's line instead
+            warnings.simplefilter("always", ConvergenceWarning)
+            recognition = recognize_cloud(frame.cloud, domain, model, transform=np.eye(4))  # in the world frame
+        unconverged = any(issubclass(w.category, ConvergenceWarning) for w in caught)
         quality = match_truth(recognition.segmentation, frame.visible_points)
         labels = label_segments(recognition.segmentation, quality, batch, k).labels
         scored = labels >= 0
@@ -228,7 +241,8 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
         seen = ", ".join(f"{n} {c}" for c, n in zip(domain.class_names, counts) if n) or "nothing"
         right = int((recognition.scene.labels[scored] == labels[scored]).sum())
         out(f"  room {k + 1}: {len(frame.cloud)} points -> {recognition.scene.n_nodes} primitives: {seen}; "
-            f"{right} of {int(scored.sum())} matched primitives right")
+            f"{right} of {int(scored.sum())} matched primitives right"
+            + ("; belief propagation did not converge here, so the marginals are approximate" if unconverged else ""))
         records.append({"index": k, "points": len(frame.cloud), "primitives": int(recognition.scene.n_nodes),
                         "scored": int(scored.sum()), "correct": right})
         if best is None or recognition.scene.n_nodes > best[1].scene.n_nodes:
