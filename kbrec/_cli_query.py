@@ -88,7 +88,7 @@ def _cmd_reason(args: argparse.Namespace) -> int:
     print(report.summary())
     if report.result.note:
         print(f"  ({report.result.note})")
-    return 0 if report.result.consistent else 1
+    return 0 if report.result.consistent and not report.overtaken else 1
 
 
 def add_reason_command(sub: argparse._SubParsersAction) -> None:

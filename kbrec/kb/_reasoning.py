@@ -136,14 +136,15 @@ def _hermit(kb: KnowledgeBase, extra: Graph | None, relations: bool = False) -> 
                 if individual.iri in wanted:
                     inferred[individual.iri] = tuple(sorted({c.iri for c in individual.INDIRECT_is_a
                                                              if hasattr(c, "iri")}))
-        if relations and extra is not None:  # INDIRECT_ values follow symmetry, inverses and sub-properties
+        if relations and extra is not None:  # indirect values follow symmetry, inverses and sub-properties
             named = _named_individuals(extra)
             properties = _relating_properties(world, extra, named)
             for individual in world.individuals():
                 if individual.iri in named:
                     for prop in properties:
+                        # by the property itself: INDIRECT_<name> would take the last property of that short name
                         entailed.update((individual.iri, prop.iri, v.iri)
-                                        for v in getattr(individual, "INDIRECT_" + prop.python_name)
+                                        for v in prop._get_indirect_values_for_individual(individual)
                                         if getattr(v, "iri", None) in named)
     except owlready2.OwlReadyInconsistentOntologyError as exc:
         consistent = False

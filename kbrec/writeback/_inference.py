@@ -29,9 +29,14 @@ class InferenceReport:
     types: int
     relations: int
     result: ReasonerResult
+    overtaken: bool = False
+    """The world was written again while the reasoner ran, so nothing was written: reason again."""
 
     def summary(self) -> str:
         r = self.result
+        if self.overtaken:
+            return (f"{r.reasoner}: the world was written again while reasoning ({r.seconds:.1f} s); nothing written, "
+                    "reason again")
         if not r.consistent:
             return f"{r.reasoner}: INCONSISTENT ({r.seconds:.1f} s); nothing written: " + "; ".join(r.messages[:3])
         return (f"{r.reasoner}: consistent ({r.seconds:.1f} s); wrote {self.types:,} inferred types and "
@@ -44,10 +49,13 @@ def write_inferences(store: StoreBackend, domain: DomainModel, context: WriteCon
     graph with the named classes and object property assertions entailed for its individuals but not asserted.
 
     Queries over the store then see them (``?a a tabletop:CompletePlaceSetting``). The next write of the world
-    drops the graph, so it never describes an older world; call this again after it. An inconsistent world gets
-    no inference graph (an inconsistent ontology entails everything): the report says so.
+    drops the graph, so it never describes an older world; call this again after it. A write that lands while the
+    reasoner runs wins: nothing is written (``InferenceReport.overtaken``). On a SPARQL server, other clients'
+    writes in that time are not seen; there, reason where the robot writes. An inconsistent world gets no
+    inference graph (an inconsistent ontology entails everything): the report says so.
     """
     context = context or WriteContext()
+    version = store._graph_version(context.graph.value)
     world = store.graph(context.graph.value)
     if not len(world):
         rows = store.query("SELECT DISTINCT ?g WHERE { GRAPH ?g { ?s a <https://w3id.org/kbrec/ontologies/core#Robot> } }")
@@ -69,5 +77,6 @@ def write_inferences(store: StoreBackend, domain: DomainModel, context: WriteCon
         types = len(lines)
         lines += [f"{_iri(s, 'individual')} {_iri(p, 'property')} {_iri(o, 'individual')} ."
                   for s, p, o in result.inferred_relations]
-    store._replace(graph, lines, "\n".join(lines))
+    if not store._replace_unless_changed(graph, lines, context.graph.value, version):
+        return InferenceReport(graph.value, 0, 0, result, overtaken=True)
     return InferenceReport(graph.value, types, len(lines) - types, result)

@@ -37,7 +37,7 @@ class _Pending:
     offset: int
     length: int = 0
     thread: threading.Thread | None = None
-    error: OSError | None = None
+    error: BaseException | None = None
 
 _HEADER = re.compile(rb"KBJ1 (load|update) (\d+) ([0-9a-f]{8}) (\S*)\n")
 _SNAPSHOT = re.compile(r"snapshot-(\d{6})\.nq")
@@ -53,6 +53,7 @@ class Journal:
         self.notes: list[str] = []
         self._log = None
         self._size = 0
+        self._broken = False  # a failed record could not be cut off again: no record may follow it
 
     def _snapshot(self, generation: int) -> Path:
         return self.folder / f"snapshot-{generation:06d}.nq"
@@ -105,6 +106,9 @@ class Journal:
     def begin(self, kind: str, graph: str, payload: str, *, background: bool = True) -> _Pending:
         """Start writing a transaction's record (in a thread: the caller applies the transaction meanwhile, as
         Oxigraph's loader releases the GIL); ``finish`` waits for it, ``abort`` takes it back."""
+        if self._broken:
+            raise KbrecError(f"{self.folder}: an earlier journal write failed and could not be undone; close the store "
+                             "and open the folder again (the world is the one of the last complete write)")
         pending = _Pending(kind, graph, payload, self._size)
         if background:
             pending.thread = threading.Thread(target=self._write, args=(pending,), daemon=True)
@@ -114,16 +118,16 @@ class Journal:
         return pending
 
     def _write(self, pending: _Pending) -> None:
-        body = pending.payload.encode("utf-8")  # here, not in begin: a whole graph's text is tens of MB
-        header = f"KBJ1 {pending.kind} {len(body)} {zlib.crc32(body):08x} {pending.graph}\n".encode()
-        pending.length = len(header) + len(body) + 1
-        try:
+        try:  # everything is caught: an error in the thread must reach finish, or the change would pass as durable
+            body = pending.payload.encode("utf-8")  # here, not in begin: a whole graph's text is tens of MB
+            header = f"KBJ1 {pending.kind} {len(body)} {zlib.crc32(body):08x} {pending.graph}\n".encode()
             self._log.write(header)
             self._log.write(body)
             self._log.write(b"\n")
             self._log.flush()
             os.fsync(self._log.fileno())
-        except OSError as exc:
+            pending.length = len(header) + len(body) + 1
+        except BaseException as exc:
             pending.error = exc
 
     def finish(self, pending: _Pending) -> None:
@@ -132,11 +136,12 @@ class Journal:
         if pending.error is not None:
             try:  # a record cut short would hide every later one at the next open
                 self._log.truncate(pending.offset)
-                self._log.seek(pending.offset)
+                self._log.flush()
             except OSError:
-                pass
-            raise KbrecError(f"{self.folder}: could not write the store's journal ({pending.error}); the change is in "
-                             "memory only and is lost when the process ends. Free disk space and write again")
+                self._broken = True
+            raise KbrecError(f"{self.folder}: could not write the store's journal ({type(pending.error).__name__}: "
+                             f"{pending.error}); the change is in memory only and is lost when the process ends. Free "
+                             "disk space (or memory) and write again")
         self._size = pending.offset + pending.length
 
     def abort(self, pending: _Pending) -> None:

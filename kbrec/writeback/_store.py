@@ -159,6 +159,15 @@ class StoreBackend:
         self._update(f"{drop}DROP SILENT GRAPH {graph} ;\nINSERT DATA {{ GRAPH {graph} {{\n{text}\n}} }}")
         return len(lines)
 
+    def _graph_version(self, graph: str) -> int | None:
+        """How many times this store has replaced ``graph``; None where others write too (a server)."""
+        return None
+
+    def _replace_unless_changed(self, graph: NamedNode, lines: list[str], watched: str, version: int | None) -> bool:
+        """``_replace`` ``graph`` unless ``watched`` was replaced since it was at ``version``; True if written."""
+        self._replace(graph, lines, "\n".join(lines))
+        return True
+
     def add_ontology(self, domain: DomainModel) -> str:
         """Put the domain ontology (with its imports) into its own named graph, replacing an earlier copy, so that
         queries can follow the class hierarchy (``?a a/rdfs:subClassOf* ?cls``). Returns the graph IRI."""
@@ -236,6 +245,7 @@ class WorldStore(StoreBackend):
         self._lock = threading.RLock()  # writes, and the reads that must not see a write half-done
         self._churn = 0  # statements removed or added since the store was last rebuilt
         self._unprojected: dict[str, set[str]] = {}  # query -> the variables pyoxigraph would not substitute in it
+        self._versions: dict[str, int] = {}  # graph -> how many times this store replaced it
         self._journal: Journal | None = None
         self._lockfile = None
         self.notes: tuple[str, ...] = ()
@@ -294,9 +304,11 @@ class WorldStore(StoreBackend):
         wrote. The graph ``stale`` is dropped first, in a transaction of its own: a crash between the two leaves
         the old world without its inferences, never the new world with the old ones."""
         with self._lock:
+            self._versions[graph.value] = self._versions.get(graph.value, 0) + 1
             if stale is not None and self.store.contains_named_graph(stale):
+                dropped = self._written.pop(stale.value, ())  # first: a failed journal write must not leave it
                 self._update(f"DROP SILENT GRAPH {stale}")
-                self._written.pop(stale.value, None)
+                self._churn += len(dropped)
             old = self._written.pop(graph.value, None)
             new = set(lines)
             changed = None
@@ -317,6 +329,17 @@ class WorldStore(StoreBackend):
             if "_:" not in text:  # blank nodes cannot be deleted by DATA, nor matched by label; replace those whole
                 self._written[graph.value] = new
             return changed
+
+    def _graph_version(self, graph: str) -> int | None:
+        with self._lock:
+            return self._versions.get(graph, 0)
+
+    def _replace_unless_changed(self, graph: NamedNode, lines: list[str], watched: str, version: int | None) -> bool:
+        with self._lock:
+            if self._versions.get(watched, 0) != version:
+                return False
+            self._replace(graph, lines, "\n".join(lines))
+            return True
 
     def _graph_size(self, graph: NamedNode) -> int:
         rows = self.store.query(f"SELECT (COUNT(*) AS ?n) WHERE {{ GRAPH {graph} {{ ?s ?p ?o }} }}")
@@ -359,17 +382,22 @@ class WorldStore(StoreBackend):
         self.store, self._churn = fresh, 0
 
     def _copy(self, leave_out: NamedNode | None = None) -> Store:
-        """A fresh in-memory store with the live statements of every graph (but ``leave_out``)."""
+        """A fresh in-memory store with the live statements of every graph (but ``leave_out``), loaded in one go so
+        that a blank node shared by two graphs stays one node."""
         from pyoxigraph import DefaultGraph
 
         fresh = Store()
-        for g in [DefaultGraph(), *self.store.named_graphs()]:
-            if g == leave_out:
-                continue
-            if not isinstance(g, DefaultGraph):
-                fresh.add_graph(g)
-            fresh.load(self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=g), format=RdfFormat.N_TRIPLES,
-                       to_graph=g)
+        if leave_out is None:
+            fresh.load(self.store.dump(format=RdfFormat.N_QUADS), format=RdfFormat.N_QUADS)
+            return fresh
+        parts = [self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=DefaultGraph())]
+        for g in self.store.named_graphs():
+            if g != leave_out:
+                fresh.add_graph(g)  # kept when empty
+                suffix = f" {g} .\n".encode()
+                triples = self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=g).splitlines()
+                parts += [line[:-1].rstrip() + suffix for line in triples if line.endswith(b".")]
+        fresh.load(b"".join(p if p.endswith(b"\n") or not p else p + b"\n" for p in parts), format=RdfFormat.N_QUADS)
         return fresh
 
     def _rebuild(self) -> None:
@@ -447,7 +475,8 @@ class WorldStore(StoreBackend):
 
 def _difference_may_pay(lines: list[str], old: set[str], every: int = 64) -> bool:
     """Whether the difference to ``old`` may be smaller than ``lines`` itself, judged from every 64th line: it is
-    when more than half of ``old`` is kept. Saves computing the difference of a world that was replaced."""
+    when more than half of ``old`` is kept (the estimate is taken with a margin, 40 %; a wrong guess only costs
+    time). Saves computing the difference of a world that was replaced."""
     sample = lines[::every]
     kept = sum(line in old for line in sample) * len(lines) / max(len(sample), 1)
     return kept > 0.4 * len(old)

@@ -139,3 +139,21 @@ def test_a_second_process_cannot_open_the_same_store(tmp_path) -> None:
     assert done.returncode == 3 and "another process has this store open" in done.stdout
     first.close()
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60).returncode == 0
+
+
+def test_a_journal_write_that_fails_is_reported_and_leaves_no_record(tmp_path) -> None:
+    """A record that cannot be written (here: text that cannot be encoded, raised in the writer thread) is an
+    error, leaves the journal as it was, and later writes still replay."""
+    from kbrec._errors import KbrecError
+
+    store = WorldStore(tmp_path / "kb")
+    store._update("INSERT DATA { GRAPH <urn:g> { <urn:a> <urn:p> 1 } }")
+    journal = next((tmp_path / "kb").glob("journal-*.log"))
+    size = journal.stat().st_size
+    with pytest.raises(KbrecError, match="could not write the store's journal"):
+        store._journal.finish(store._journal.begin("update", "", "INSERT DATA { <urn:a> <urn:p> '\ud800' }"))
+    assert journal.stat().st_size == size
+    store._update("INSERT DATA { GRAPH <urn:g> { <urn:a> <urn:p> 2 } }")
+    store.close()
+    again = WorldStore(tmp_path / "kb")
+    assert not again.notes and len(again) == 2

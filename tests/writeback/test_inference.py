@@ -90,3 +90,23 @@ def test_kbrec_reason_writes_into_an_on_disk_store(tmp_path, tabletop, capsys) -
     assert main(["reason", "tabletop", "--store", str(tmp_path / "kb"), "--robot", "nobody"]) == 2
     err = capsys.readouterr().err
     assert "no world of robot 'nobody'" in err and "waiter" in err  # names the robots that are there
+
+
+def test_a_write_during_reasoning_wins_and_nothing_stale_is_written(tabletop, monkeypatch) -> None:
+    """The robot writes its world again while the reasoner runs: the entailments of the old world are not written."""
+    import kbrec.writeback._inference as inference
+
+    store = WorldStore()
+    anchors = settings(tabletop)
+    store.write(anchors, tabletop, support=TABLE)
+    reason = inference.check_consistency
+
+    def reason_while_the_robot_writes(*args, **kwargs):
+        result = reason(*args, **kwargs)
+        store.write(anchors[:4], tabletop, support=TABLE)  # the front setting's knife is gone meanwhile
+        return result
+
+    monkeypatch.setattr(inference, "check_consistency", reason_while_the_robot_writes)
+    report = write_inferences(store, tabletop, reasoner="owlrl")
+    assert report.overtaken and "reason again" in report.summary()
+    assert store.query(COMPLETE) == []

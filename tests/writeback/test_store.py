@@ -95,6 +95,16 @@ def test_whole_replacements_in_place_and_into_a_fresh_store_keep_the_other_graph
     assert_holds_what_was_written(WorldStore(tmp_path / "kb"))
 
 
+def test_a_fresh_store_keeps_a_blank_node_that_two_graphs_share(tabletop, world) -> None:
+    store = WorldStore()
+    store._update("INSERT DATA { GRAPH <urn:a> { _:b <urn:p> 1 } GRAPH <urn:b> { _:b <urn:p> 2 } }")
+    before = store.store
+    store.write(world.anchors(), tabletop)  # most of the store: swapped into a fresh one
+    assert store.store is not before
+    shared = "SELECT ?x WHERE { GRAPH <urn:a> { ?x <urn:p> 1 } GRAPH <urn:b> { ?x <urn:p> 2 } }"
+    assert len(store.query(shared)) == 1
+
+
 def test_the_support_is_an_individual_and_what_stands_on_it_is_on_it(tabletop, world) -> None:
     from kbrec.writeback import support_iri
 
