@@ -23,12 +23,13 @@ from kbrec._resources import shapes_dir
 from kbrec.anchoring import Anchor
 from kbrec.domain import DomainModel
 from kbrec.writeback._journal import Journal
-from kbrec.writeback._triples import WriteContext, anchor_ntriples
+from kbrec.writeback._triples import WORLD_BASE, WriteContext, anchor_ntriples
 
 __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check_anchors", "SHACL_LIMIT",
            "where_group_start"]
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
+_SOURCE_DIGEST = "https://w3id.org/kbrec/ontologies/core#sourceDigest"
 SHACL_LIMIT = 500
 """Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
 ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
@@ -170,14 +171,27 @@ class StoreBackend:
 
     def add_ontology(self, domain: DomainModel) -> str:
         """Put the domain ontology (with its imports) into its own named graph, replacing an earlier copy, so that
-        queries can follow the class hierarchy (``?a a/rdfs:subClassOf* ?cls``). Returns the graph IRI."""
+        queries can follow the class hierarchy (``?a a/rdfs:subClassOf* ?cls``). Returns the graph IRI.
+
+        The graph records a digest of the ontology files: the same ontology again changes nothing, and a changed
+        one also drops every robot's entailments (``write_inferences``), which an older ontology gave."""
+        import hashlib
+
         from kbrec.kb import load_ontology
 
         kb = load_ontology(domain.source)
-        graph = f"<https://w3id.org/kbrec/world/ontology/{domain.name}>"
-        text = kb.union_graph().serialize(format="nt")
-        self._replace(NamedNode(graph[1:-1]), text.splitlines(), text)
-        return graph[1:-1]
+        graph = NamedNode(f"https://w3id.org/kbrec/world/ontology/{domain.name}")
+        digest = hashlib.sha256(b"".join(doc.path.read_bytes() for doc in kb.documents)).hexdigest()
+        stamp = f'{graph} <{_SOURCE_DIGEST}> "{digest}" .'
+        if self.query(f"ASK {{ GRAPH {graph} {{ {stamp[:-2]} }} }}") == [{"ask": True}]:
+            return graph.value
+        text = kb.union_graph().serialize(format="nt") + stamp + "\n"
+        self._replace(graph, text.splitlines(), text)
+        rows = self.query(f"SELECT DISTINCT ?g WHERE {{ GRAPH ?g {{ ?s ?p ?o }} FILTER(STRSTARTS(STR(?g), "
+                          f"'{WORLD_BASE}') && STRENDS(STR(?g), '/inferred')) }}")
+        for row in rows:
+            self._replace(NamedNode(row["g"]), [], "")
+        return graph.value
 
     def query(self, sparql: str, **bindings: str) -> list[dict[str, Any]]:
         """Run a SELECT (or ASK) over every graph as one (the union). ``bindings`` are IRIs or plain values, bound in

@@ -110,3 +110,23 @@ def test_a_write_during_reasoning_wins_and_nothing_stale_is_written(tabletop, mo
     report = write_inferences(store, tabletop, reasoner="owlrl")
     assert report.overtaken and "reason again" in report.summary()
     assert store.query(COMPLETE) == []
+
+
+def test_a_changed_ontology_drops_the_entailments_and_the_same_one_keeps_them(tmp_path, tabletop) -> None:
+    import shutil
+
+    from kbrec._resources import shipped_ontology
+
+    store = WorldStore()
+    store.write(settings(tabletop), tabletop, support=TABLE)
+    store.add_ontology(tabletop)
+    write_inferences(store, tabletop, reasoner="owlrl")
+    store.add_ontology(tabletop)  # the same files: nothing changes
+    assert ids(store.query(COMPLETE)) == {"anchor-000000"}
+    folder = tmp_path / "onto"
+    shutil.copytree(shipped_ontology("tabletop").parent, folder)
+    edited = folder / "tabletop.owl"
+    edited.write_text(edited.read_text(encoding="utf-8").replace("</rdf:RDF>", "<!-- edited -->\n</rdf:RDF>"),
+                      encoding="utf-8")
+    store.add_ontology(load_domain(edited))  # another version of the ontology: its entailments may differ
+    assert store.query(COMPLETE) == []
