@@ -7,6 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from rdflib import RDF
+
 from kbrec._errors import KbrecError
 from kbrec.domain import DomainModel
 from kbrec.kb import ReasonerResult, check_consistency, load_ontology
@@ -69,7 +71,7 @@ def write_inferences(store: StoreBackend, domain: DomainModel, context: WriteCon
     lines: list[str] = []
     types = 0
     if result.consistent:
-        asserted = {(str(s), str(o)) for s, p, o in world if str(p) == _TYPE[1:-1]}
+        asserted = {(str(s), str(o)) for s, o in world.subject_objects(RDF.type)}
         for individual, classes in sorted(result.inferred_types.items()):
             for cls in classes:
                 if (individual, cls) not in asserted and not cls.startswith(_BUILT_IN):

@@ -404,14 +404,14 @@ class WorldStore(StoreBackend):
         if leave_out is None:
             fresh.load(self.store.dump(format=RdfFormat.N_QUADS), format=RdfFormat.N_QUADS)
             return fresh
-        parts = [self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=DefaultGraph())]
+        quads = self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=DefaultGraph()).splitlines()
         for g in self.store.named_graphs():
             if g != leave_out:
                 fresh.add_graph(g)  # kept when empty
-                suffix = f" {g} .\n".encode()
+                suffix = f" {g} .".encode()
                 triples = self.store.dump(format=RdfFormat.N_TRIPLES, from_graph=g).splitlines()
-                parts += [line[:-1].rstrip() + suffix for line in triples if line.endswith(b".")]
-        fresh.load(b"".join(p if p.endswith(b"\n") or not p else p + b"\n" for p in parts), format=RdfFormat.N_QUADS)
+                quads += [line[:-1].rstrip() + suffix for line in triples if line.endswith(b".")]
+        fresh.load(b"\n".join(quads), format=RdfFormat.N_QUADS)
         return fresh
 
     def _rebuild(self) -> None:
