@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from kbrec._cli_store import add_store_options, open_cli_store
 from kbrec._errors import KbrecError
 
 __all__ = ["add_perception_commands", "train_points"]
@@ -140,7 +141,7 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     from kbrec.perception import PointCloudRecognizer
     from kbrec.recognizers import load_model
     from kbrec.recognizers._model_io import load_model_file
-    from kbrec.scenes import SceneBatch, iter_scene_batches
+    from kbrec.scenes import read_scenes
 
     from kbrec.cli import _domain_for  # the ontology a model file names
 
@@ -149,39 +150,46 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
         domain = _domain_for(args, meta.get("ontology_iri"))
         model = load_model(args.model, domain=domain)
         local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
+        # the store first: a held lock or a server that is down is found before the work, not after it
+        store = open_cli_store("recognize", args.store, timeout=args.timeout) if args.store else None
         if args.cloud:
             params = _params(args, domain)
             result = recognize_cloud(_load_cloud(args), domain, model, local=local, params=params,
                                      transform=_transform(args.transform), scene_id=Path(args.cloud).stem)
         else:
-            batch = SceneBatch.concatenate(list(iter_scene_batches(args.scenes, classes=domain.class_names)))
+            batch = read_scenes(args.scenes, classes=domain.class_names, domain=domain)
             result = recognize_scenes(batch, domain, model)
         if args.output:
             write_recognition(args.output, result, domain)
-        if args.store:
-            from kbrec._pipeline import recognition_anchors
-            from kbrec.writeback import WriteContext, open_store
-
-            written = open_store(args.store).write(recognition_anchors(result), domain,
-                                                   WriteContext(robot=args.robot, model=Path(args.model).name),
-                                                   support=result.scene.supports)
-            print(f"kbrec recognize: wrote {written.anchors} objects into {args.store} (graph {written.graph})",
-                  file=sys.stderr)
     except (KbrecError, ValueError) as exc:
         return _fail("recognize", exc)
     scenes = list(result.scene_dicts())
     if args.json:
         json.dump(scenes, sys.stdout, indent=1)
         print()
-        return EXIT_OK
-    for scene in scenes:
-        print(f"scene {scene['id']}: {len(scene['objects'])} objects")
-        for obj in scene["objects"]:
-            probs = sorted(obj["probabilities"].items(), key=lambda kv: -kv[1])
-            runner = f", then {probs[1][0]} {probs[1][1]:.2f}" if len(probs) > 1 else ""
-            print(f"  {obj['id']:<10} {obj.get('label', '?'):<16} p={probs[0][1]:.2f}{runner}")
+    else:
+        for scene in scenes:
+            print(f"scene {scene['id']}: {len(scene['objects'])} objects")
+            for obj in scene["objects"]:
+                probs = sorted(obj["probabilities"].items(), key=lambda kv: -kv[1])
+                runner = f", then {probs[1][0]} {probs[1][1]:.2f}" if len(probs) > 1 else ""
+                print(f"  {obj['id']:<10} {obj.get('label', '?'):<16} p={probs[0][1]:.2f}{runner}")
     if args.output:
         print(f"  written to {args.output}", file=sys.stderr)
+    if store is not None:  # after the results are out: a failed write-back loses none of them
+        from kbrec._pipeline import recognition_anchors
+        from kbrec.writeback import WriteContext
+
+        try:
+            written = store.write(recognition_anchors(result), domain,
+                                  WriteContext(robot=args.robot, model=Path(args.model).name),
+                                  support=result.scene.supports, verify=args.verify)
+        except (KbrecError, ValueError) as exc:
+            return _fail("recognize", f"{exc}\n  (the recognition above is complete; nothing was written to "
+                                      f"{args.store})")
+        checked = ", read back and counted" if args.verify else ""
+        print(f"kbrec recognize: wrote {written.anchors} objects into {args.store} (graph {written.graph}{checked})",
+              file=sys.stderr)
     return EXIT_OK
 
 
@@ -296,7 +304,8 @@ def add_perception_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ontology", metavar="ONTOLOGY", help="ontology, when the model's is not a shipped domain")
     p.add_argument("-o", "--output", help="write the recognised scenes (labels + probabilities) as a scene file")
     p.add_argument("--json", action="store_true", help="print the recognised scenes as JSON")
-    p.add_argument("--store", metavar="DIR|URL", help="also write the recognised objects back into this store")
+    add_store_options(p, verify=True, help="also write the recognised objects back into this store (a directory, or "
+                      "a SPARQL 1.1 server's URL)")
     p.add_argument("--robot", default="robot", help="the robot's name: its named graph in the store (default: robot)")
     _add_cloud_options(p)
     p.set_defaults(func=_cmd_recognize)

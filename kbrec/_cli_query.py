@@ -6,37 +6,54 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
+from kbrec._cli_store import add_store_options, open_cli_store
 from kbrec._errors import KbrecError
 
 __all__ = ["add_query_command", "add_reason_command"]
 
 
-def _existing_store(spec: str | None):
-    from kbrec.writeback import open_store
+_UPDATE = re.compile(r"\s*+(?:(?>PREFIX\s+[^\s:]*:\s*<[^>]*>|BASE\s*<[^>]*>|#[^\n]*+)\s*+)*+"
+                     r"(INSERT|DELETE|LOAD|CLEAR|CREATE|DROP|COPY|MOVE|ADD|WITH)\b", re.IGNORECASE)
+"""An update's first keyword after the prologue (PREFIX, BASE, comments), matched without backtracking into a
+comment (so '# plates with a fork' is not WITH)."""
 
-    if spec is None or not (spec.startswith(("http://", "https://")) or Path(spec).exists()):
-        raise KbrecError(f"{spec}: no store there; write one first (kbrec simulate --store DIR) or give its "
-                         "directory or a SPARQL server URL")
-    return open_store(spec)
+
+def _query_text(args: argparse.Namespace) -> str:
+    text = Path(args.query).read_text(encoding="utf-8") if args.query.endswith(".rq") else args.query
+    if m := _UPDATE.match(text):
+        raise KbrecError(f"this is a SPARQL update ({m.group(1).upper()} ...), and kbrec query only reads (SELECT or "
+                         "ASK); the store was not touched. kbrec writes through recognize, simulate and reason; to "
+                         "change a shared store by hand, send the update to the server's /update endpoint")
+    return text
+
+
+def _bindings(text: str, items: list[str]) -> dict[str, str]:
+    bindings: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise KbrecError(f"--bind {item!r}: write NAME=VALUE (an IRI or a plain value)")
+        if name in bindings:
+            raise KbrecError(f"--bind {name}: given twice ({bindings[name]!r} and {value!r}); give each name once")
+        if not re.search(rf"[?$]{re.escape(name)}\b", text):
+            found = sorted(set(re.findall(r"[?$](\w+)", text)))
+            raise KbrecError(f"--bind {name}: the query has no variable ?{name} (it has "
+                             f"{', '.join('?' + f for f in found) or 'none'})")
+        bindings[name] = value
+    return bindings
 
 
 def _cmd_query(args: argparse.Namespace) -> int:
     try:
-        text = Path(args.query).read_text(encoding="utf-8") if args.query.endswith(".rq") else args.query
-        bindings = {}
-        for item in args.bind or []:
-            name, sep, value = item.partition("=")
-            if not sep:
-                raise KbrecError(f"--bind {item!r}: write NAME=VALUE (an IRI or a plain value)")
-            bindings[name] = value
-        rows = _existing_store(args.store).query(text, **bindings)
-    except OSError as exc:
-        print(f"kbrec query: {exc}", file=sys.stderr)
-        return 2
-    except KbrecError as exc:
+        text = _query_text(args)
+        bindings = _bindings(text, args.bind or [])
+        store = open_cli_store("query", args.store, read_only=True, timeout=args.timeout, must_exist=True)
+        rows = store.query(text, **bindings)
+    except (OSError, KbrecError) as exc:
         print(f"kbrec query: {exc}", file=sys.stderr)
         return 2
     names = list(rows[0]) if rows else []
@@ -67,8 +84,8 @@ def add_query_command(sub: argparse._SubParsersAction) -> None:
                               "      --bind cls=https://w3id.org/kbrec/ontologies/tabletop#Mug\n"
                               "  kbrec query --store world/ queries/incomplete-settings.rq --format json")
     p.add_argument("query", metavar="QUERY|FILE.rq", help="SPARQL text, or a .rq file")
-    p.add_argument("--store", metavar="DIR|URL", help="the on-disk store (a directory), or a SPARQL 1.1 server's URL "
-                   "(credentials from KBREC_STORE_USER / KBREC_STORE_PASSWORD)")
+    add_store_options(p, help="the on-disk store (a directory, opened read-only), or a SPARQL 1.1 server's URL "
+                      "(credentials from KBREC_STORE_USER / KBREC_STORE_PASSWORD)")
     p.add_argument("--bind", action="append", metavar="NAME=VALUE", help="bind ?NAME to VALUE (repeatable)")
     p.add_argument("--format", choices=["table", "json", "csv"], default="table", help="output format (default: table)")
     p.set_defaults(func=_cmd_query)
@@ -81,7 +98,8 @@ def _cmd_reason(args: argparse.Namespace) -> int:
     try:
         domain = load_domain(args.ontology)
         context = WriteContext(world=args.world, robot=args.robot)
-        report = write_inferences(_existing_store(args.store), domain, context, reasoner=args.reasoner)
+        store = open_cli_store("reason", args.store, timeout=args.timeout, must_exist=True)
+        report = write_inferences(store, domain, context, reasoner=args.reasoner)
     except (KbrecError, ValueError) as exc:
         print(f"kbrec reason: {exc}", file=sys.stderr)
         return 2
@@ -109,7 +127,7 @@ def add_reason_command(sub: argparse._SubParsersAction) -> None:
                               "  kbrec reason my_domain.owl --store http://localhost:7878 --world cafe --robot waiter2")
     p.add_argument("ontology", metavar="ONTOLOGY", help="the domain the world was recognised in: a shipped name "
                    "(tabletop, office, home) or an ontology file")
-    p.add_argument("--store", metavar="DIR|URL", help="the on-disk store (a directory), or a SPARQL 1.1 server's URL")
+    add_store_options(p)
     p.add_argument("--world", default="default", help="the world's name, as written (default: default)")
     p.add_argument("--robot", default="robot", help="the robot whose world to reason over (default: robot)")
     p.add_argument("--reasoner", choices=["auto", "hermit", "owlrl"], default="auto",

@@ -7,6 +7,7 @@ import json
 import sys
 import warnings
 
+from kbrec._cli_store import add_store_options, open_cli_store
 from kbrec._errors import KbrecError
 
 __all__ = ["add_simulate_command"]
@@ -20,6 +21,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         domain = load_domain(args.ontology)
+        store = open_cli_store("simulate", args.store, timeout=args.timeout) if args.store else None  # before the work
         if domain.support_class is None:
             raise KbrecError(f"{args.ontology}: the waiter simulation needs a domain with a support class (a table), "
                              "like the shipped tabletop domain")
@@ -32,11 +34,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                       file=sys.stderr) as bar:
                 report = simulate_waiter(domain, models, tables=args.tables, stops=args.stops, random_state=args.seed + 1,
                                          plot_at=(0, min(4, args.stops - 1)), progress=bar.update)
-        if args.store and report.plot_frame is not None:
-            from kbrec.writeback import WriteContext, open_store
+        if store is not None and report.plot_frame is not None:
+            from kbrec.writeback import WriteContext
 
-            written = open_store(args.store).write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
-                                                   support=report.plot_frame["support"])
+            written = store.write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
+                                  support=report.plot_frame["support"], verify=args.verify)
             print(f"kbrec simulate: wrote {written.anchors} anchors of the pictured table into {args.store} "
                   f"(graph {written.graph})", file=sys.stderr)
         if args.plot and report.plot_frame is not None:
@@ -72,7 +74,7 @@ def add_simulate_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--crf-scenes", type=int, default=1500, help="synthetic scenes the CRFs train on (default: 1500)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--plot", metavar="PNG", help="write a top-down picture of one frame (anchors in/out of view, context edges)")
-    p.add_argument("--store", metavar="DIR|URL", help="write the pictured table's anchors into this on-disk store or SPARQL "
-                   "server (then: kbrec query)")
+    add_store_options(p, verify=True, help="write the pictured table's anchors into this on-disk store or SPARQL "
+                      "server (then: kbrec query)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_simulate)

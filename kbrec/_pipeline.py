@@ -6,6 +6,7 @@ it. Results are scene-file scenes whose objects carry the predicted label and th
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -145,17 +146,24 @@ def write_recognition(path: str | Path, recognition: Recognition, domain: Domain
 
 
 def recognition_anchors(recognition: Recognition, *, timestamp: float = 0.0) -> list[Any]:
-    """The recognised objects as anchors seen once (for write-back without a world model)."""
+    """The recognised objects as anchors seen once (for write-back without a world model).
+
+    An object's anchor id is its object id, scoped by its scene's id (``<scene>.<object>``) when the recognition
+    holds several scenes, since object ids need only be unique within a scene; characters an IRI cannot carry
+    become ``_``."""
     from kbrec.anchoring import Anchor
 
     b = recognition.scene
     names = b.class_names
+    scene_of = np.repeat(np.arange(b.n_scenes), np.diff(b.node_ptr))
+    ids = [str(o) if b.n_scenes == 1 else f"{b.scene_ids[scene_of[i]]}.{o}" for i, o in enumerate(b.object_ids)]
+    ids = [re.sub(r"[^A-Za-z0-9._-]", "_", i) for i in ids]
     out = []
     for i in range(b.n_nodes):
         dist = {c: float(p) for c, p in zip(names, recognition.probabilities[i])}
         label = int(np.argmax(recognition.probabilities[i]))
         axes = b.primitives.axes[i]
-        out.append(Anchor(str(b.object_ids[i]), names[label], dist[names[label]], dist,
+        out.append(Anchor(ids[i], names[label], dist[names[label]], dist,
                           tuple(map(float, b.primitives.centroid[i])), tuple(map(float, b.primitives.extents[i])),
                           tuple(tuple(map(float, r)) for r in axes), None, str(b.track_ids[i]), timestamp, timestamp, 1, 0))
     return out

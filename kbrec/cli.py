@@ -127,7 +127,7 @@ def _cmd_synth(args: argparse.Namespace) -> int:
 def _cmd_scenes(args: argparse.Namespace) -> int:
     from kbrec.scenes import summarise_scene_file
 
-    classes, resolve = None, None
+    classes, resolve, domain = None, None, None
     try:
         if args.domain:
             from kbrec.domain import load_domain
@@ -141,7 +141,8 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
                 except KeyError:
                     return label
 
-        summary = summarise_scene_file(args.file, classes=classes, skip_invalid=args.skip_invalid, resolve_label=resolve)
+        summary = summarise_scene_file(args.file, classes=classes, skip_invalid=args.skip_invalid, resolve_label=resolve,
+                                       domain=domain)
     except KbrecError as exc:
         print(f"kbrec scenes: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -260,6 +261,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     except KbrecError as exc:
         print(f"kbrec eval: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if report.n_objects == 0:
+        print(f"kbrec eval: {args.scenes}: nothing to score: none of its objects has a label (kbrec recognize "
+              "labels unlabelled scenes; kbrec eval needs the true labels)", file=sys.stderr)
+        return EXIT_NEGATIVE
     try:
         _report_out(args, report, "eval")
     except KbrecError as exc:
@@ -439,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_query_command(sub)
     add_reason_command(sub)
+    from kbrec._cli_store import add_store_command
+
+    add_store_command(sub)
 
     p = sub.add_parser("demo", help="the main job: the whole story on one domain (tabletop: the waiter robot)",
                        description="The whole story on one domain, on the embedded store, with nothing to download\n"
@@ -473,7 +481,21 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT
-    return int(args.func(args))
+    with warnings.catch_warnings(record=True) as caught:  # shown as one line each, without source lines
+        warnings.simplefilter("default")
+        code = int(args.func(args))
+    _print_warnings(args.command, caught)
+    return code
+
+
+def _print_warnings(command: str, caught: list[warnings.WarningMessage]) -> None:
+    """Each distinct warning once, as ``kbrec COMMAND: warning: ...`` on stderr, with how often it came."""
+    from collections import Counter
+
+    counts = Counter(f"{w.category.__name__}: {w.message}" for w in caught
+                     if not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning)))
+    for text, n in counts.items():
+        print(f"kbrec {command}: warning{f' (x{n})' if n > 1 else ''}: {text}", file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

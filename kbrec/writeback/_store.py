@@ -22,6 +22,7 @@ from kbrec._errors import KbrecError
 from kbrec._resources import shapes_dir
 from kbrec.anchoring import Anchor
 from kbrec.domain import DomainModel
+from kbrec.scenes import COORDINATE_LIMIT
 from kbrec.writeback._journal import Journal
 from kbrec.writeback._triples import WORLD_BASE, WriteContext, anchor_ntriples
 
@@ -30,6 +31,7 @@ __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
 _SOURCE_DIGEST = "https://w3id.org/kbrec/ontologies/core#sourceDigest"
+_ANCHOR = "https://w3id.org/kbrec/ontologies/core#Anchor"
 SHACL_LIMIT = 500
 """Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
 ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""
@@ -55,7 +57,8 @@ class WriteReport:
 
 
 def check_anchors(anchors: Sequence[Anchor]) -> list[str]:
-    """The write-back constraints, vectorised: finite geometry, extents >= 0, probabilities in [0, 1] summing to 1,
+    """The write-back constraints, vectorised: finite geometry within ``COORDINATE_LIMIT``, extents >= 0,
+    probabilities in [0, 1] summing to 1,
     at least one observation, first seen <= last seen. Returns one line per problem."""
     problems: list[str] = []
     if not anchors:
@@ -64,7 +67,11 @@ def check_anchors(anchors: Sequence[Anchor]) -> list[str]:
     problems += [f"anchor id {i!r} may only hold letters, digits, '.', '_' and '-' (it becomes part of an IRI)"
                  for i in ids if not _SAFE_ID.fullmatch(str(i))]
     if len(set(ids)) != len(ids):
-        problems.append("anchor ids are not unique")
+        from collections import Counter
+
+        repeated = [i for i, n in Counter(ids).items() if n > 1]
+        problems.append(f"anchor ids are not unique: {', '.join(map(repr, repeated[:5]))}"
+                        + (f" and {len(repeated) - 5} more" if len(repeated) > 5 else ""))
     c = np.array([a.centroid for a in anchors], float)
     e = np.array([a.extents for a in anchors], float)
     p = np.array([a.probability for a in anchors], float)
@@ -76,8 +83,13 @@ def check_anchors(anchors: Sequence[Anchor]) -> list[str]:
     first = np.array([a.first_seen for a in anchors], float)
     last = np.array([a.last_seen for a in anchors], float)
     obs = np.array([a.observations for a in anchors])
+    with np.errstate(invalid="ignore"):
+        far = np.isfinite(c).all(axis=1) & (np.abs(c) > COORDINATE_LIMIT).any(axis=1)
+        huge = np.isfinite(e).all(axis=1) & (e > COORDINATE_LIMIT).any(axis=1)
     checks = [(~np.isfinite(c).all(axis=1), "centroid is not finite"),
+              (far, f"centroid is more than {COORDINATE_LIMIT:g} m from the origin (not metres?)"),
               (~np.isfinite(e).all(axis=1) | (e < 0).any(axis=1), "extents are not finite numbers >= 0"),
+              (huge, f"extents are larger than {COORDINATE_LIMIT:g} m (not metres?)"),
               (~((p >= 0) & (p <= 1)), "recognition probability is not in [0, 1]"),
               ((bad_values > 0) | ~(np.abs(sums - 1) < 1e-3), "class distribution is not probabilities summing to 1"),
               (obs < 1, "has no observation"), (~(first <= last), "is last seen before it was first seen")]
@@ -125,13 +137,17 @@ class StoreBackend:
         raise NotImplementedError
 
     def write(self, anchors: Sequence[Anchor], domain: DomainModel, context: WriteContext | None = None, *,
-              support: Any = None, shacl: bool | None = None) -> WriteReport:
+              support: Any = None, shacl: bool | None = None, verify: bool = False) -> WriteReport:
         """Replace ``context.robot``'s world with ``anchors``, atomically, after validating the new statements.
+
+        ``verify`` reads the graph's anchors back and counts them: for a server that may answer success without
+        storing (a proxy's login page with status 200, a read-only endpoint that ignores updates).
 
         Raises
         ------
         WriteBackError
-            An anchor breaks the write-back constraints or shapes; the store is left as it was.
+            An anchor breaks the write-back constraints or shapes; the store is left as it was. With ``verify``,
+            also when the store does not hold what was written.
         """
         start = time.perf_counter()
         context = context or WriteContext()
@@ -149,6 +165,13 @@ class StoreBackend:
             if not conforms:
                 raise WriteBackError(f"the anchors violate shapes/writeback.ttl; nothing was written:\n{report}")
         changed = self._replace(context.graph, lines, text, stale=context.inferred_graph)
+        if verify:
+            rows = self._select(f"SELECT (COUNT(DISTINCT ?a) AS ?n) WHERE {{ GRAPH {context.graph} {{ ?a a <{_ANCHOR}> }} }}")
+            held = rows[0]["n"] if rows else 0
+            if held != len(anchors):
+                raise WriteBackError(f"{context.graph.value}: the store answered the write as a success but holds "
+                                     f"{held} anchors there, not the {len(anchors)} written; is the URL the server's "
+                                     "SPARQL endpoint, and may this user write?")
         return WriteReport(context.graph.value, len(anchors), len(lines), time.perf_counter() - start, use_shacl,
                            changed)
 
@@ -245,15 +268,25 @@ class WorldStore(StoreBackend):
     path : str or Path, optional
         A folder that keeps the store: a snapshot and a journal of every write since (see ``_journal``), locked
         against a second process. None keeps it in memory only (tests).
+    read_only : bool, default=False
+        Open an existing folder for queries only: no file is created, cut or deleted (a torn tail a crash left is
+        ignored, not cut off), several readers may hold the folder at once, and it works on a read-only mount.
+        Writes raise ``KbrecError``.
 
     Attributes
     ----------
     notes : tuple of str
-        What opening the folder repaired (a transaction torn by a crash, dropped).
+        What opening the folder found and did (a transaction torn by a crash, dropped or ignored).
+
+    Raises
+    ------
+    StoreDamagedError
+        The folder's snapshot or journal is damaged (not just torn by a crash); no file was changed.
     """
 
-    def __init__(self, path: str | Path | None = None) -> None:
+    def __init__(self, path: str | Path | None = None, *, read_only: bool = False) -> None:
         self.path = None if path is None else Path(path)
+        self.read_only = read_only
         self.store = Store()
         self._written: dict[str, set[str]] = {}  # graph -> the statements this store last wrote
         self._lock = threading.RLock()  # writes, and the reads that must not see a write half-done
@@ -267,26 +300,24 @@ class WorldStore(StoreBackend):
             self._open_folder(self.path)
 
     def _open_folder(self, folder: Path) -> None:
-        import fcntl
-
         if folder.exists() and not folder.is_dir():
             raise KbrecError(f"{folder}: is a file, not a store folder; give a folder (it is created if missing)")
         if (folder / "CURRENT").exists():
             raise KbrecError(f"{folder}: holds an Oxigraph RocksDB store, not a kbrec store folder; give a new folder")
+        if self.read_only and not folder.is_dir():
+            raise KbrecError(f"{folder}: no store there; write one first (kbrec simulate --store DIR)")
+        self._lockfile = lock_folder(folder, shared=self.read_only)
+        self._journal = Journal(folder, read_only=self.read_only)
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            self._lockfile = open(folder / ".lock", "a+")
-            fcntl.flock(self._lockfile, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise KbrecError(f"{folder}: another process has this store open; use a SPARQL server (--store "
-                             "http://...) for several processes, or wait for it to finish") from None
-        except OSError as exc:
-            raise KbrecError(f"{folder}: cannot open the store ({exc})") from None
-        self._journal = Journal(folder)
-        self._journal.open(self.store)
+            self._journal.open(self.store)
+        except BaseException:
+            self.close()
+            raise
         self.notes = tuple(self._journal.notes)
 
     def _update(self, sparql: str) -> None:
+        if self.read_only:
+            raise KbrecError(f"{self.path}: the store was opened read-only (for queries); open it for writing")
         self.store.update(sparql)
         self._durable("update", "", sparql)
 
@@ -317,6 +348,8 @@ class WorldStore(StoreBackend):
         (see ``_load_whole``). The store holds its folder's lock, so no other process can have changed a graph it
         wrote. The graph ``stale`` is dropped first, in a transaction of its own: a crash between the two leaves
         the old world without its inferences, never the new world with the old ones."""
+        if self.read_only:
+            raise KbrecError(f"{self.path}: the store was opened read-only (for queries); open it for writing")
         with self._lock:
             self._versions[graph.value] = self._versions.get(graph.value, 0) + 1
             if stale is not None and self.store.contains_named_graph(stale):
@@ -485,6 +518,35 @@ class WorldStore(StoreBackend):
 
     def __len__(self) -> int:
         return len(self.store)
+
+
+def lock_folder(folder: Path, *, shared: bool) -> Any:
+    """Lock a store folder against other processes: exclusively for a writer (creating the folder), shared for a
+    reader. A reader on a read-only mount, or of a folder without a lock file, reads unlocked (no writer can be
+    there, or none has ever been). Returns the open lock file, or None."""
+    import fcntl
+
+    try:
+        if shared:
+            try:
+                handle = open(folder / ".lock", "rb")
+            except OSError:  # FileNotFoundError, PermissionError, a read-only mount: nothing to share with
+                return None
+        else:
+            folder.mkdir(parents=True, exist_ok=True)
+            handle = open(folder / ".lock", "a+")
+    except OSError as exc:
+        raise KbrecError(f"{folder}: cannot open the store ({exc})") from None
+    try:
+        fcntl.flock(handle, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise KbrecError(f"{folder}: another process has this store open; use a SPARQL server (--store http://...) "
+                         "for several processes, or wait for it to finish") from None
+    except OSError as exc:
+        handle.close()
+        raise KbrecError(f"{folder}: cannot lock the store ({exc})") from None
+    return handle
 
 
 def _difference_may_pay(lines: list[str], old: set[str], every: int = 64) -> bool:

@@ -23,25 +23,29 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def server():
+def start_oxigraph(*options: str) -> tuple[subprocess.Popen, str]:
+    """An ``oxigraph serve`` process on a free loopback port, answering; its URL."""
     exe = oxigraph_executable()
     if exe is None:
         pytest.fail("the oxigraph server is a test dependency (pip install -e '.[test]')")
     port = free_port()
-    proc = subprocess.Popen([exe, "serve", "--bind", f"127.0.0.1:{port}", "--union-default-graph"],
+    proc = subprocess.Popen([exe, "serve", "--bind", f"127.0.0.1:{port}", *options],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
     store = SparqlStore(url, retries=0)
     for _ in range(100):
         try:
             store.query("ASK { }")
-            break
+            return proc, url
         except StoreUnavailableError:
             time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("the oxigraph server did not start")
+    proc.kill()
+    pytest.fail("the oxigraph server did not start")
+
+
+@pytest.fixture(scope="module")
+def server():
+    proc, url = start_oxigraph("--union-default-graph")
     yield url
     proc.terminate()
     proc.wait(timeout=10)
