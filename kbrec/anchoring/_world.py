@@ -601,7 +601,8 @@ class World:
             proba /= proba.sum(axis=1, keepdims=True)
             from kbrec.features import context_edges
 
-            edges = context_edges(np.array([0, m]), self._primitives().take(nodes), self.domain.context_range)
+            edges = context_edges(np.array([0, m]), self._primitives().take(nodes), self.domain.context_range,
+                                  max_neighbours=self.domain.context_neighbours)
             return proba, np.argmax(proba, axis=1), edges
         batch = SceneBatch(np.array(["frame"]), np.array([0, m], np.int64), np.array(self._ids(nodes), dtype=str),
                            np.full(m, -1, np.int64), self._primitives().take(nodes),

@@ -31,6 +31,10 @@ __all__ = ["build_domain_model", "load_domain"]
 _PRIMITIVES = {KBREC_NS + "planarPatch": "planarPatch", KBREC_NS + "orientedBox": "orientedBox"}
 _HOWTO = "see README 'The ontology pattern'"
 DEFAULT_CONTACT_TOLERANCE = 0.02  # metres; a geometric tolerance, used when a domain does not state its own
+_SINGLE_CLASS_ANNOTATIONS = {"occurrence": "frequencyOfOccurrence", "repetition": "frequencyOfRepetition",
+                             "maxInstances": "maxInstances", "shape": "hasShapeModel"}
+"""Class annotations (classes query column -> core name) a class may state once."""
+DEFAULT_CONTEXT_NEIGHBOURS = 24  # a bound on cost, not knowledge: used when a domain does not state its own
 
 
 def _is_number(value: object) -> bool:
@@ -105,6 +109,9 @@ class _Builder:
             self.problem(f"{where}: kbrec:primitiveKind must be kbrec:planarPatch or kbrec:orientedBox, got {row['primitive']!r}")
         if not _is_number(row["contextRange"]) or float(row["contextRange"]) <= 0:
             self.problem(f"{where}: kbrec:contextRange must be a positive number of metres, got {row['contextRange']!r}")
+        k = row["contextNeighbours"]
+        if k is not None and (not _is_number(k) or float(k) < 1 or float(k) != int(float(k))):
+            self.problem(f"{where}: kbrec:contextNeighbours must be a whole number >= 1, got {k!r}")
         for key in ("rootClass", "defaultFeatureSet"):
             if row[key] is None:
                 self.problem(f"{where}: missing kbrec:{key}")
@@ -144,9 +151,13 @@ class _Builder:
     def classes(self, root: str, table: dict[str, QualitativeValue], recognise: bool) -> list[ObjectClass]:
         grouped: dict[str, dict[str, object]] = {}
         parents: dict[str, list[str]] = defaultdict(list)
+        seen: dict[tuple[str, str], set[str]] = defaultdict(set)  # (class, annotation) -> the values stated
         for row in self.kb.query("classes", root=root):
             iri = str(row["class"])
             grouped.setdefault(iri, row)
+            for key in _SINGLE_CLASS_ANNOTATIONS:
+                if row[key] is not None:
+                    seen[iri, key].add(str(row[key]))
             if row["parent"] and str(row["parent"]) not in parents[iri]:
                 parents[iri].append(str(row["parent"]))
         if not grouped:
@@ -155,6 +166,11 @@ class _Builder:
             chain = " SubClassOf ".join(local_name(c) for c in (*cycle, cycle[0]))
             self.problem(f"class {self.where(cycle[0])} is its own superclass: {chain}. A cycle in the class hierarchy "
                          "makes its classes one class; remove one of these rdfs:subClassOf axioms")
+        for (iri, key), values in seen.items():
+            if len(values) > 1:
+                shown = ", ".join(sorted(local_name(v) for v in values))
+                self.problem(f"class {self.where(iri)} has {len(values)} kbrec:{_SINGLE_CLASS_ANNOTATIONS[key]} values "
+                             f"({shown}); give it one (in Protégé: delete the others from the class's annotations)")
         out = []
         for iri, row in grouped.items():
             leaf = bool(row["isLeaf"]) and recognise and iri != root
@@ -183,11 +199,21 @@ class _Builder:
 
     def typical_values(self, known: set[str], props: dict[str, TypicalProperty], table: dict[str, QualitativeValue]) -> list[TypicalValue]:
         out = []
-        for row in self.kb.query("typical_values"):
+        rows = self.kb.query("typical_values")
+        stated: dict[tuple[str, str], set[str]] = defaultdict(set)
+        for row in rows:
+            stated[str(row["class"]), str(row["property"])].add(str(row["value"]))
+        for row in rows:
             cls, prop = str(row["class"]), str(row["property"])
             if cls not in known:
                 continue
             what = f"typical value {local_name(prop)} of class {self.where(cls)}"
+            if len(stated[cls, prop]) > 1:
+                if str(row["value"]) == min(stated[cls, prop]):  # one problem per class and property
+                    self.problem(f"class {self.where(cls)} has {len(stated[cls, prop])} typical values for "
+                                 f"{local_name(prop)} ({', '.join(sorted(stated[cls, prop]))}); a class has one typical "
+                                 "value per property. In Protégé: delete all but one of its SubClassOf hasValue axioms")
+                continue
             value = row["value"]
             if not _is_number(value):
                 kind = "a finite number" if isinstance(value, (int, float)) and not isinstance(value, bool) else "a number"
@@ -200,7 +226,11 @@ class _Builder:
             mean = float(value)
             info = props[prop]
             if (info.minimum is not None and mean < info.minimum) or (info.maximum is not None and mean > info.maximum):
-                self.problem(f"{what} is {mean}, outside the property's range [{info.minimum}, {info.maximum}]")
+                lo = "-inf" if info.minimum is None else f"{info.minimum:g}"
+                hi = "inf" if info.maximum is None else f"{info.maximum:g}"
+                self.problem(f"{what} is {mean:g}, outside the property's plausible range [{lo}, {hi}] "
+                             f"{info.unit or ''} (kbrec:minimumValue / kbrec:maximumValue in core.owl); check the "
+                             "number and its unit")
                 continue
             out.append(TypicalValue(cls, prop, mean, q.iri, info.std(mean, q.deviation_factor)))
         return out
@@ -344,6 +374,8 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
         version_info=str(header["versionInfo"]) if header.get("versionInfo") else None,
         primitive_kind=_PRIMITIVES[str(row["primitive"])],  # type: ignore[arg-type]
         context_range=float(row["contextRange"]),  # type: ignore[arg-type]
+        context_neighbours=(int(float(row["contextNeighbours"])) if row["contextNeighbours"] is not None  # type: ignore[arg-type]
+                            else DEFAULT_CONTEXT_NEIGHBOURS),
         scene_extent=float(row["sceneExtent"]) if row["sceneExtent"] is not None else None,  # type: ignore[arg-type]
         contact_tolerance=float(row["contactTolerance"]) if row["contactTolerance"] is not None else DEFAULT_CONTACT_TOLERANCE,  # type: ignore[arg-type]
         root_class=root, support_class=support, default_feature_set=default,

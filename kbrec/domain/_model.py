@@ -169,6 +169,9 @@ class DomainModel:
     context_range, scene_extent, contact_tolerance : float
         Metres: largest gap for a scene-graph edge; side of the region synthetic scenes scatter free objects over
         (None for domains on a support); largest gap at which primitives touch (default 0.02 m).
+    context_neighbours : int
+        Most scene-graph neighbours per object (the nearest within the context range; default 24), so that dense
+        scenes cost linearly in their objects.
     """
 
     iri: str
@@ -179,6 +182,7 @@ class DomainModel:
     version_info: str | None
     primitive_kind: PrimitiveKind
     context_range: float
+    context_neighbours: int
     scene_extent: float | None
     contact_tolerance: float
     root_class: str
@@ -197,6 +201,13 @@ class DomainModel:
     def name(self) -> str:
         """Short name of the domain: the ontology's last IRI segment (``office``)."""
         return local_name(self.ontology_iri or self.iri)
+
+    @property
+    def max_object_size(self) -> float | None:
+        """Metres: the largest ``kbrec:maximumValue`` of the typical properties measured in metres (the largest
+        plausible side of an object), or None when none is bounded."""
+        bounds = [p.maximum for p in self.properties if p.unit == "m" and p.maximum is not None]
+        return max(bounds) if bounds else None
 
     @property
     def recognisable_classes(self) -> tuple[ObjectClass, ...]:

@@ -95,7 +95,8 @@ class FeatureExtractor:
         """The batch's own edges, or those within the domain's context range."""
         if batch.edges is not None:
             return batch.edges
-        return context_edges(batch.node_ptr, batch.primitives, self.domain.context_range)
+        return context_edges(batch.node_ptr, batch.primitives, self.domain.context_range,
+                             max_neighbours=self.domain.context_neighbours)
 
     def unary(self, batch: SceneBatch, context: FeatureContext | None = None) -> NDArray[np.float64]:
         """Node feature matrix, shape (n_nodes, n_unary)."""

@@ -76,6 +76,7 @@ class KBREC(DefinedNamespace):
     featureName: URIRef
     isMeasured: URIRef
     contextRange: URIRef
+    contextNeighbours: URIRef
     sceneExtent: URIRef
     contactTolerance: URIRef
     hasTypicalValue: URIRef

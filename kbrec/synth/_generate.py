@@ -456,7 +456,7 @@ def _generate_block(plan: GenerationPlan, n: int, start: int, rng: np.random.Gen
     measured = {name: values[rows, cols] for name, values in block.measured.items()}
     batch = SceneBatch(scene_ids, node_ptr, object_ids, plan.slot_class[cols].astype(np.int64), prims, measured, None,
                        np.full(len(rows), "", dtype=str), supports, None, plan.class_names)
-    batch = batch.with_edges(context_edges(node_ptr, prims, plan.context_range))
+    batch = batch.with_edges(context_edges(node_ptr, prims, plan.context_range, max_neighbours=plan.context_neighbours))
     rel_scene, rel_subject, rel_target, rel_kind, rel_name, rel_placed = [], [], [], [], [], []
     for scenes, subj, partner, kind, name, flags in relations:
         rel_scene.append(scenes)

@@ -59,6 +59,7 @@ class GenerationPlan:
     measured: tuple[tuple[str, str], ...]      # (feature name, property local name)
     support: dict[str, ValueSpec] | None
     context_range: float
+    context_neighbours: int
     scene_extent: float | None
     contact_tolerance: float
 
@@ -145,5 +146,5 @@ def compile_plan(domain: DomainModel) -> GenerationPlan:
         names, np.array(slot_class, dtype=np.int64), np.array(slot_instance, dtype=np.int64),
         np.array([c.occurrence_probability for c in classes]), np.array([c.repetition_probability for c in classes]),
         np.array([c.max_instances for c in classes], dtype=np.int64), values, tuple(shapes), tuple(relations), measured,
-        support, domain.context_range, domain.scene_extent, domain.contact_tolerance)
+        support, domain.context_range, domain.context_neighbours, domain.scene_extent, domain.contact_tolerance)
 

@@ -120,7 +120,8 @@ def _relations(batch: SceneBatch, domain: DomainModel) -> tuple[np.ndarray, ...]
     none = (np.zeros(0, int), np.zeros(0, int), np.zeros(0, str))
     if batch.n_nodes < 2:
         return none
-    pairs = context_edges(batch.node_ptr, batch.primitives, domain.context_range)  # each pair is near
+    pairs = context_edges(batch.node_ptr, batch.primitives, domain.context_range,  # each pair is near
+                          max_neighbours=domain.context_neighbours)
     if not len(pairs):
         return none
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])

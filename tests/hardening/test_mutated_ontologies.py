@@ -51,6 +51,21 @@ MUTATIONS = [
              expect="hasCentroidHeight of class TableTop (office.owl) is inf, not a finite number", validate_expect="is not a number"),
     Mutation("typical-value-NaN", office=((HEIGHT, HEIGHT.replace("0.74", "NaN").replace("#decimal", "#double")),), count=0,
              expect="is nan, not a finite number", validate_expect="is not a number"),
+    Mutation("typical-value-1e308", office=((HEIGHT, HEIGHT.replace("0.74", "1e308").replace("#decimal", "#double")),), count=0,
+             expect="hasCentroidHeight of class TableTop (office.owl) is 1e+308, outside the property's plausible range [0, 100]",
+             validate_expect="outside the property's plausible range"),
+    Mutation("height-of-10-km", office=((HEIGHT, HEIGHT.replace("0.74", "10000.0")),), count=0,
+             expect="is 10000, outside the property's plausible range [0, 100] m", validate_expect="plausible range"),
+    Mutation("two-typical-values", office=((f'<owl:Class rdf:about="{OFFICE}TableTop">',
+                                            f'<owl:Class rdf:about="{OFFICE}TableTop">\n        <rdfs:subClassOf><owl:Restriction>'
+                                            f'<owl:onProperty rdf:resource="{K}hasCentroidHeight"/><owl:hasValue '
+                                            f'rdf:datatype="{DECIMAL}">0.9</owl:hasValue></owl:Restriction></rdfs:subClassOf>'),),
+             expect="class TableTop (office.owl) has 2 typical values for hasCentroidHeight (0.74, 0.9)",
+             validate_expect="has two typical values for"),
+    Mutation("two-occurrence-frequencies", office=((f'<kbrec:frequencyOfOccurrence rdf:resource="{K}veryHigh"/>',
+                                                    f'<kbrec:frequencyOfOccurrence rdf:resource="{K}veryHigh"/>\n        '
+                                                    f'<kbrec:frequencyOfOccurrence rdf:resource="{K}low"/>'),),
+             expect="has 2 kbrec:frequencyOfOccurrence values (low, veryHigh)", validate_expect="frequencyOfOccurrence"),
     Mutation("subclass-cycle", office=(_subclass("Building", "Floor"),),
              expect="class Building (office.owl) is its own superclass: Building SubClassOf Floor SubClassOf Building",
              validate_expect="a cycle in the class hierarchy"),
@@ -60,7 +75,7 @@ MUTATIONS = [
              expect="import cycle https://w3id.org/kbrec/ontologies/office -> https://w3id.org/kbrec/ontologies/core -> "
                     "https://w3id.org/kbrec/ontologies/office; remove one of these owl:imports"),
     Mutation("import-by-version-iri", office=(('<owl:imports rdf:resource="https://w3id.org/kbrec/ontologies/core"/>',
-                                               '<owl:imports rdf:resource="https://w3id.org/kbrec/ontologies/2026-12-12/core"/>'),),
+                                               '<owl:imports rdf:resource="https://w3id.org/kbrec/ontologies/2026-12-16/core"/>'),),
              expect=""),  # valid: it must load and validate offline (owlready2 used to download it)
     Mutation("unknown-qualitative-value", office=((f'<kbrec:frequencyOfOccurrence rdf:resource="{K}veryHigh"/>',
                                                    f'<kbrec:frequencyOfOccurrence rdf:resource="{K}sometimes"/>'),),

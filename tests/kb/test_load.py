@@ -104,8 +104,8 @@ def test_import_cycle_is_reported(mutated, tmp_path: Path) -> None:
     office = mutated("office")
     core = tmp_path / "core.owl"
     core.write_text(core.read_text().replace(
-        '<owl:versionIRI rdf:resource="https://w3id.org/kbrec/ontologies/2026-12-12/core"/>',
-        '<owl:versionIRI rdf:resource="https://w3id.org/kbrec/ontologies/2026-12-12/core"/>\n'
+        '<owl:versionIRI rdf:resource="https://w3id.org/kbrec/ontologies/2026-12-16/core"/>',
+        '<owl:versionIRI rdf:resource="https://w3id.org/kbrec/ontologies/2026-12-16/core"/>\n'
         '        <owl:imports rdf:resource="https://w3id.org/kbrec/ontologies/office"/>'))
     with pytest.raises(OntologyLoadError, match="import cycle .*office -> .*core -> .*office"):
         load_ontology(office)
