@@ -67,7 +67,7 @@ def feature_set_of(model: Recognizer, domain: DomainModel) -> str:
 def _batches(domain: DomainModel, scenes: str | Path, label_map: dict[str, str | None] | None, skip_invalid: bool,
              report: ReadReport, chunk_size: int = 2000):
     return iter_scene_batches(scenes, classes=domain.class_names, skip_invalid=skip_invalid, report=report,
-                              resolve_label=label_resolver(domain, label_map), chunk_size=chunk_size)
+                              resolve_label=label_resolver(domain, label_map), chunk_size=chunk_size, domain=domain)
 
 
 def evaluate_model(model: Recognizer, domain: DomainModel, scenes: str | Path, *, label_map: dict[str, str | None] | None = None,

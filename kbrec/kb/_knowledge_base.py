@@ -171,6 +171,9 @@ class KnowledgeBase:
         return graph
 
 
+_EXTERNAL = "it declares external entities"
+
+
 def _xml_problem(path: Path) -> str | None:
     """Why ``path`` is not well-formed XML, or None.
 
@@ -181,6 +184,14 @@ def _xml_problem(path: Path) -> str | None:
     """
     parser = expat.ParserCreate()
     parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    external: list[str] = []
+
+    def entity(name: str, is_parameter: bool, value: str | None, base: str | None, system: str | None,
+               public: str | None, notation: str | None) -> None:
+        if system is not None or public is not None:
+            external.append(f"{'%' if is_parameter else '&'}{name}; -> {system or public}")
+
+    parser.EntityDeclHandler = entity
     try:
         with open(path, "rb") as fh:
             parser.ParseFile(fh)
@@ -189,6 +200,9 @@ def _xml_problem(path: Path) -> str | None:
         cut = exc.code in (expat.errors.codes[expat.errors.XML_ERROR_NO_ELEMENTS],
                            expat.errors.codes[expat.errors.XML_ERROR_UNCLOSED_TOKEN])
         return f"{where}; the file is truncated" if cut else where
+    if external:
+        return (f"{_EXTERNAL} ({', '.join(external)}), which kbrec never reads: they could pull in "
+                "local files or fetch URLs. Remove them from the DOCTYPE (Protégé writes none)")
     return None
 
 
@@ -196,6 +210,8 @@ def _parse_document(dataset: Dataset, path: Path) -> OntologyDocument:
     if not path.is_file():
         raise OntologyLoadError(str(path), "no such file; check the path (shipped domains: office, home, tabletop)")
     problem = _xml_problem(path)
+    if problem and problem.startswith(_EXTERNAL):
+        raise OntologyLoadError(str(path), f"refused: {problem}")
     if problem:
         raise OntologyLoadError(str(path), f"not well-formed RDF/XML: {problem}. Open it in Protégé or an XML editor to find "
                                 "the broken element")
@@ -271,20 +287,31 @@ def _resolve_import(importer: Path, iri: str) -> Path:
 
 @functools.lru_cache(maxsize=64)
 def _scan_folder_cached(folder: Path, stamp: tuple[tuple[str, float], ...]) -> dict[str, Path]:
+    """Ontology IRI (and version IRI) -> file, for the folder's ``.owl`` files. Only their headers matter, so they are
+    read with Oxigraph's parser alone: no literal is converted, and a neighbour's ill-typed literal cannot print
+    rdflib's traceback or fail the load."""
+    rdf_type, ontology = ox.NamedNode(str(RDF.type)), ox.NamedNode(str(OWL.Ontology))
+    version_iri = ox.NamedNode(str(OWL.versionIRI))
     mapping: dict[str, Path] = {}
     for name, _ in stamp:
         path = folder / name
-        graph = Graph()
         if _xml_problem(path):
             continue
+        heads, versions = set(), []
         try:
-            graph.parse(path, format="ox-xml")
-        except Exception:  # noqa: BLE001 - a broken neighbour file only means it cannot resolve an import
+            for triple in ox.parse(path=str(path), format=ox.RdfFormat.RDF_XML, lenient=True):
+                if triple.predicate == rdf_type and triple.object == ontology:
+                    heads.add(triple.subject)
+                elif triple.predicate == version_iri:
+                    versions.append((triple.subject, triple.object))
+        except (SyntaxError, OSError, ValueError):  # a broken neighbour file only means it cannot resolve an import
             continue
-        for head in graph.subjects(RDF.type, OWL.Ontology):
-            mapping[str(head)] = path
-            for version in graph.objects(head, OWL.versionIRI):
-                mapping[str(version)] = path
+        for head in heads:
+            if isinstance(head, ox.NamedNode):
+                mapping[head.value] = path
+        for head, version in versions:
+            if head in heads and isinstance(version, ox.NamedNode):
+                mapping[version.value] = path
     return mapping
 
 

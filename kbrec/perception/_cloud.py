@@ -89,6 +89,14 @@ def read_cloud(path: str | Path) -> Cloud:
     if path.suffix.lower() not in _SUFFIXES:
         raise CloudError(f"{path}: unknown point-cloud type {path.suffix!r}; use .ply, .pcd, .xyz or .xyzrgb "
                          "(or an RGB-D frame with --depth and --intrinsics)")
+    if path.suffix.lower() == ".ply":
+        with open(path, "rb") as fh:
+            magic = fh.readline(64).strip()
+        if not magic:
+            raise CloudError(f"{path}: no points could be read; the file is empty")
+        if magic != b"ply":  # open3d's RPly would print "wrong magic number" on its own
+            raise CloudError(f"{path}: not a PLY file (it does not begin with the line 'ply'); give a PLY, PCD or XYZ "
+                             "file, named for its format")
     problem = _incomplete(path)
     if problem:
         raise CloudError(f"{path}: {problem}; the file is truncated or its header is wrong (write it again)")
@@ -141,7 +149,7 @@ def _incomplete(path: Path) -> str | None:
     with open(path, "rb") as fh:
         if suffix == ".ply":
             if fh.readline(64).strip() != b"ply":
-                return None  # RPly says "wrong magic number"
+                return None  # read_cloud refuses it first
             header, stop = _header(fh, b"end_header")
         elif suffix == ".pcd":
             header, stop = _header(fh, b"DATA")

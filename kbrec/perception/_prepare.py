@@ -222,8 +222,9 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     lo, hi = np.percentile(pts, [1, 99], axis=0)
     span = float(np.max(hi - lo))
     if span > 200.0:
-        raise CloudError(f"{src}: the cloud spans {span:.0f} units, implausible for a robot's view in metres; it is probably "
-                         f"in millimetres: pass scale=0.001 (--scale 0.001)")
+        raise CloudError(f"{src}: the cloud spans {span:.0f} units, implausible for a robot's view in metres. In "
+                         f"centimetres it would span {span / 100:.3g} m (pass scale=0.01, --scale 0.01), in millimetres "
+                         f"{span / 1000:.3g} m (scale=0.001, --scale 0.001)")
     if span < 0.02:
         raise CloudError(f"{src}: the cloud spans only {span:.4f} units; if it is in metres it is too small to segment, "
                          "otherwise give its scale (--scale)")

@@ -13,7 +13,7 @@ from kbrec._random import RandomState
 from kbrec.domain import DomainModel
 from kbrec.features import FeatureExtractor, GraphFeatures
 from kbrec.recognizers._registry import Recognizer, get_recognizer
-from kbrec.scenes import SceneBatch, iter_scene_batches
+from kbrec.scenes import SceneBatch, read_scenes
 from kbrec.synth import SceneGenerator
 
 __all__ = ["TrainingReport", "train"]
@@ -53,7 +53,7 @@ def _scene_batches(domain: DomainModel, scenes: str | Path) -> SceneBatch:
         except KeyError:
             return label
 
-    return SceneBatch.concatenate(list(iter_scene_batches(scenes, classes=domain.class_names, resolve_label=resolve)))
+    return read_scenes(scenes, classes=domain.class_names, resolve_label=resolve, domain=domain)
 
 
 def train(domain: DomainModel, *, scenes: str | Path | None = None, n_scenes: int = 1500, random_state: RandomState = 0,

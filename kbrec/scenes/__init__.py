@@ -3,6 +3,7 @@
 from kbrec.scenes._batch import SceneBatch
 from kbrec.scenes._summary import summarise_scene_file
 from kbrec.scenes._io import (
+    COORDINATE_LIMIT,
     FORMAT,
     VERSION,
     ReadReport,
@@ -18,6 +19,7 @@ from kbrec.scenes._io import (
 )
 
 __all__ = [
+    "COORDINATE_LIMIT",
     "FORMAT",
     "VERSION",
     "ReadReport",

@@ -7,6 +7,7 @@ is reported with its path (``scenes[3].objects[7].centroid: expected 3 numbers``
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
@@ -29,17 +30,20 @@ __all__ = ["FORMAT", "VERSION", "SceneFileError", "ReadReport", "schema", "iter_
            "read_header", "write_scenes", "scene_dicts", "make_header"]
 
 FORMAT, VERSION = "kbrec-scenes", 1
+COORDINATE_LIMIT = 1e6
+"""Metres: a coordinate farther from the origin than this (1,000 km, as ``World.observe`` drops detections) is a
+unit or typing slip, refused by the reader."""
 _SCHEMA_PATH = Path(__file__).with_name("scene-file.schema.json")
 
 
 class SceneFileError(KbrecError, ValueError):
     """A scene file cannot be read: each problem names the file and the path inside it."""
 
-    def __init__(self, source: str, problems: list[str]) -> None:
+    def __init__(self, source: str, problems: list[str], *, skippable: bool = True) -> None:
         self.source, self.problems = source, list(problems)
         shown = "\n".join(f"  - {p}" for p in self.problems[:20])
         more = f"\n  ... and {len(self.problems) - 20} more" if len(self.problems) > 20 else ""
-        hint = "\n(use --skip-invalid to skip bad scenes and report them)" if len(self.problems) else ""
+        hint = "\n(use --skip-invalid to skip bad scenes and report them)" if self.problems and skippable else ""
         super().__init__(f"{source}: {len(self.problems)} problem(s) in the scene file:\n{shown}{more}{hint}")
 
 
@@ -127,8 +131,9 @@ def _is_rotation(m: list[list[float]]) -> bool:
 class _ChunkBuilder:
     """Turns validated scene dictionaries into one SceneBatch."""
 
-    def __init__(self, classes: list[str], dynamic: bool, resolve_label: Any) -> None:
+    def __init__(self, classes: list[str], dynamic: bool, resolve_label: Any, max_extent: float | None = None) -> None:
         self.classes, self.dynamic, self.resolve_label = classes, dynamic, resolve_label
+        self.max_extent = max_extent
         self.reset()
 
     def reset(self) -> None:
@@ -177,6 +182,7 @@ class _ChunkBuilder:
             ids[obj["id"]] = k
             label = self.label_index(obj.get("label"), at, problems)
             geometry = _geometry(obj["geometry"], f"{at}.geometry", problems)
+            _check_magnitudes(geometry[1], geometry[3], f"{at}.geometry", self.max_extent, problems)
             features = obj.get("features") or {}
             measured = {}
             for name, value in features.items():
@@ -203,6 +209,8 @@ class _ChunkBuilder:
         if support is not None:
             if not _finite(support["centroid"]) or not _finite(support["polygon"]):
                 problems.append(f"{where}.support: NaN or infinite coordinates")
+            elif max(abs(v) for v in [*support["centroid"], *(c for p in support["polygon"] for c in p)]) > COORDINATE_LIMIT:
+                problems.append(f"{where}.support: a coordinate beyond {COORDINATE_LIMIT:g} m; give lengths in metres")
         if problems:
             return problems
         offset = len(self.object_ids)
@@ -324,6 +332,17 @@ def _geometry(g: dict[str, Any], where: str, problems: list[str]) -> tuple[bool,
     return True, centroid, axes, [extents[0], extents[1], 0.0], area
 
 
+def _check_magnitudes(centroid: list[float], extents: list[float], where: str, max_extent: float | None,
+                      problems: list[str]) -> None:
+    """Finite but implausible numbers: a coordinate beyond ``COORDINATE_LIMIT``, an extent beyond ``max_extent``."""
+    if any(math.isfinite(c) and abs(c) > COORDINATE_LIMIT for c in centroid):
+        problems.append(f"{where}.centroid: {max(map(abs, centroid)):g} m from the origin, beyond {COORDINATE_LIMIT:g} m; "
+                        "give lengths in metres")
+    if max_extent is not None and any(math.isfinite(e) and e > max_extent for e in extents):
+        problems.append(f"{where}: an extent of {max(extents):g} m, larger than the domain's largest plausible object "
+                        f"({max_extent:g} m, kbrec:maximumValue in core.owl); give lengths in metres")
+
+
 def _in_plane_axis(direction: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """``direction`` projected into the plane of unit ``normal`` and normalised; when that leaves (almost) nothing, the
     horizontal in-plane direction (or x for a horizontal plane). NaN in, NaN out."""
@@ -354,7 +373,15 @@ def _confidence(value: Any, classes: list[str], where: str, problems: list[str])
     if not _finite(raw):
         problems.append(f"{where}: NaN or infinite confidence")
         return None
-    return [float(v) for v in raw]
+    values = [float(v) for v in raw]
+    if any(v < 0 for v in values):
+        problems.append(f"{where}: a negative confidence ({min(values):g}); confidences are scores >= 0 per class")
+        return None
+    if not sum(values) > 0:
+        problems.append(f"{where}: the confidences sum to 0, which says nothing; leave 'confidence' out when the "
+                        "recogniser gave none")
+        return None
+    return values
 
 
 def make_header(domain: str | None = None, classes: tuple[str, ...] | list[str] | None = None, **extra: object) -> dict[str, object]:
@@ -402,20 +429,25 @@ def _header_line(raw: bytes) -> dict[str, Any] | None:
     return head if isinstance(head, dict) and "format" in head else None
 
 
-def _open_records(path: Path) -> tuple[dict[str, Any], Iterator[tuple[int, Any]]]:
-    """The header and an iterator of (line number, scene) for JSON Lines or a single JSON document."""
-    fh = open(path, "rb")
-    first = fh.readline()
-    head = _header_line(first)
-    if head is not None:
-        def lines() -> Iterator[tuple[int, Any]]:
-            with fh:
+@contextlib.contextmanager
+def _open_records(path: Path) -> Iterator[tuple[dict[str, Any], Iterator[tuple[int, Any]]]]:
+    """The header and an iterator of (line number, scene) for JSON Lines or a single JSON document; the file is
+    closed when the block ends, however it ends."""
+    with open(path, "rb") as fh:
+        first = fh.readline()
+        head = _header_line(first)
+        if head is not None:
+            def lines() -> Iterator[tuple[int, Any]]:
                 for number, raw in enumerate(fh, start=2):
                     if raw.strip():
                         yield number, _parse(_decode(raw, path, number), path, number)
-        return head, lines()
-    with fh:
+            yield head, lines()
+            return
         rest = (first + fh.read()).removeprefix(_BOM)
+    yield _whole_document(rest, path)
+
+
+def _whole_document(rest: bytes, path: Path) -> tuple[dict[str, Any], Iterator[tuple[int, Any]]]:
     doc = _parse(_decode(rest, path, 0), path, 0)
     if not isinstance(doc, dict) or "header" not in doc or "scenes" not in doc:
         raise SceneFileError(str(path), ["expected JSON Lines whose first line is a header with \"format\": \"kbrec-scenes\", "
@@ -428,7 +460,7 @@ def _open_records(path: Path) -> tuple[dict[str, Any], Iterator[tuple[int, Any]]
 
 def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str] | None = None, chunk_size: int = 1000,
                        skip_invalid: bool = False, report: ReadReport | None = None,
-                       resolve_label: Any = None) -> Iterator[SceneBatch]:
+                       resolve_label: Any = None, domain: Any = None) -> Iterator[SceneBatch]:
     """Stream a scene file as batches of at most ``chunk_size`` scenes.
 
     Parameters
@@ -441,55 +473,64 @@ def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str]
     resolve_label : callable, optional
         Maps a label (name or IRI) to a class name, e.g. ``lambda l: domain.resolve_class(l).name``; returning None
         keeps the object unlabelled.
+    domain : DomainModel, optional
+        The domain the scenes are read for: a header naming another domain is refused, and object extents beyond
+        the domain's largest plausible object (``domain.max_object_size``) are problems.
 
     Raises
     ------
     SceneFileError
-        The file is not a scene file, or a scene has problems and ``skip_invalid`` is False.
+        The file is not a scene file, names another domain, or a scene has problems and ``skip_invalid`` is False.
     """
     path = Path(path)
     if not path.is_file():
         raise SceneFileError(str(path), ["no such file"])
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-    header, records = _open_records(path)
-    problems = _schema_problems(header, "header", "header")
-    if problems:
-        raise SceneFileError(str(path), problems)
-    class_list = list(classes if classes is not None else header.get("classes", []))
-    dynamic = classes is None and "classes" not in header
-
-    def default_resolve(label: str) -> str:
-        return label.rsplit("#", 1)[-1] if "#" in label else label
-
-    builder = _ChunkBuilder(class_list, dynamic, resolve_label or default_resolve)
-    report = report if report is not None else ReadReport()
-    seen: set[str] = set()
-    errors: list[str] = []
-    for index, (line, scene) in enumerate(records):
-        where = f"scenes[{index}]" + (f" (line {line})" if line else "")
-        problems = _schema_problems(scene, "scene", f"scenes[{index}]")
-        if not problems:
-            if scene["id"] in seen:
-                problems = [f"scenes[{index}].id: duplicate scene id {scene['id']!r}"]
-            else:
-                seen.add(scene["id"])
-                problems = builder.add(scene, f"scenes[{index}]")
+    with _open_records(path) as (header, records):
+        problems = _schema_problems(header, "header", "header")
         if problems:
-            if skip_invalid:
-                report.skipped.append(f"{where}: " + "; ".join(problems))
+            raise SceneFileError(str(path), problems, skippable=False)
+        if domain is not None and header.get("domain") and domain.ontology_iri:
+            if str(header["domain"]).rstrip("#/") != domain.ontology_iri.rstrip("#/"):
+                raise SceneFileError(str(path), [f"header.domain: the scenes are of {header['domain']}, but the model or "
+                                                 f"ontology is of {domain.ontology_iri}; give scenes of that domain, or "
+                                                 "a model trained for theirs"], skippable=False)
+        class_list = list(classes if classes is not None else header.get("classes", []))
+        dynamic = classes is None and "classes" not in header
+
+        def default_resolve(label: str) -> str:
+            return label.rsplit("#", 1)[-1] if "#" in label else label
+
+        builder = _ChunkBuilder(class_list, dynamic, resolve_label or default_resolve,
+                                getattr(domain, "max_object_size", None))
+        report = report if report is not None else ReadReport()
+        seen: set[str] = set()
+        errors: list[str] = []
+        for index, (line, scene) in enumerate(records):
+            where = f"scenes[{index}]" + (f" (line {line})" if line else "")
+            problems = _schema_problems(scene, "scene", f"scenes[{index}]")
+            if not problems:
+                if scene["id"] in seen:
+                    problems = [f"scenes[{index}].id: duplicate scene id {scene['id']!r}"]
+                else:
+                    seen.add(scene["id"])
+                    problems = builder.add(scene, f"scenes[{index}]")
+            if problems:
+                if skip_invalid:
+                    report.skipped.append(f"{where}: " + "; ".join(problems))
+                    continue
+                errors += problems
+                if len(errors) >= 50:
+                    break
                 continue
-            errors += problems
-            if len(errors) >= 50:
-                break
-            continue
-        report.scenes_read += 1
-        if len(builder.scene_ids) >= chunk_size and not errors:
+            report.scenes_read += 1
+            if len(builder.scene_ids) >= chunk_size and not errors:
+                yield builder.build()
+        if errors:
+            raise SceneFileError(str(path), errors)
+        if builder.scene_ids:
             yield builder.build()
-    if errors:
-        raise SceneFileError(str(path), errors)
-    if builder.scene_ids:
-        yield builder.build()
 
 
 def read_header(path: str | Path) -> dict[str, Any]:
@@ -500,7 +541,8 @@ def read_header(path: str | Path) -> dict[str, Any]:
     with open(path, "rb") as fh:
         header = _header_line(fh.readline())
     if header is None:
-        header, _ = _open_records(path)  # a single JSON document: its "header" member
+        with _open_records(path) as (header, _):  # a single JSON document: its "header" member
+            pass
     problems = _schema_problems(header, "header", "header")
     if problems:
         raise SceneFileError(str(path), problems)
@@ -511,7 +553,7 @@ def read_scenes(path: str | Path, **kwargs: Any) -> SceneBatch:
     """Read a whole scene file into one SceneBatch (see ``iter_scene_batches`` for the options)."""
     batches = list(iter_scene_batches(path, **kwargs))
     if not batches:
-        raise SceneFileError(str(path), ["the file holds no scenes"])
+        raise SceneFileError(str(path), ["the file holds no scenes (only a header)"], skippable=False)
     return SceneBatch.concatenate(batches)
 
 

@@ -14,14 +14,15 @@ __all__ = ["summarise_scene_file"]
 
 
 def summarise_scene_file(path: str | Path, *, classes: tuple[str, ...] | None = None, skip_invalid: bool = False,
-                         resolve_label: Any = None) -> dict[str, Any]:
-    """Read a whole scene file (validating every scene) and count what it holds."""
+                         resolve_label: Any = None, domain: Any = None) -> dict[str, Any]:
+    """Read a whole scene file (validating every scene, against ``domain`` when given) and count what it holds."""
     report = ReadReport()
     per_class: Counter[str] = Counter()
     totals = {"scenes": 0, "objects": 0, "unlabelled": 0, "with_confidence": 0, "scenes_with_edges": 0, "edges": 0,
               "scenes_with_support": 0}
     names: tuple[str, ...] = ()
-    for batch in iter_scene_batches(path, classes=classes, skip_invalid=skip_invalid, report=report, resolve_label=resolve_label):
+    for batch in iter_scene_batches(path, classes=classes, skip_invalid=skip_invalid, report=report,
+                                    resolve_label=resolve_label, domain=domain):
         names = batch.class_names
         totals["scenes"] += batch.n_scenes
         totals["objects"] += batch.n_nodes

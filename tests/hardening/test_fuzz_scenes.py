@@ -118,8 +118,9 @@ def valid_scene(draw: st.DrawFn, index: int, labelled: bool) -> dict[str, Any]:
         if labelled and draw(st.booleans()):
             o["label"] = draw(st.sampled_from(CLASSES))
         if labelled and draw(st.booleans()):
-            o["confidence"] = draw(st.lists(st.floats(0, 1), min_size=len(CLASSES), max_size=len(CLASSES))
-                                   | st.dictionaries(st.sampled_from(CLASSES), st.floats(0, 1), max_size=3))
+            o["confidence"] = draw((st.lists(st.floats(0, 1), min_size=len(CLASSES), max_size=len(CLASSES))
+                                    | st.dictionaries(st.sampled_from(CLASSES), st.floats(0, 1), max_size=3)).filter(
+                lambda c: sum(c.values() if isinstance(c, dict) else c) > 0))  # all-zero confidences say nothing: refused
         if draw(st.booleans()):
             o["features"] = draw(st.dictionaries(st.sampled_from(["planarity", "hue"]), st.floats(-1e3, 1e3) | st.none(), max_size=2))
         if draw(st.booleans()):

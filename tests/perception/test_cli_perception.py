@@ -89,6 +89,6 @@ def test_a_millimetre_cloud_is_refused_with_the_fix(tmp_path, rendered, capsys) 
     cloud = read_cloud(rendered)
     write_cloud(tmp_path / "mm.ply", Cloud(cloud.points * 1000.0))
     assert main(["segment", str(tmp_path / "mm.ply"), "-o", str(tmp_path / "s.jsonl")]) == 2
-    assert "probably in millimetres: pass scale=0.001 (--scale 0.001)" in capsys.readouterr().err
+    assert "m (scale=0.001, --scale 0.001)" in capsys.readouterr().err
     assert main(["segment", str(tmp_path / "mm.ply"), "--scale", "0.001", "-o", str(tmp_path / "s.jsonl")]) == 0
     assert np.isfinite(read_scenes(tmp_path / "s.jsonl").primitives.centroid).all()

@@ -46,7 +46,7 @@ def test_invalid_points_are_dropped_and_reported(tabletop) -> None:
 @pytest.mark.parametrize("points, message", [
     (np.zeros((0, 3)), r"scan.ply: the point cloud is empty"),
     (np.full((50, 3), np.nan), r"scan.ply: all 50 points are NaN or infinite"),
-    (np.random.default_rng(0).uniform(0, 3000, (5000, 3)), r"probably in millimetres: pass scale=0.001"),
+    (np.random.default_rng(0).uniform(0, 3000, (5000, 3)), r"in millimetres [0-9.]+ m \(scale=0.001"),
     (np.random.default_rng(0).uniform(0, 0.001, (500, 3)), r"spans only 0.0010 units"),
 ])
 def test_unusable_clouds_fail_clearly(points, message, tabletop) -> None:
