@@ -56,10 +56,13 @@ def feature_set_of(model: Recognizer, domain: DomainModel) -> str:
     """The domain's feature set whose features are the ones the model was trained on."""
     unary = tuple(getattr(model, "unary_names_", ()))
     pairwise = tuple(getattr(model, "pairwise_names_", ()))
-    for fs in domain.feature_sets:
-        fx = FeatureExtractor(domain, fs.iri)
-        if fx.unary_names == unary and (not pairwise or fx.pairwise_names == pairwise):
-            return fs.iri
+    extractors = [FeatureExtractor(domain, fs.iri) for fs in domain.feature_sets]
+    for fx in extractors:  # exactly the model's features first: a unary-only CRF must not get a set with pairwise ones
+        if fx.unary_names == unary and fx.pairwise_names == pairwise:
+            return fx.feature_set.iri
+    for fx in extractors:  # a recogniser without pairwise features ignores those of the set
+        if fx.unary_names == unary and not pairwise:
+            return fx.feature_set.iri
     raise KbrecError(f"no feature set of domain {domain.name} has the model's features {list(unary + pairwise)}; "
                      "was the model trained for another ontology?")
 
