@@ -1,4 +1,6 @@
-"""The published experiments, reproduced on synthetic data, for every shipped domain (issue 5).
+"""The published experiments, reproduced on synthetic data, for every shipped domain (issue 5), with the
+published method itself: raw features and joint pseudo-likelihood training (kbrec's default CRF, with the
+ontology-shaped features and staged training, is measured in the README's "On real data" and "Figures").
 
 For each domain: train on synthetic scenes and test on a disjoint synthetic set (the published "synthetic test"),
 compare the feature configurations (Table 3), draw the learning curve (F-measure against training scenes,
@@ -38,12 +40,15 @@ PUBLISHED = {"synthetic test (office, #2)": "91.85 % micro, 90.30 % macro P, 90.
 
 
 def graphs(domain, feature_set, n, seed):
-    return FeatureExtractor(domain, feature_set).transform(SceneGenerator(domain, random_state=seed).sample(n))
+    """As published: the raw features (``representation="raw"``), not kbrec's ontology-shaped ones."""
+    extractor = FeatureExtractor(domain, feature_set, representation="raw")
+    return extractor.transform(SceneGenerator(domain, random_state=seed).sample(n))
 
 
 def score(domain, train_graphs, test_graphs):
     start = time.perf_counter()
-    model = CRFRecognizer(random_state=0).fit(train_graphs)
+    # the published training: one joint pseudo-likelihood fit, fixed regularisation, no calibration
+    model = CRFRecognizer(training="joint", calibrate=False, random_state=0).fit(train_graphs)
     fit = time.perf_counter() - start
     start = time.perf_counter()
     predicted = model.predict(test_graphs)

@@ -11,12 +11,12 @@ from typing import Any
 
 import numpy as np
 
+from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_OK, domain_for
 from kbrec._cli_store import add_store_options, open_cli_store
 from kbrec._errors import KbrecError
 
 __all__ = ["add_perception_commands", "train_points"]
 
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 
 def _fail(command: str, exc: BaseException) -> int:
@@ -143,11 +143,10 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     from kbrec.recognizers._model_io import load_model_file
     from kbrec.scenes import read_scenes
 
-    from kbrec.cli import _domain_for  # the ontology a model file names
 
     try:
         meta, _ = load_model_file(args.model)
-        domain = _domain_for(args, meta.get("ontology_iri"))
+        domain = domain_for(args, meta.get("ontology_iri"))
         model = load_model(args.model, domain=domain)
         local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
         # the store first: a held lock or a server that is down is found before the work, not after it
@@ -163,6 +162,8 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
             write_recognition(args.output, result, domain)
     except (KbrecError, ValueError) as exc:
         return _fail("recognize", exc)
+    for note in result.notes:
+        print(f"kbrec recognize: note: {note}", file=sys.stderr)
     scenes = list(result.scene_dicts())
     if args.json:
         json.dump(scenes, sys.stdout, indent=1)

@@ -17,8 +17,7 @@ from numpy.typing import NDArray
 
 from kbrec._errors import KbrecError
 from kbrec.domain import DomainModel, local_name
-from kbrec.evaluation import feature_set_of
-from kbrec.features import FeatureExtractor
+from kbrec.evaluation import extractor_for, screen_measured
 from kbrec.perception import (
     Cloud,
     PointCloudRecognizer,
@@ -49,11 +48,15 @@ class Recognition:
         The recogniser's class probabilities (marginals for the CRF).
     segmentation : Segmentation or None
         How the cloud was segmented (None when the input was a scene file).
+    notes : tuple of str
+        What recognition had to say: measured features set aside (``kbrec.evaluation.screen_measured``), belief
+        propagation that did not converge.
     """
 
     scene: SceneBatch
     probabilities: NDArray[np.float64]
     segmentation: Segmentation | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def class_names(self) -> tuple[str, ...]:
@@ -83,16 +86,36 @@ def _check_classes(model: Any, domain: DomainModel, what: str) -> None:
                          f"{list(domain.class_names)}; train it on this domain's ontology")
 
 
-def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer) -> Recognition:
-    """Run a recogniser on scenes whose objects have geometry (and optionally confidences, measured features)."""
+def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, *, screen: bool = True) -> Recognition:
+    """Run a recogniser on scenes whose objects have geometry (and optionally confidences, measured features).
+
+    With ``screen``, a model trained on the ontology's synthetic scenes first tests the scenes' measured features
+    against the ontology and recognises without those the sensor defines differently (said in ``notes``)."""
     if isinstance(model, PointCloudRecognizer):
         raise KbrecError("a point recogniser needs point clouds (recognize_cloud); scenes without points need a CRF "
                          "or local model trained on the ontology's features")
     _check_classes(model, domain, "model")
-    graphs = FeatureExtractor(domain, feature_set_of(model, domain)).transform(batch)
-    proba = model.predict_proba(graphs) if len(batch.object_ids) else np.zeros((0, len(domain.class_names)))
-    labelled = replace(batch, labels=np.argmax(proba, axis=1).astype(np.int64) if len(proba) else batch.labels)
-    return Recognition(labelled, proba)
+    extractor = extractor_for(model, domain)
+    notes: list[str] = []
+    if screen and getattr(model, "training_source_", None) == "synthetic" and batch.n_nodes:
+        screens, batch_for_model = screen_measured(model, extractor, batch)
+        notes += [s.note() for s in screens if s.set_aside]
+    else:
+        batch_for_model = batch
+    k = len(domain.class_names)
+    if not batch.n_nodes:
+        return Recognition(batch, np.zeros((0, k)), notes=tuple(notes))
+    graphs = extractor.transform(batch_for_model)
+    if hasattr(model, "infer"):
+        result = model.infer(graphs)
+        proba, labels = result.probabilities, result.labels
+        if result.unconverged_scenes:
+            notes.append(f"belief propagation did not converge on {result.unconverged_scenes} of the "
+                         f"{result.scenes_with_edges} scenes with context edges (their marginals are approximate)")
+    else:
+        proba = model.predict_proba(graphs)
+        labels = np.argmax(proba, axis=1).astype(np.int64)
+    return Recognition(replace(batch, labels=labels), proba, notes=tuple(notes))
 
 
 def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, local: PointCloudRecognizer | None = None,
@@ -133,7 +156,7 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
     if isinstance(model, PointCloudRecognizer):
         labelled = replace(scene, labels=np.argmax(confidence, axis=1).astype(np.int64) if len(confidence) else scene.labels)
         return Recognition(labelled, confidence, seg)
-    result = recognize_scenes(scene, domain, model)
+    result = recognize_scenes(scene, domain, model, screen=False)  # kbrec measures the cloud its own way
     return replace(result, segmentation=seg)
 
 

@@ -12,12 +12,12 @@ import warnings
 from pathlib import Path
 
 from kbrec import __version__
+from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_NEGATIVE, EXIT_OK
 from kbrec._errors import KbrecError, ReasonerUnavailableWarning
 from kbrec._resources import SHIPPED_DOMAINS, shipped_ontology
 
 __all__ = ["main", "build_parser"]
 
-EXIT_OK, EXIT_NEGATIVE, EXIT_BAD_INPUT, EXIT_NOT_IMPLEMENTED = 0, 1, 2, 3
 
 _DESCRIPTION = """\
 kbrec recognises the objects around a robot by joining what a person knows about a place (an OWL ontology
@@ -161,140 +161,6 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
-    from kbrec.domain import load_domain
-    from kbrec.recognizers import train
-
-    if args.recognizer == "points":
-        from kbrec._cli_perception import train_points
-
-        try:
-            return train_points(args, load_domain(args.ontology))
-        except KbrecError as exc:
-            print(f"kbrec train: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    if args.local:
-        from kbrec._cli_perception import train_with_confidences
-
-        if args.recognizer != "crf" or args.scenes:
-            print("kbrec train: --local trains a CRF on synthetic scenes; drop --recognizer / --scenes", file=sys.stderr)
-            return EXIT_BAD_INPUT
-        try:
-            return train_with_confidences(args, load_domain(args.ontology))
-        except KbrecError as exc:
-            print(f"kbrec train: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    params = {}
-    if args.recognizer == "crf":
-        params = {"inference": args.inference, "tying": args.tying}
-    try:
-        domain = load_domain(args.ontology)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            model, report, _ = train(domain, scenes=args.scenes, n_scenes=args.n, random_state=args.seed,
-                                     feature_set=args.features, recognizer=args.recognizer, **params)
-        for w in caught:
-            if issubclass(w.category, UserWarning):
-                print(f"kbrec train: warning: {w.message}", file=sys.stderr)
-        path = model.save(args.output, domain=domain, feature_set=report.feature_set)
-    except (KbrecError, KeyError) as exc:
-        print(f"kbrec train: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    print(report.format())
-    print(f"  model written to {path}")
-    return EXIT_OK
-
-
-def _domain_for(args: argparse.Namespace, ontology_iri: str | None):
-    """The ontology named by --ontology, or the shipped domain whose IRI the model or scene file names."""
-    from kbrec.domain import load_domain
-
-    if getattr(args, "ontology", None):
-        return load_domain(args.ontology)
-    for name in SHIPPED_DOMAINS:
-        if ontology_iri and ontology_iri.rstrip("/").endswith(f"/{name}"):
-            return load_domain(name)
-    raise KbrecError(f"which ontology? the data names {ontology_iri or 'none'}, which is not a shipped domain: "
-                     "pass --ontology FILE")
-
-
-def _report_out(args: argparse.Namespace, report, command: str) -> None:
-    from kbrec.evaluation import write_plots
-
-    for line in report.context.get("skipped", []):
-        print(f"kbrec {command}: skipped {line}", file=sys.stderr)
-    if args.plots:
-        for path in write_plots(report, args.plots):
-            print(f"kbrec {command}: wrote {path}", file=sys.stderr)
-    if args.json:
-        json.dump(report.to_dict(), sys.stdout, indent=2)
-        print()
-    else:
-        print(report.format())
-
-
-def _cmd_eval(args: argparse.Namespace) -> int:
-    from kbrec.evaluation import evaluate_model, load_label_map
-    from kbrec.recognizers import load_model, train
-    from kbrec.recognizers._model_io import load_model_file  # the metadata names the ontology to load
-
-    try:
-        label_map = load_label_map(args.label_map) if args.label_map else None
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            if args.target.endswith(".npz"):
-                meta, _ = load_model_file(args.target)
-                domain = _domain_for(args, meta.get("ontology_iri"))
-                model = load_model(args.target, domain=domain)
-                context = {"evaluated": args.target, "protocol": "trained model"}
-            else:
-                from kbrec.domain import load_domain
-
-                domain = load_domain(args.target)
-                model, training, _ = train(domain, n_scenes=args.train_synthetic, random_state=args.seed,
-                                           feature_set=args.features)
-                print(training.format(), file=sys.stderr)
-                context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes (seed {args.seed})",
-                           "protocol": "train on the ontology, test on the file"}
-            report = evaluate_model(model, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
-                                    context=context)
-    except KbrecError as exc:
-        print(f"kbrec eval: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if report.n_objects == 0:
-        print(f"kbrec eval: {args.scenes}: nothing to score: none of its objects has a label (kbrec recognize "
-              "labels unlabelled scenes; kbrec eval needs the true labels)", file=sys.stderr)
-        return EXIT_NEGATIVE
-    try:
-        _report_out(args, report, "eval")
-    except KbrecError as exc:
-        print(f"kbrec eval: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return EXIT_OK
-
-
-def _cmd_cv(args: argparse.Namespace) -> int:
-    from kbrec.evaluation import cross_validate, load_label_map
-    from kbrec.scenes import read_header
-
-    try:
-        label_map = load_label_map(args.label_map) if args.label_map else None
-        domain = _domain_for(args, None if args.ontology else read_header(args.scenes).get("domain"))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by, feature_set=args.features,
-                                    label_map=label_map, skip_invalid=args.skip_invalid)
-    except (KbrecError, ValueError) as exc:
-        print(f"kbrec cv: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        _report_out(args, report, "cv")
-    except KbrecError as exc:
-        print(f"kbrec cv: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return EXIT_OK
-
-
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kbrec.demo import run_demo
 
@@ -367,73 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_scenes)
 
-    p = sub.add_parser("train", help="train a recogniser (CRF by default) from an ontology or labelled scenes",
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Train on N synthetic scenes sampled from the ontology (the published method: no real data),\n"
-                                   "or on a labelled scene file. The features come from one of the ontology's feature sets. The\n"
-                                   "model file is .npz arrays plus JSON metadata (no pickle) naming the ontology, classes and features.",
-                       epilog="examples:\n  kbrec train office -n 1500 --seed 0 -o office.npz\n"
-                              "  kbrec train office --features '#1' -o office-unary.npz\n"
-                              "  kbrec train tabletop --scenes labelled.jsonl --recognizer local -o local.npz\n"
-                              "  kbrec train tabletop --recognizer points -n 120 -o points.npz\n"
-                              "  kbrec train tabletop --local points.npz -n 1500 -o tabletop-conf.npz")
-    p.add_argument("ontology", metavar="ONTOLOGY", help="ontology file or shipped domain name")
-    source = p.add_mutually_exclusive_group()
-    source.add_argument("--scenes", metavar="FILE", help="labelled scene file to train on (instead of synthetic scenes)")
-    source.add_argument("-n", type=int, default=1500, help="number of synthetic training scenes (default: 1500)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--features", metavar="SET", help="feature set: notation (#2), name or IRI (default: the domain's)")
-    p.add_argument("--recognizer", default="crf",
-                   help="crf (default), local, points (the point-cloud recogniser, trained on rendered synthetic frames), "
-                        "or an installed plugin's name")
-    p.add_argument("--views", type=int, default=2, help="points: camera views rendered per synthetic scene (default: 2)")
-    p.add_argument("--local", metavar="POINTS.npz",
-                   help="train the CRF to use this point recogniser's confidences (renders a confidence bank first)")
-    p.add_argument("--bank-scenes", type=int, default=20, metavar="N",
-                   help="with --local: synthetic scenes rendered (2 views each) for the confidence bank (default: 20)")
-    p.add_argument("--inference", choices=["bp", "icm", "exact"], default="bp", help="CRF MAP inference (default: bp)")
-    p.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
-    p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
-    p.set_defaults(func=_cmd_train)
+    from kbrec._cli_learn import add_learning_commands
 
-    eval_epilog = ("The JSON report holds micro and macro precision and recall, the F-measure (harmonic mean of the macro\n"
-                   "values), per-class figures, the confusion matrix and what was evaluated (ontology, feature set, file).\n\n")
-    p = sub.add_parser("eval", help="score a recogniser on a labelled scene file (text, JSON, PNG plots)",
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Evaluate a trained model (MODEL.npz) on labelled scenes, or train a CRF on synthetic scenes\n"
-                                   "of an ontology first and then evaluate it (the published protocol: no real training data).",
-                       epilog=eval_epilog + "examples:\n  kbrec eval office.npz --scenes test.jsonl --plots report/\n"
-                              "  kbrec eval office --train-synthetic 1500 --scenes uma-offices.jsonl --json\n"
-                              "  kbrec eval office.npz --scenes nyu.json --label-map nyu-to-office.json --skip-invalid")
-    p.add_argument("target", metavar="MODEL|ONTOLOGY", help="a model file (.npz), or an ontology to train on first")
-    p.add_argument("--scenes", required=True, metavar="FILE", help="labelled scene file to evaluate on")
-    p.add_argument("--ontology", metavar="FILE", help="the model's ontology, when it is not a shipped domain")
-    p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="synthetic training scenes (default: 1500)")
-    p.add_argument("--seed", type=int, default=0, help="seed for the synthetic training scenes (default: 0)")
-    p.add_argument("--features", metavar="SET", help="feature set when training from an ontology (default: the domain's)")
-    p.add_argument("--label-map", metavar="FILE", help='JSON object mapping your labels to classes, null to leave unscored')
-    p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes (listed on stderr) instead of stopping")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--plots", metavar="DIR", help="write confusion.png and per_class.png into DIR")
-    p.set_defaults(func=_cmd_eval)
-
-    p = sub.add_parser("cv", help="cross-validate the CRF on labelled scenes (trained and tested on real data)",
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="K-fold cross-validation on a labelled scene file: train on the other folds, test on the\n"
-                                   "held-out one, pool the predictions into one report. --group-by keeps scenes sharing a\n"
-                                   "metadata value (a room, an office) in the same fold.",
-                       epilog=eval_epilog + "examples:\n  kbrec cv --scenes uma-offices.jsonl --folds 5 --group-by office")
-    p.add_argument("--scenes", required=True, metavar="FILE", help="labelled scene file")
-    p.add_argument("--folds", type=int, default=5, help="number of folds (default: 5)")
-    p.add_argument("--group-by", metavar="KEY", help="scene metadata field whose scenes must share a fold")
-    p.add_argument("--ontology", metavar="FILE", help="ontology (default: the shipped domain the file's header names)")
-    p.add_argument("--features", metavar="SET", help="feature set (default: the domain's)")
-    p.add_argument("--label-map", metavar="FILE", help="JSON object mapping your labels to classes")
-    p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes instead of stopping")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--plots", metavar="DIR", help="write confusion.png and per_class.png into DIR")
-    p.set_defaults(func=_cmd_cv)
-
+    add_learning_commands(sub)
     from kbrec._cli_perception import add_perception_commands
 
     add_perception_commands(sub)

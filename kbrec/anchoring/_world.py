@@ -26,8 +26,7 @@ from kbrec.anchoring._detections import DetectionError, Detections, check_detect
 from kbrec.anchoring._matcher import AnchorMatcher, pair_features
 from kbrec.anchoring._planner import Change, changed_since, nearest, objects_of, related
 from kbrec.domain import DomainModel
-from kbrec.evaluation import feature_set_of
-from kbrec.features import FeatureExtractor
+from kbrec.evaluation import extractor_for
 from kbrec.geometry import Camera, Primitives, Supports, box_gap, pair_radius_cutoff
 from kbrec.scenes import SceneBatch
 
@@ -251,7 +250,7 @@ class World:
 
             matcher = train_matcher(domain, random_state=0)
         self.matcher = matcher
-        self._extractor = FeatureExtractor(domain, feature_set_of(model, domain)) if model is not None else None
+        self._extractor = extractor_for(model, domain) if model is not None else None
         measured = tuple(f.name for f in domain.features if f.measured)
         self._a = _Arrays(len(self.class_names), measured)
         self._serial = 0

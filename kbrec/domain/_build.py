@@ -252,6 +252,9 @@ class _Builder:
 
     def features(self) -> list[Feature]:
         computations = {str(r["computation"]): str(r["kind"]) for r in self.kb.query("computations")}
+        factors: dict[str, list[tuple[str, int]]] = defaultdict(list)
+        for r in self.kb.query("computation_factors"):
+            factors[str(r["computation"])].append((str(r["property"]), int(r["power"])))
         out = []
         for row in self.kb.query("features"):
             iri = str(row["feature"])
@@ -273,7 +276,8 @@ class _Builder:
                     self.problem(f"{what}: kbrec:computedBy {local_name(computation)!r} is not a {kind} computation kbrec implements; use one of {known}")
                     continue
             out.append(Feature(iri, name, kind, str(row["notation"] or name), str(row["label"] or name), computation, measured,
-                               str(row["property"]) if row["property"] else None, str(row["unit"] or "")))
+                               str(row["property"]) if row["property"] else None, str(row["unit"] or ""),
+                               bool(row["logScale"]), tuple(factors.get(computation or "", ()))))
         seen: dict[tuple[str, str], str] = {}
         for f in out:
             key = (f.kind, f.name)

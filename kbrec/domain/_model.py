@@ -125,7 +125,12 @@ class ObjectClass:
 
 @dataclass(frozen=True, slots=True)
 class Feature:
-    """A unary or pairwise feature: computed by kbrec (``computation``) or measured by perception."""
+    """A unary or pairwise feature: computed by kbrec (``computation``) or measured by perception.
+
+    ``property_iri`` is the typical-value property it measures (``kbrec:correspondsToProperty``), whose class values
+    shape the recogniser's unary potentials; ``log_scale`` says its values are positive and scale-free, compared as
+    logarithms (``kbrec:logScale`` on its computation or property); ``factors`` are the typical-value properties its
+    computation multiplies (power +1) or divides by (-1), from which a class's typical value of it derives."""
 
     iri: str
     name: str
@@ -136,6 +141,8 @@ class Feature:
     measured: bool
     property_iri: str | None
     unit: str
+    log_scale: bool = False
+    factors: tuple[tuple[str, int], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,8 +1,11 @@
 """Evaluation: the published metrics, reports as text, JSON and PNG, model evaluation and cross-validation."""
 
-from kbrec.evaluation._evaluate import cross_validate, evaluate_model, feature_set_of, label_resolver, load_label_map
+from kbrec.evaluation._evaluate import (cross_validate, evaluate_model, extractor_for, feature_set_of, label_resolver,
+                                        load_label_map)
+from kbrec.evaluation._screen import FeatureScreen, mask_measured, screen_measured
 from kbrec.evaluation._metrics import EvaluationReport, confusion_matrix, evaluate_labels
 from kbrec.evaluation._plots import write_plots
 
-__all__ = ["EvaluationReport", "confusion_matrix", "cross_validate", "evaluate_labels", "evaluate_model", "feature_set_of",
-           "label_resolver", "load_label_map", "write_plots"]
+__all__ = ["EvaluationReport", "FeatureScreen", "confusion_matrix", "cross_validate", "evaluate_labels", "evaluate_model",
+           "extractor_for", "feature_set_of", "label_resolver", "load_label_map", "mask_measured", "screen_measured",
+           "write_plots"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from kbrec.features._registry import Array, FeatureContext, Index, pairwise, unary
-from kbrec.geometry import bottom, box_gap, footprint_contains, top
+from kbrec.geometry import border_frame, bottom, box_gap, footprint_contains, top
 
 __all__: list[str] = []
 
@@ -141,6 +141,30 @@ def _support_centre_distance_difference(c: FeatureContext, i: Index, j: Index) -
 @pairwise("supportBorderDistanceDifference")
 def _support_border_distance_difference(c: FeatureContext, i: Index, j: Index) -> Array:
     return c.border_distance[i] - c.border_distance[j]
+
+
+@pairwise("lateralOffset")
+def _lateral_offset(c: FeatureContext, i: Index, j: Index) -> Array:
+    return _border_offsets(c, i, j)[0]
+
+
+@pairwise("frontalOffset")
+def _frontal_offset(c: FeatureContext, i: Index, j: Index) -> Array:
+    return _border_offsets(c, i, j)[1]
+
+
+def _border_offsets(c: FeatureContext, i: Index, j: Index) -> tuple[Array, Array]:
+    """(left, ahead) offsets of j from i, for a person at the support border nearest i facing its centre."""
+    left = np.full(len(i), np.nan)
+    ahead = np.full(len(i), np.nan)
+    has = np.isfinite(c.support_centre[i, 0])
+    if has.any():
+        xy = c.p.centroid[i[has], :2]
+        forward, side = border_frame(xy, c.supports.polygon[c.scene_of[i[has]]])
+        delta = c.p.centroid[j[has], :2] - xy
+        left[has] = np.einsum("nk,nk->n", delta, side)
+        ahead[has] = np.einsum("nk,nk->n", delta, forward)
+    return left, ahead
 
 
 @pairwise("angleFromSupportCentre")

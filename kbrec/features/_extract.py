@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from kbrec.domain import DomainModel, Feature
 from kbrec.features._edges import context_edges
 from kbrec.features._registry import PAIRWISE, UNARY, FeatureContext
+from kbrec.features._shaping import REPRESENTATIONS, ClassValueModel, log_shaped
 from kbrec.scenes import SceneBatch
 
 __all__ = ["GraphFeatures", "FeatureExtractor"]
@@ -28,6 +29,12 @@ class GraphFeatures:
     labels : ndarray of int, shape (n_nodes,), -1 where unlabelled
     confidence : ndarray of shape (n_nodes, n_classes) or None
     unary_names, pairwise_names : tuple of str
+    class_features : ndarray of shape (n_nodes, n_classes, n_class_features) or None
+        Per node and class, features that speak about that class only (the ontology representation's distances to
+        each class's typical values); None in the raw representation.
+    class_feature_names : tuple of str
+    representation : {'ontology', 'raw'}
+        How the features were shaped (see ``kbrec.features._shaping``).
     """
 
     node_features: NDArray[np.float64]
@@ -39,10 +46,22 @@ class GraphFeatures:
     unary_names: tuple[str, ...]
     pairwise_names: tuple[str, ...]
     class_names: tuple[str, ...]
+    class_features: NDArray[np.float64] | None = None
+    class_feature_names: tuple[str, ...] = ()
+    representation: str = "raw"
 
     @property
     def n_scenes(self) -> int:
         return len(self.node_ptr) - 1
+
+    def unary_columns(self) -> NDArray[np.float64]:
+        """The unary features and, side by side, every class's class features, shape (n_nodes, n_unary +
+        n_classes * n_class_features): a log-linear model can then weigh how far an object is from every class's
+        typical values for each class it scores (a picture is known also by not being a wall)."""
+        if self.class_features is None or not self.class_features.shape[2]:
+            return self.node_features
+        flat = self.class_features.reshape(len(self.node_features), -1)
+        return np.concatenate([self.node_features, flat], axis=1)
 
     def select_scenes(self, keep: NDArray[np.bool_]) -> GraphFeatures:
         """The scenes where ``keep`` (shape (n_scenes,)) is True, renumbered, as a new GraphFeatures."""
@@ -54,7 +73,8 @@ class GraphFeatures:
             self.node_features[node_keep], new_index[self.edges[edge_keep]].reshape(-1, 2), self.edge_features[edge_keep],
             np.concatenate([[0], np.cumsum(sizes[keep])]).astype(np.int64), self.labels[node_keep],
             None if self.confidence is None else self.confidence[node_keep], self.unary_names, self.pairwise_names,
-            self.class_names)
+            self.class_names, None if self.class_features is None else self.class_features[node_keep],
+            self.class_feature_names, self.representation)
 
 
 class FeatureExtractor:
@@ -65,6 +85,9 @@ class FeatureExtractor:
     domain : DomainModel
     feature_set : str, optional
         Notation (``#2``), name or IRI of one of the domain's feature sets; the domain's default when omitted.
+    representation : {'ontology', 'raw'}, default='ontology'
+        'ontology' shapes the features by the ontology's model of each class (log scales, per-class distances to
+        the typical values; see ``kbrec.features._shaping``); 'raw' gives them as computed, as published.
 
     Notes
     -----
@@ -73,12 +96,16 @@ class FeatureExtractor:
     surface in a scene without one, gives NaN: a missing value, not an error.
     """
 
-    def __init__(self, domain: DomainModel, feature_set: str | None = None) -> None:
+    def __init__(self, domain: DomainModel, feature_set: str | None = None, *, representation: str = "ontology") -> None:
+        if representation not in REPRESENTATIONS:
+            raise ValueError(f"representation not supported: {representation!r}; use one of {', '.join(REPRESENTATIONS)}")
         self.domain = domain
+        self.representation = representation
         self.feature_set = domain.feature_set(feature_set)
         chosen = [domain.feature(i) for i in self.feature_set.features]
         self.unary_features: tuple[Feature, ...] = tuple(f for f in chosen if f.kind == "unary")
         self.pairwise_features: tuple[Feature, ...] = tuple(f for f in chosen if f.kind == "pairwise")
+        self.class_values = ClassValueModel.of(domain, self.unary_features) if representation == "ontology" else None
 
     @property
     def unary_names(self) -> tuple[str, ...]:
@@ -122,8 +149,15 @@ class FeatureExtractor:
         return out
 
     def transform(self, batch: SceneBatch) -> GraphFeatures:
-        """Edges plus node and edge features for a whole batch."""
+        """Edges plus node and edge features for a whole batch, in the extractor's representation."""
         ctx = self.context(batch)
         edges = self.edges(batch)
-        return GraphFeatures(self.unary(batch, ctx), edges, self.pairwise(batch, edges, ctx), batch.node_ptr, batch.labels,
-                             batch.confidence, self.unary_names, self.pairwise_names, batch.class_names)
+        unary, pairwise = self.unary(batch, ctx), self.pairwise(batch, edges, ctx)
+        class_features = None
+        if self.class_values is not None:
+            class_features = self.class_values.class_features(unary)
+            unary = log_shaped(unary, np.array([f.log_scale for f in self.unary_features], bool))
+            pairwise = log_shaped(pairwise, np.array([f.log_scale for f in self.pairwise_features], bool))
+        return GraphFeatures(unary, edges, pairwise, batch.node_ptr, batch.labels, batch.confidence, self.unary_names,
+                             self.pairwise_names, batch.class_names, class_features,
+                             self.class_values.names if self.class_values is not None else (), self.representation)

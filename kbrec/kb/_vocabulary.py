@@ -49,6 +49,9 @@ class KBREC(DefinedNamespace):
     deviationScale: URIRef
     minimumValue: URIRef
     maximumValue: URIRef
+    logScale: URIRef
+    multiplies: URIRef
+    divides: URIRef
     rootClass: URIRef
     supportClass: URIRef
     correspondsToProperty: URIRef
@@ -142,6 +145,8 @@ class KBREC(DefinedNamespace):
     supportCentreDistanceDifference: URIRef
     supportBorderDistanceDifference: URIRef
     angleFromSupportCentre: URIRef
+    lateralOffset: URIRef
+    frontalOffset: URIRef
 
 
 _CORE_PREFIXES = {

@@ -1,106 +1,155 @@
 """The CRF recogniser: a log-linear conditional random field over scene graphs.
 
 Sign convention: the model learns log-potentials (scores). The unary score of node i in class l is
-``phi_i(l) = w_l . f(x_i) + b_l`` and the pairwise score of edge (i, j) in classes (l, m) is
-``psi_ij(l, m) = theta_lm . g(x_i, x_j) + B_lm`` (B is the co-occurrence bias). The energy is minus their sum and
-``P(y | x) = exp(sum phi + sum psi) / Z``, so MAP maximises the scores.
+``phi_i(l) = w_l . f(x_i) + v_l . g_l(x_i) + b_l``, where ``g_l`` are the class features that speak about class l
+alone (how far the object is from l's typical values, in the ontology representation), and the pairwise score of
+edge (i, j) in classes (l, m) is ``psi_ij(l, m) = theta_lm . h(x_i, x_j) + B_lm`` (B is the co-occurrence bias).
+The energy is minus their sum and ``P(y | x) = exp(sum phi + sum psi) / Z``, so MAP maximises the scores.
 
 With local-recogniser confidences ``c_i``, ``confidence="multiply"`` is the published Eq. 6:
-``phi_i(l) = (w_l . f(x_i) + b_l) * c_i(l)``; ``confidence="log"`` adds ``log c_i(l)`` as a weight-free term.
+``phi_i(l) = (w_l . f(x_i) + ... + b_l) * c_i(l)``; ``confidence="log"`` adds ``log c_i(l)`` as a weight-free term.
 """
 
 from __future__ import annotations
 
-import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.optimize import minimize
-from scipy.special import logsumexp
+from threadpoolctl import threadpool_limits
 
-from kbrec._errors import ConvergenceWarning, ModelFileError, NotFittedError
-from kbrec._random import RandomState
+from kbrec._errors import ModelFileError, NotFittedError
+from kbrec._random import RandomState, check_random_state
 from kbrec.features import GraphFeatures
+from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selection, fit_temperature, lbfgs,
+                                        validation_folds, warn_lbfgs)
+from kbrec.recognizers._crf_objectives import Design, Layout, pseudo_likelihood, unary_scores
 from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_bp
 from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 
-__all__ = ["CRFRecognizer"]
+__all__ = ["CRFRecognizer", "Inference"]
 
 _EPS = 1e-6
 _Z_LIMIT = 1e6  # standard deviations; see CRFRecognizer._design
+_PUBLISHED_L2 = 1e-3  # the fixed strengths of the published joint training
+
+
+@dataclass(frozen=True)
+class Inference:
+    """A batch's recognition: MAP labels (-1 where rejected as unknown), calibrated marginals, how far each node is
+    from the class it is closest to (summed squared deviations; NaN without class features), and how many scenes'
+    belief propagation did not converge (of those with context edges)."""
+
+    labels: NDArray[np.int64]
+    probabilities: NDArray[np.float64]
+    atypicality: NDArray[np.float64]
+    unconverged_scenes: int
+    scenes_with_edges: int
 
 
 class CRFRecognizer:
-    """Conditional random field trained by maximum pseudo-likelihood (scipy's L-BFGS-B, analytic gradients).
+    """Conditional random field over scene graphs, trained in stages or, as published, jointly by pseudo-likelihood.
 
     Parameters
     ----------
     inference : {'bp', 'icm', 'exact'}, default='bp'
         MAP inference for ``predict``: max-product loopy BP, ICM (the published method), or exact variable
         elimination (small graphs). ``predict_proba`` uses sum-product BP, or exact marginals with 'exact'.
+    training : {'staged', 'joint'}, default='staged'
+        'staged' fits the unary part first, then the pairwise part on top of it, each with its regularisation
+        chosen on held-out scenes (see ``_crf_fit``); 'joint' is the published single pseudo-likelihood fit.
     tying : {'full', 'symmetric', 'diagonal'}, default='full'
         Pairwise weights per ordered class pair, shared by (l, m) and (m, l), or only for equal classes.
-    confidence : {'multiply', 'log', 'ignore'}, default='multiply'
-        How local-recogniser confidences enter the unary factor (see the module docstring).
-    l2_unary, l2_pairwise : float, default=1e-3
-        L2 strengths on unary weights and on pairwise weights and biases (the loss is the mean over nodes).
+    confidence : {'multiply', 'log', 'features', 'ignore'}, default='multiply'
+        How local-recogniser confidences enter the unary factor (see the module docstring); 'features' learns how
+        far to trust them: each class's log-confidence is a feature of its own score and of every other's.
+    context : {'auto', 'always', 'none'}, default='auto'
+        Staged training: 'auto' keeps the pairwise part only when it beats the unary part alone on held-out scenes
+        (``selection_`` says which way it went), 'always' keeps it, 'none' trains the unary part only.
+    l2_unary, l2_pairwise : float or 'auto', default='auto'
+        L2 strengths on the unary weights and on the pairwise weights and biases (the loss is the mean over nodes).
+        'auto' chooses them on held-out scenes (staged training; the published 1e-3 with joint training).
     max_iter : int, default=300
-        L-BFGS-B iterations.
+        L-BFGS-B iterations per fit.
+    calibrate : bool, default=True
+        Fit a temperature on the held-out scenes' marginals, so that the probabilities mean what they say.
+    reject : bool, default=False
+        ``predict`` returns -1 (unknown) for a node that fits no class: one of each class's properties is farther
+        from its typical value than ``reject_quantile`` of the class's training objects stray (needs class features;
+        see ``atypicality``).
+    reject_quantile : float, default=0.995
     icm_restarts : int, default=0
         Random restarts of ICM after the first run from the unary argmax; each scene keeps its best labelling.
-        The published method runs ICM once (0).
     bp_damping : float, default=0.25
-        Weight of the old message in each update (0.2-0.3 converge fastest on synthetic scenes at the same
-        accuracy; 0 oscillates more).
+        Weight of the old message in each update.
     bp_tol : float, default=1e-3
         A scene stops when no log-message changes by more than this.
     bp_max_iter : int, default=100
     random_state : int, Generator or None, default=None
+        Seeds the validation folds and ICM's restarts.
 
     Attributes
     ----------
     classes_ : tuple of str
-    unary_names_, pairwise_names_ : tuple of str
+    unary_names_, pairwise_names_, class_feature_names_ : tuple of str
+    representation_ : str
     unary_weights_ : ndarray of shape (n_classes, n_unary_columns)
+    class_weights_ : ndarray of shape (n_classes, n_class_features)
     unary_bias_ : ndarray of shape (n_classes,)
     pairwise_weights_ : ndarray of shape (n_classes, n_classes, n_pairwise_columns)
     pairwise_bias_ : ndarray of shape (n_classes, n_classes)
+    temperature_ : float
+    atypicality_scale_ : ndarray of shape (n_classes, n_properties)
+        How far each class's training objects stray from its typical values (see ``atypicality``).
+    selection_ : Selection
+        What validation chose and saw (``selection_.summary()``).
     n_iter_ : int
     """
 
     _parameter_constraints = {
         "inference": {"bp", "icm", "exact"},
+        "training": {"staged", "joint"},
+        "context": {"auto", "always", "none"},
         "tying": {"full", "symmetric", "diagonal"},
-        "confidence": {"multiply", "log", "ignore"},
-        "l2_unary": (0.0, None), "l2_pairwise": (0.0, None), "max_iter": (1, None), "icm_restarts": (0, None),
-        "bp_damping": (0.0, 0.999), "bp_tol": (0.0, None), "bp_max_iter": (1, None),
+        "confidence": {"multiply", "log", "features", "ignore"},
+        "l2_unary": [{"auto"}, (0.0, None)], "l2_pairwise": [{"auto"}, (0.0, None)], "max_iter": (1, None),
+        "calibrate": {True, False}, "reject": {True, False}, "reject_quantile": (0.5, 1.0),
+        "icm_restarts": (0, None), "bp_damping": (0.0, 0.999), "bp_tol": (0.0, None), "bp_max_iter": (1, None),
     }
 
-    def __init__(self, inference: str = "bp", *, tying: str = "full", confidence: str = "multiply", l2_unary: float = 1e-3,
-                 l2_pairwise: float = 1e-3, max_iter: int = 300, icm_restarts: int = 0, bp_damping: float = 0.25,
-                 bp_tol: float = 1e-3, bp_max_iter: int = 100, random_state: RandomState = None) -> None:
+    def __init__(self, inference: str = "bp", *, training: str = "staged", context: str = "auto", tying: str = "full",
+                 confidence: str = "multiply", l2_unary: float | str = "auto", l2_pairwise: float | str = "auto",
+                 max_iter: int = 300, calibrate: bool = True, reject: bool = False, reject_quantile: float = 0.995,
+                 icm_restarts: int = 0, bp_damping: float = 0.25, bp_tol: float = 1e-3, bp_max_iter: int = 100,
+                 random_state: RandomState = None) -> None:
         self.inference = inference
+        self.training = training
+        self.context = context
         self.tying = tying
         self.confidence = confidence
         self.l2_unary = l2_unary
         self.l2_pairwise = l2_pairwise
         self.max_iter = max_iter
+        self.calibrate = calibrate
+        self.reject = reject
+        self.reject_quantile = reject_quantile
         self.icm_restarts = icm_restarts
         self.bp_damping = bp_damping
         self.bp_tol = bp_tol
         self.bp_max_iter = bp_max_iter
         self.random_state = random_state
 
-    def get_params(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in ("inference", "tying", "confidence", "l2_unary", "l2_pairwise", "max_iter",
-                                              "icm_restarts", "bp_damping", "bp_tol", "bp_max_iter")}
+    _PARAMS = ("inference", "training", "context", "tying", "confidence", "l2_unary", "l2_pairwise", "max_iter", "calibrate",
+               "reject", "reject_quantile", "icm_restarts", "bp_damping", "bp_tol", "bp_max_iter")
 
-    # ------------------------------------------------------------------ potentials
+    def get_params(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self._PARAMS}
+
+    # ------------------------------------------------------------------ design and potentials
     def _tie(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.tying == "symmetric":
             return 0.5 * (theta + np.swapaxes(theta, 0, 1))
@@ -110,33 +159,51 @@ class CRFRecognizer:
             return theta * mask
         return theta
 
-    def _design(self, graphs: GraphFeatures) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
-        """Standardised unary and pairwise features, and the confidence term (None when no object has one).
+    def _design(self, graphs: GraphFeatures) -> Design:
+        """Standardised unary and pairwise features, class features and the confidence term.
 
         Features are clipped to +-``_Z_LIMIT`` standard deviations: further out they tell the CRF nothing more, and
         they would overflow the float32 potentials of approximate inference (NaN messages).
         """
-        xu = np.clip(self.unary_scaler_.transform(graphs.node_features), -_Z_LIMIT, _Z_LIMIT)
+        xu = np.clip(self.unary_scaler_.transform(graphs.unary_columns()), -_Z_LIMIT, _Z_LIMIT)
         xp = np.clip(self.pairwise_scaler_.transform(graphs.edge_features), -_Z_LIMIT, _Z_LIMIT)
-        if graphs.confidence is None or self.confidence == "ignore":
-            return xu, xp, None
-        k = len(self.classes_)
-        conf = np.ones((len(xu), k))
-        has = np.all(np.isfinite(graphs.confidence), axis=1)
-        c = np.clip(graphs.confidence[has], 0.0, None)
-        total = c.sum(axis=1, keepdims=True)
-        conf[has] = np.where(total > 0, c / np.where(total > 0, total, 1.0), 1.0 / k)
-        if self.confidence == "log":
-            log_conf = np.zeros((len(xu), k))
+        xc = graphs.class_features if self.class_feature_names_ else None
+        k, n = len(self.classes_), len(xu)
+        conf, has = None, np.zeros(n, bool)
+        if graphs.confidence is not None and self.confidence != "ignore":
+            conf = np.ones((n, k))
+            has = np.all(np.isfinite(graphs.confidence), axis=1)
+            c = np.clip(graphs.confidence[has], 0.0, None)
+            total = c.sum(axis=1, keepdims=True)
+            conf[has] = np.where(total > 0, c / np.where(total > 0, total, 1.0), 1.0 / k)
+        if self.confidence == "features":  # learned trust: log c(l) per class, and every class's, as features
+            log_conf = np.zeros((n, k))
+            if conf is not None:
+                log_conf[has] = np.log(conf[has] + _EPS) - np.log(1.0 / k)  # 0: no confidence, or a uniform one
+            xu = np.concatenate([xu, log_conf, has[:, None].astype(float)], axis=1)
+            xc = np.concatenate([xc if xc is not None else np.zeros((n, k, 0)), log_conf[:, :, None]], axis=2)
+            conf = None
+        elif conf is not None and self.confidence == "log":
+            log_conf = np.zeros((n, k))
             log_conf[has] = np.log(conf[has] + _EPS)
-            return xu, xp, log_conf
-        return xu, xp, conf
+            conf = log_conf
+        return Design(xu, xc, xp, conf, self.confidence, graphs.edges, graphs.node_ptr)
 
-    def _unary_scores(self, xu: NDArray, conf: NDArray | None, w: NDArray, b: NDArray) -> NDArray:
-        base = xu @ w.T + b
-        if conf is None:
-            return base
-        return base + conf if self.confidence == "log" else base * conf
+    def _layout(self) -> Layout:
+        k, extra = len(self.classes_), self.confidence == "features"
+        return Layout(k, self.unary_scaler_.n_out + (k + 1 if extra else 0), len(self.class_feature_names_) + extra,
+                      self.pairwise_scaler_.n_out)
+
+    def _tables(self, d: Design, unary_x: NDArray, pairwise_x: NDArray,
+                dtype: type = np.float64) -> tuple[NDArray, NDArray]:
+        layout = self._layout()
+        unary = unary_scores(d, *layout.unary(unary_x)).astype(dtype, copy=False)
+        t, bb = layout.pairwise(pairwise_x)
+        t, bb = self._tie(t), self._tie(bb)
+        k = layout.k
+        pairwise = d.xp.astype(dtype, copy=False) @ t.reshape(k * k, -1).astype(dtype).T
+        pairwise += bb.reshape(-1).astype(dtype)  # in place: a second (n_edges, k*k) array costs more than the product
+        return unary, pairwise.reshape(-1, k, k)
 
     def potentials(self, graphs: GraphFeatures, dtype: type = np.float64) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         """Unary (n_nodes, n_classes) and pairwise (n_edges, n_classes, n_classes) log-potentials of a batch.
@@ -146,78 +213,23 @@ class CRFRecognizer:
         """
         self._check_fitted()
         check_graphs(self, graphs)
-        xu, xp, conf = self._design(graphs)
-        unary = self._unary_scores(xu, conf, self.unary_weights_, self.unary_bias_).astype(dtype, copy=False)
-        k = len(self.classes_)
-        flat = self.pairwise_weights_.reshape(k * k, -1).astype(dtype)
-        pairwise = xp.astype(dtype, copy=False) @ flat.T
-        pairwise += self.pairwise_bias_.reshape(-1).astype(dtype)  # in place: a second (n_edges, k*k) array costs more than the product
-        return unary, pairwise.reshape(-1, k, k)
+        return self._tables(self._design(graphs), self._unary_x, self._pairwise_x, dtype)
+
+    @property
+    def _unary_x(self) -> NDArray:
+        return np.concatenate([self.unary_weights_.ravel(), self.class_weights_.ravel(), self.unary_bias_])
+
+    @property
+    def _pairwise_x(self) -> NDArray:
+        return np.concatenate([self.pairwise_weights_.ravel(), self.pairwise_bias_.ravel()])
 
     # ------------------------------------------------------------------ training
-    def _pseudo_likelihood(self, graphs: GraphFeatures, y: NDArray[np.int64]) -> tuple[Any, Any, list[int]]:
-        """(objective(x) -> (loss, gradient), unpack(x) -> weights, sizes) of the penalised negative pseudo-log-
-        likelihood on standardised features (the scalers must be fitted)."""
-        k = len(self.classes_)
-        xu, xp, conf = self._design(graphs)
-        fu, fp, n, e = xu.shape[1], xp.shape[1], len(y), len(graphs.edges)
-        ei, ej = graphs.edges[:, 0], graphs.edges[:, 1]
-        src = sp.csr_matrix((np.ones(e), (ei, np.arange(e))), shape=(n, e))
-        dst = sp.csr_matrix((np.ones(e), (ej, np.arange(e))), shape=(n, e))
-        by_dst_label = [np.flatnonzero(y[ej] == m) for m in range(k)]
-        by_src_label = [np.flatnonzero(y[ei] == m) for m in range(k)]
-        onehot = np.eye(k)[y]
-        sizes = [k * fu, k, k * k * fp, k * k]
-        cuts = np.cumsum(sizes)[:-1]
+    def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None, *,
+            groups: NDArray | None = None) -> CRFRecognizer:
+        """Fit on labelled scene graphs (``labels`` default to ``graphs.labels``; every node must be labelled).
 
-        def unpack(x: NDArray) -> tuple[NDArray, ...]:
-            w, b, t, bb = np.split(x, cuts)
-            return w.reshape(k, fu), b, t.reshape(k, k, fp), bb.reshape(k, k)
-
-        def objective(x: NDArray) -> tuple[float, NDArray]:
-            w, b, t_free, bb_free = unpack(x)
-            t, bb = self._tie(t_free), self._tie(bb_free)
-            cond = self._unary_scores(xu, conf, w, b)
-            # psi_e(l, y_j) for node i's conditional and psi_e(y_i, l) for node j's, grouped by the fixed label
-            a_src = np.zeros((e, k))
-            a_dst = np.zeros((e, k))
-            for m in range(k):
-                sel = by_dst_label[m]
-                if len(sel):
-                    a_src[sel] = xp[sel] @ t[:, m, :].T + bb[:, m]
-                sel = by_src_label[m]
-                if len(sel):
-                    a_dst[sel] = xp[sel] @ t[m, :, :].T + bb[m, :]
-            if e:
-                cond = cond + src @ a_src + dst @ a_dst
-            log_z = logsumexp(cond, axis=1)
-            loss = float(np.sum(log_z - cond[np.arange(n), y])) / n
-            r = (np.exp(cond - log_z[:, None]) - onehot) / n
-            r_unary = r if conf is None or self.confidence == "log" else r * conf
-            gw = r_unary.T @ xu + self.l2_unary * w
-            gb = r_unary.sum(axis=0)
-            gt = np.zeros((k, k, fp))
-            gbb = np.zeros((k, k))
-            if e:
-                ri, rj = r[ei], r[ej]
-                for m in range(k):
-                    sel = by_dst_label[m]
-                    if len(sel):
-                        gt[:, m, :] += ri[sel].T @ xp[sel]
-                        gbb[:, m] += ri[sel].sum(axis=0)
-                    sel = by_src_label[m]
-                    if len(sel):
-                        gt[m, :, :] += rj[sel].T @ xp[sel]
-                        gbb[m, :] += rj[sel].sum(axis=0)
-            gt = self._tie(gt) + self.l2_pairwise * t_free
-            gbb = self._tie(gbb) + self.l2_pairwise * bb_free
-            loss += 0.5 * self.l2_unary * float(np.sum(w * w)) + 0.5 * self.l2_pairwise * float(np.sum(t_free * t_free) + np.sum(bb_free * bb_free))
-            return loss, np.concatenate([gw.ravel(), gb, gt.ravel(), gbb.ravel()])
-
-        return objective, unpack, sizes
-
-    def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> CRFRecognizer:
-        """Fit on labelled scene graphs (``labels`` default to ``graphs.labels``; every node must be labelled)."""
+        ``groups`` (one key per scene, e.g. the room) keeps scenes that belong together in one validation fold.
+        """
         check_params(self)
         y = np.asarray(graphs.labels if labels is None else labels, dtype=np.int64)
         if y.shape != (len(graphs.node_features),):
@@ -228,53 +240,244 @@ class CRFRecognizer:
         k = len(graphs.class_names)
         if len(y) == 0 or k < 2:
             raise ValueError("fit needs at least one labelled node and two classes")
+        if groups is not None and len(groups) != graphs.n_scenes:
+            raise ValueError(f"groups has {len(groups)} entries, but the graphs have {graphs.n_scenes} scenes")
         self.classes_ = tuple(graphs.class_names)
         self.unary_names_ = tuple(graphs.unary_names)
         self.pairwise_names_ = tuple(graphs.pairwise_names)
-        self.unary_scaler_ = Standardizer.fit(graphs.node_features)
+        self.class_feature_names_ = tuple(graphs.class_feature_names) if graphs.class_features is not None else ()
+        self.representation_ = graphs.representation
+        self.unary_scaler_ = Standardizer.fit(graphs.unary_columns())
         self.pairwise_scaler_ = Standardizer.fit(graphs.edge_features)
-        objective, unpack, sizes = self._pseudo_likelihood(graphs, y)
-        x0 = np.zeros(int(np.sum(sizes)))
-        res = minimize(objective, x0, jac=True, method="L-BFGS-B", options={"maxiter": self.max_iter})
-        if res.status != 0:
-            warnings.warn(ConvergenceWarning(f"L-BFGS-B did not converge: {res.message}; raise max_iter or the L2 strengths"),
-                          stacklevel=2)
-        w, b, t, bb = unpack(res.x)
-        self.unary_weights_, self.unary_bias_ = w, b
+        with threadpool_limits(limits=1, user_api="blas"):  # see _fit's docstring
+            return self._fit(graphs, y, groups)
+
+    def _fit(self, graphs: GraphFeatures, y: NDArray[np.int64], groups: NDArray | None) -> CRFRecognizer:
+        """The fit itself. BLAS runs on one thread here: training is thousands of small matrix products, on which
+        OpenBLAS's worker threads spin more than they compute (a validated fit on 695 real objects took 34 s with
+        two threads on this 2-core machine, 5.4 s with one)."""
+        design = self._design(graphs)
+        notes: list[str] = []
+        rng = check_random_state(self.random_state)
+        folds = validation_folds(graphs.node_ptr, groups, rng) if self._validates() else []
+        if self.training == "joint":
+            unary_x, pairwise_x, selection = self._fit_joint(design, y, folds, notes)
+        else:
+            unary_x, pairwise_x, selection = self._fit_staged(design, y, folds, notes)
+        warn_lbfgs(notes)
+        layout = self._layout()
+        self.unary_weights_, self.class_weights_, self.unary_bias_ = layout.unary(unary_x)
+        t, bb = layout.pairwise(pairwise_x)
         self.pairwise_weights_, self.pairwise_bias_ = self._tie(t), self._tie(bb)
-        self.n_iter_ = int(res.nit)
-        self.training_loss_ = float(res.fun)
+        self.temperature_ = selection.temperature
+        self.selection_ = selection
+        self.atypicality_scale_ = (self._atypicality_scale(graphs, y) if self.class_feature_names_
+                                   else np.zeros((len(self.classes_), 0)))
         return self
+
+    def _validates(self) -> bool:
+        return self.calibrate or (self.training == "staged" and "auto" in (self.l2_unary, self.l2_pairwise))
+
+    def _fixed(self, name: str) -> float | None:
+        value = getattr(self, name)
+        return None if value == "auto" else float(value)
+
+    def _fit_unary(self, d: Design, y: NDArray, l2: float, x0: NDArray | None, notes: list[str]) -> NDArray:
+        layout = self._layout()
+        objective = pseudo_likelihood(d, y, layout, free="unary", tie=self._tie, l2_unary=l2, l2_pairwise=0.0)
+        x, self.n_iter_ = lbfgs(objective, np.zeros(layout.n_unary) if x0 is None else x0, self.max_iter,
+                                f"unary part, L2 {l2:g}", notes)
+        return x
+
+    def _fit_pairwise(self, d: Design, y: NDArray, unary_x: NDArray, l2: float, x0: NDArray | None,
+                      notes: list[str]) -> NDArray:
+        layout = self._layout()
+        objective = pseudo_likelihood(d, y, layout, free="pairwise", tie=self._tie, l2_unary=0.0, l2_pairwise=l2,
+                                      fixed_unary=unary_x)
+        x, n_iter = lbfgs(objective, np.zeros(layout.n_pairwise) if x0 is None else x0, self.max_iter,
+                          f"pairwise part, L2 {l2:g}", notes)
+        self.n_iter_ += n_iter
+        return x
+
+    def _predict_design(self, d: Design, unary_x: NDArray, pairwise_x: NDArray) -> tuple[NDArray, NDArray]:
+        """MAP labels and log-marginals of a design with the given weights (for validation)."""
+        unary, pairwise = self._tables(d, unary_x, pairwise_x, np.float32)
+        labels = self._map(unary, pairwise, d.edges, d.node_ptr)
+        beliefs = loopy_bp(unary, pairwise, d.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
+                           max_iter=self.bp_max_iter, node_ptr=d.node_ptr, warn=False).beliefs
+        return labels, np.log(np.maximum(beliefs.astype(np.float64), 1e-300))
+
+    def _fit_staged(self, d: Design, y: NDArray, folds: list, notes: list[str]) -> tuple[NDArray, NDArray, Selection]:
+        layout = self._layout()
+        zero_pairwise = np.zeros(layout.n_pairwise)
+        fixed_u, fixed_p = self._fixed("l2_unary"), self._fixed("l2_pairwise")
+        has_context = len(d.edges) > 0 and self.context != "none"
+        if not folds:
+            l2u = fixed_u if fixed_u is not None else _PUBLISHED_L2
+            unary_x = self._fit_unary(d, y, l2u, None, notes)
+            l2p = fixed_p if fixed_p is not None else _PUBLISHED_L2
+            pairwise_x = self._fit_pairwise(d, y, unary_x, l2p, None, notes) if has_context else zero_pairwise
+            return unary_x, pairwise_x, Selection(l2u, l2p if has_context else None)
+        u_grid = (fixed_u,) if fixed_u is not None else L2_UNARY_GRID
+        p_grid = (fixed_p,) if fixed_p is not None else L2_PAIRWISE_GRID
+        u_hits = {l2: 0 for l2 in u_grid}
+        p_hits = {l2: 0 for l2 in p_grid}
+        held_total, fold_unary = 0, []
+        for held in folds:
+            train, test = d.select(~held), d.select(held)
+            y_train, y_test = y[np.repeat(~held, np.diff(d.node_ptr))], y[np.repeat(held, np.diff(d.node_ptr))]
+            x, chain = None, {}
+            for l2 in u_grid:  # strongest first, each from the previous weights
+                x = self._fit_unary(train, y_train, l2, x, notes)
+                chain[l2] = x
+                u_hits[l2] += int(np.sum(np.argmax(unary_scores(test, *layout.unary(x)), axis=1) == y_test))
+            fold_unary.append((train, test, y_train, y_test, chain))
+            held_total += len(y_test)
+        unary_accuracy = {l2: hits / held_total for l2, hits in u_hits.items()}
+        l2u = max(u_grid, key=lambda l2: (unary_accuracy[l2], l2))  # ties: the stronger regularisation
+        selection = Selection(l2u, None, folds=len(folds), unary_accuracy=unary_accuracy)
+        held_logits, held_labels, best = [], [], None
+        if has_context:
+            per_fold = []
+            for train, test, y_train, y_test, chain in fold_unary:
+                x, results = None, {}
+                for l2 in p_grid:
+                    x = self._fit_pairwise(train, y_train, chain[l2u], l2, x, notes)
+                    labels, log_beliefs = self._predict_design(test, chain[l2u], x)
+                    p_hits[l2] += int(np.sum(labels == y_test))
+                    results[l2] = log_beliefs
+                per_fold.append(results)
+            context_accuracy = {l2: hits / held_total for l2, hits in p_hits.items()}
+            selection.context_accuracy = context_accuracy
+            best = max(p_grid, key=lambda l2: (context_accuracy[l2], l2))
+            if fixed_p is not None or self.context == "always" or context_accuracy[best] > unary_accuracy[l2u]:
+                selection.l2_pairwise = best
+                held_logits = [results[best] for results in per_fold]
+        if not held_logits:  # no context: the unary scores are the model's log-marginals
+            held_logits = [unary_scores(test, *layout.unary(chain[l2u])) for _, test, _, _, chain in fold_unary]
+        held_labels = [y_test for _, _, _, y_test, _ in fold_unary]
+        if self.calibrate:
+            selection.temperature = fit_temperature(np.concatenate(held_logits), np.concatenate(held_labels))
+        unary_x = self._fit_unary(d, y, l2u, fold_unary[0][4][l2u], notes)
+        pairwise_x = zero_pairwise
+        if selection.context_pays:
+            pairwise_x = self._fit_pairwise(d, y, unary_x, selection.l2_pairwise, None, notes)
+        return unary_x, pairwise_x, selection
+
+    def _fit_joint(self, d: Design, y: NDArray, folds: list, notes: list[str]) -> tuple[NDArray, NDArray, Selection]:
+        layout = self._layout()
+        l2u = _PUBLISHED_L2 if self.l2_unary == "auto" else float(self.l2_unary)
+        l2p = _PUBLISHED_L2 if self.l2_pairwise == "auto" else float(self.l2_pairwise)
+
+        def fit_all(design: Design, labels: NDArray) -> NDArray:
+            objective = pseudo_likelihood(design, labels, layout, free="all", tie=self._tie, l2_unary=l2u,
+                                          l2_pairwise=l2p)
+            x, self.n_iter_ = lbfgs(objective, np.zeros(layout.n_unary + layout.n_pairwise), self.max_iter,
+                                    "joint pseudo-likelihood", notes)
+            return x
+
+        selection = Selection(l2u, l2p)
+        if self.calibrate and folds:
+            held = folds[0]
+            nodes = np.repeat(held, np.diff(d.node_ptr))
+            x = fit_all(d.select(~held), y[~nodes])
+            _, log_beliefs = self._predict_design(d.select(held), x[:layout.n_unary], x[layout.n_unary:])
+            selection.temperature, selection.folds = fit_temperature(log_beliefs, y[nodes]), 1
+        x = fit_all(d, y)
+        return x[:layout.n_unary], x[layout.n_unary:], selection
+
+    def _atypicality_scale(self, graphs: GraphFeatures, y: NDArray) -> NDArray[np.float64]:
+        """Per class and property, the ``reject_quantile`` of the training objects' deviations |z| from their own
+        class's typical value: how far the class's genuine members stray (for a box whose dominant face can flip, a
+        typical orientation's deviation is large, and the scale says so)."""
+        z = self._deviations(graphs)
+        k = len(self.classes_)
+        scale = np.full((k, z.shape[2]), np.inf)
+        for c in range(k):
+            members = z[y == c, c, :]
+            if len(members):
+                scale[c] = np.maximum(np.quantile(members, self.reject_quantile, axis=0), 1.0)
+        return scale
+
+    def _deviations(self, graphs: GraphFeatures) -> NDArray[np.float64]:
+        """Per node, class and property, |z|: how many of the class's deviations the object is from its typical
+        value (``sqrt(exp(log(1 + z^2)) - 1)`` of the class features; 0 where the class states no value)."""
+        distance_columns = [i for i, n in enumerate(self.class_feature_names_) if n.endswith(":distance")]
+        with np.errstate(over="ignore"):
+            return np.sqrt(np.expm1(graphs.class_features[:, :, distance_columns]))
 
     # ------------------------------------------------------------------ prediction
     def _check_fitted(self) -> None:
         if not hasattr(self, "unary_weights_"):
             raise NotFittedError("This CRFRecognizer is not fitted yet; call 'fit' (or 'CRFRecognizer.load') first")
 
+    def _map(self, unary: NDArray, pairwise: NDArray, edges: NDArray, node_ptr: NDArray,
+             method: str | None = None) -> NDArray[np.int64]:
+        method = method or self.inference
+        if method == "exact":
+            return exact_map(unary.astype(np.float64), pairwise.astype(np.float64), edges, node_ptr=node_ptr)
+        if method == "icm":
+            return icm(unary, pairwise, edges, node_ptr=node_ptr, restarts=self.icm_restarts,
+                       random_state=self.random_state)[0]
+        return loopy_bp(unary, pairwise, edges, mode="max", damping=self.bp_damping, tol=self.bp_tol,
+                        max_iter=self.bp_max_iter, node_ptr=node_ptr, warn=False).labels
+
+    @staticmethod
+    def _distance_temperature(atypical: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per node, how much more to soften its probabilities: 1 within the training objects' range, and in
+        proportion to how much farther than that the node is from every class (an object many deviations from every
+        typical value gets no p = 1.00: the model has seen nothing like it)."""
+        return np.where(np.isfinite(atypical), np.maximum(atypical, 1.0), 1.0)
+
+    def atypicality(self, graphs: GraphFeatures) -> NDArray[np.float64]:
+        """Per node, how far it is from the class it fits best, in that class's own scale: for each class the
+        largest of its properties' deviations |z|, each divided by how far the class's training objects stray
+        (``atypicality_scale_``), and the least of these over the classes. Above 1 the object fits no class as well
+        as nearly all training objects fit theirs (NaN without class features)."""
+        self._check_fitted()
+        check_graphs(self, graphs)
+        if not self.class_feature_names_:
+            return np.full(len(graphs.node_features), np.nan)
+        return (self._deviations(graphs) / self.atypicality_scale_[None]).max(axis=2).min(axis=1)
+
+    def infer(self, graphs: GraphFeatures) -> Inference:
+        """Labels, calibrated marginals, atypicality and BP's convergence for a batch, in one pass."""
+        unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
+        unconverged = 0
+        if self.inference == "exact":
+            labels = exact_map(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
+            log_beliefs = np.log(np.maximum(exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr), 1e-300))
+        else:
+            labels = self._map(unary, pairwise, graphs.edges, graphs.node_ptr)
+            result = loopy_bp(unary, pairwise, graphs.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
+                              max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr, warn=False)
+            log_beliefs, unconverged = np.log(np.maximum(result.beliefs.astype(np.float64), 1e-300)), result.unconverged_scenes
+        atypical = self.atypicality(graphs)
+        z = log_beliefs / (self.temperature_ * self._distance_temperature(atypical))[:, None]
+        z -= z.max(axis=1, keepdims=True)
+        probabilities = np.exp(z)
+        probabilities /= probabilities.sum(axis=1, keepdims=True)
+        if self.reject and self.class_feature_names_:
+            labels = np.where(atypical > 1.0, -1, labels)
+        with_edges = int(np.count_nonzero(np.bincount(np.searchsorted(graphs.node_ptr, graphs.edges[:, 0], side="right") - 1,
+                                                      minlength=graphs.n_scenes))) if len(graphs.edges) else 0
+        return Inference(labels.astype(np.int64), probabilities, atypical, unconverged, with_edges)
+
     def predict(self, graphs: GraphFeatures, *, inference: str | None = None) -> NDArray[np.int64]:
-        """MAP class index per node (into ``classes_``), by ``inference`` (default: the estimator's)."""
+        """MAP class index per node (into ``classes_``; -1 for unknown when ``reject``), by ``inference``."""
         method = inference or self.inference
         if method not in ("bp", "icm", "exact"):
             raise ValueError(f"method not supported: {method!r}; use 'bp', 'icm' or 'exact'")
-        if method == "exact":
-            unary, pairwise = self.potentials(graphs)
-            return exact_map(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
-        unary, pairwise = self.potentials(graphs, np.float32)
-        if method == "icm":
-            labels, _ = icm(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr, restarts=self.icm_restarts,
-                            random_state=self.random_state)
-            return labels
-        return loopy_bp(unary, pairwise, graphs.edges, mode="max", damping=self.bp_damping, tol=self.bp_tol,
-                        max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr).labels
+        unary, pairwise = self.potentials(graphs, np.float64 if method == "exact" else np.float32)
+        labels = self._map(unary, pairwise, graphs.edges, graphs.node_ptr, method)
+        if self.reject and self.class_feature_names_:
+            labels = np.where(self.atypicality(graphs) > 1.0, -1, labels)
+        return labels
 
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
-        """Per-node class probabilities, shape (n_nodes, n_classes): sum-product BP marginals (exact with 'exact')."""
-        if self.inference == "exact":
-            unary, pairwise = self.potentials(graphs)
-            return exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
-        unary, pairwise = self.potentials(graphs, np.float32)
-        return loopy_bp(unary, pairwise, graphs.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
-                        max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr).beliefs
+        """Per-node class probabilities, shape (n_nodes, n_classes): sum-product BP marginals (exact with 'exact'),
+        calibrated by the fitted temperature."""
+        return self.infer(graphs).probabilities
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path, *, domain: Any = None, feature_set: str | None = None) -> Path:
@@ -282,10 +485,14 @@ class CRFRecognizer:
         self._check_fitted()
         meta = {"recognizer": "crf", "params": {**self.get_params()}, "classes": list(self.classes_),
                 "unary_names": list(self.unary_names_), "pairwise_names": list(self.pairwise_names_),
-                "n_iter": self.n_iter_, "feature_set": feature_set,
+                "class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
+                "n_iter": self.n_iter_, "feature_set": feature_set, "selection": self.selection_.to_json(),
+                "training_source": getattr(self, "training_source_", None),
                 "ontology_iri": getattr(domain, "ontology_iri", None), "version_iri": getattr(domain, "version_iri", None)}
-        arrays = {"unary_weights": self.unary_weights_, "unary_bias": self.unary_bias_,
-                  "pairwise_weights": self.pairwise_weights_, "pairwise_bias": self.pairwise_bias_,
+        arrays = {"unary_weights": self.unary_weights_, "class_weights": self.class_weights_,
+                  "unary_bias": self.unary_bias_, "pairwise_weights": self.pairwise_weights_,
+                  "pairwise_bias": self.pairwise_bias_,
+                  "calibration": np.array([self.temperature_]), "atypicality_scale": self.atypicality_scale_,
                   **self.unary_scaler_.to_arrays("unary"), **self.pairwise_scaler_.to_arrays("pairwise")}
         return save_model_file(path, meta, arrays)
 
@@ -295,6 +502,9 @@ class CRFRecognizer:
         meta, arrays = load_model_file(path)
         if meta.get("recognizer") != "crf":
             raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not a CRF; load it with kbrec.load_model")
+        if "representation" not in meta:
+            raise ModelFileError(f"{path}: a CRF from an earlier kbrec (raw features, joint training); train it again "
+                                 "with 'kbrec train'")
         if domain is not None:
             check_domain(meta, domain, str(path))
         try:
@@ -303,15 +513,33 @@ class CRFRecognizer:
             model.classes_ = names(meta["classes"], "classes")
             model.unary_names_ = names(meta["unary_names"], "unary_names")
             model.pairwise_names_ = names(meta["pairwise_names"], "pairwise_names")
+            model.class_feature_names_ = names(meta["class_feature_names"], "class_feature_names")
+            model.representation_ = str(meta["representation"])
             model.n_iter_ = int(meta["n_iter"])
+            if isinstance(meta.get("training_source"), str):
+                model.training_source_ = meta["training_source"]
             model.unary_scaler_ = Standardizer.from_arrays(arrays, "unary")
             model.pairwise_scaler_ = Standardizer.from_arrays(arrays, "pairwise")
             k = len(model.classes_)
-            w, b = float_array(arrays, "unary_weights", 2), float_array(arrays, "unary_bias", 1)
+            w, v, b = (float_array(arrays, "unary_weights", 2), float_array(arrays, "class_weights", 2),
+                       float_array(arrays, "unary_bias", 1))
             t, bb = float_array(arrays, "pairwise_weights", 3), float_array(arrays, "pairwise_bias", 2)
+            calibration = np.asarray(arrays["calibration"], dtype=np.float64)
+            scale = np.asarray(arrays["atypicality_scale"], dtype=np.float64)
+            chosen = meta.get("selection") or {}
+            model.selection_ = Selection(
+                float(chosen.get("l2_unary", _PUBLISHED_L2)), chosen.get("l2_pairwise"), float(chosen.get("temperature", 1.0)),
+                int(chosen.get("folds", 0)), {float(k): float(v) for k, v in chosen.get("unary_accuracy", {}).items()},
+                {float(k): float(v) for k, v in chosen.get("context_accuracy", {}).items()})
         except MALFORMED as exc:
             raise ModelFileError(f"{path}: corrupt or incomplete CRF model file ({type(exc).__name__}: {exc}); train it again") from None
-        if w.shape != (k, model.unary_scaler_.n_out) or b.shape != (k,) or t.shape != (k, k, model.pairwise_scaler_.n_out) or bb.shape != (k, k):
-            raise ModelFileError(f"{path}: CRF arrays have inconsistent shapes; the file is corrupt: train it again")
-        model.unary_weights_, model.unary_bias_, model.pairwise_weights_, model.pairwise_bias_ = w, b, t, bb
+        layout = model._layout()
+        if (w.shape != (k, layout.fu) or v.shape != (k, layout.fc)
+                or b.shape != (k,) or t.shape != (k, k, model.pairwise_scaler_.n_out) or bb.shape != (k, k)
+                or calibration.shape != (1,) or not (np.isfinite(calibration[0]) and calibration[0] > 0)
+                or scale.shape != (k, len(model.class_feature_names_) // 2) or np.isnan(scale).any()):
+            raise ModelFileError(f"{path}: CRF arrays have inconsistent shapes or values; the file is corrupt: train it again")
+        model.unary_weights_, model.class_weights_, model.unary_bias_ = w, v, b
+        model.pairwise_weights_, model.pairwise_bias_ = t, bb
+        model.temperature_, model.atypicality_scale_ = float(calibration[0]), scale
         return model

@@ -317,7 +317,8 @@ class BPResult:
 
     ``beliefs`` are marginals (sum-product) or normalised max-marginals (max-product), shape (n_nodes, n_classes);
     ``labels`` their argmax; ``converged`` tells whether the largest message change fell below ``tol``; ``delta`` is
-    that change at the last iteration.
+    that change at the last iteration; ``unconverged_scenes`` counts the scenes (of those with edges) whose messages
+    still changed by more than ``tol`` when the iterations ran out.
     """
 
     beliefs: Array
@@ -325,6 +326,7 @@ class BPResult:
     converged: bool
     n_iter: int
     delta: float
+    unconverged_scenes: int = 0
 
 
 def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", damping: float = 0.5, tol: float = 1e-6,
@@ -347,7 +349,7 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
                              "the potentials' precision?); check the features, or clip them")
     if len(edges) == 0:
         beliefs = np.exp(unary - logsumexp(unary, axis=1, keepdims=True))
-        return BPResult(beliefs, _rowargmax(unary), True, 0, 0.0)
+        return BPResult(beliefs, _rowargmax(unary), True, 0, 0.0, 0)
     dtype = np.result_type(unary, pairwise)
     unary, pairwise = unary.astype(dtype, copy=False), pairwise.astype(dtype, copy=False)
     if node_ptr is None:
@@ -359,7 +361,8 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
             edges, pairwise, edge_scene = edges[order], pairwise[order], edge_scene[order]
     to_j = np.zeros((len(edges), k), dtype)  # message i -> j, over j's classes
     to_i = np.zeros((len(edges), k), dtype)  # message j -> i, over i's classes
-    iterations, delta = _propagate(unary, pairwise, edges, edge_scene, to_j, to_i, mode, damping, tol, max_iter)
+    iterations, delta, unconverged = _propagate(unary, pairwise, edges, edge_scene, to_j, to_i, mode, damping, tol,
+                                                max_iter)
     src, dst = _incidence(n, edges, dtype)
     belief = unary + src @ to_i + dst @ to_j
     beliefs = _softmax_rows(belief)
@@ -367,14 +370,14 @@ def loopy_bp(unary: Array, pairwise: Array, edges: Ints, *, mode: str = "sum", d
     if not converged and warn:
         warnings.warn(ConvergenceWarning(f"loopy BP ({mode}-product) did not converge in {max_iter} iterations "
                                          f"(largest last change {delta:.2e} > tol {tol:.0e}); raise max_iter or damping"), stacklevel=2)
-    return BPResult(beliefs, _rowargmax(belief), converged, iterations, delta)
+    return BPResult(beliefs, _rowargmax(belief), converged, iterations, delta, unconverged)
 
 
 def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_j: Array, to_i: Array, mode: str,
-               damping: float, tol: float, budget: int) -> tuple[int, float]:
+               damping: float, tol: float, budget: int) -> tuple[int, float, int]:
     """Update the messages in place, all edges at once, until every scene has converged or ``budget`` iterations
     are spent; hand the scenes still running to a compacted sub-problem once they hold under half the edges.
-    Returns (iterations used, largest last change). Edges must be grouped by scene."""
+    Returns (iterations used, largest last change, scenes not converged). Edges must be grouped by scene."""
     n, k = unary.shape
     dtype = unary.dtype
     tiny = np.finfo(dtype).tiny
@@ -421,7 +424,7 @@ def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_
         scene_change = np.maximum.reduceat(change, starts)
         delta = float(scene_change.max())
         if delta < tol or it == budget:
-            return it, delta
+            return it, delta, int(np.count_nonzero(~(scene_change < tol)))
         if it == _OSCILLATION_CHECK and damping < _SAFE_DAMPING:
             damping = _SAFE_DAMPING  # still running after this many iterations: most likely oscillating, so damp more
         running = np.repeat(~(scene_change < tol), lengths)  # a NaN change is not convergence
@@ -429,11 +432,11 @@ def _propagate(unary: Array, pairwise: Array, edges: Ints, edge_scene: Ints, to_
             rows = np.flatnonzero(running)
             nodes, inverse = np.unique(edges[rows], return_inverse=True)
             sub_j, sub_i = to_j[rows], to_i[rows]
-            used, delta = _propagate(unary[nodes], pairwise[rows], inverse.reshape(-1, 2), edge_scene[rows], sub_j, sub_i,
-                                     mode, damping, tol, budget - it)
+            used, delta, unconverged = _propagate(unary[nodes], pairwise[rows], inverse.reshape(-1, 2), edge_scene[rows],
+                                                  sub_j, sub_i, mode, damping, tol, budget - it)
             to_j[rows], to_i[rows] = sub_j, sub_i
-            return it + used, delta
-    return budget, delta
+            return it + used, delta, unconverged
+    return budget, delta, len(starts)
 
 
 # ---------------------------------------------------------------- exact inference by variable elimination

@@ -49,8 +49,11 @@ class LocalRecognizer:
         keep = y >= 0
         self.classes_ = tuple(graphs.class_names)
         self.unary_names_ = tuple(graphs.unary_names)
-        self.scaler_ = Standardizer.fit(graphs.node_features[keep])
-        x = self.scaler_.transform(graphs.node_features[keep])
+        self.class_feature_names_ = tuple(graphs.class_feature_names) if graphs.class_features is not None else ()
+        self.representation_ = graphs.representation
+        columns = graphs.unary_columns()
+        self.scaler_ = Standardizer.fit(columns[keep])
+        x = self.scaler_.transform(columns[keep])
         model = LogisticRegression(C=self.C, max_iter=self.max_iter).fit(x, y[keep])
         k = len(self.classes_)
         self.coef_ = np.zeros((k, x.shape[1]))
@@ -67,7 +70,7 @@ class LocalRecognizer:
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         self._check_fitted()
         check_graphs(self, graphs)
-        z = self.scaler_.transform(graphs.node_features) @ self.coef_.T + self.intercept_
+        z = self.scaler_.transform(graphs.unary_columns()) @ self.coef_.T + self.intercept_
         z -= z.max(axis=1, keepdims=True)
         p = np.exp(z)
         return p / p.sum(axis=1, keepdims=True)
@@ -79,6 +82,8 @@ class LocalRecognizer:
         self._check_fitted()
         meta = {"recognizer": "local", "params": self.get_params(), "classes": list(self.classes_),
                 "unary_names": list(self.unary_names_), "pairwise_names": [], "feature_set": feature_set,
+                "class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
+                "training_source": getattr(self, "training_source_", None),
                 "ontology_iri": getattr(domain, "ontology_iri", None), "version_iri": getattr(domain, "version_iri", None)}
         return save_model_file(path, meta, {"coef": self.coef_, "intercept": self.intercept_, **self.scaler_.to_arrays("unary")})
 
@@ -93,6 +98,10 @@ class LocalRecognizer:
             model = cls(**meta["params"])
             check_params(model)
             model.classes_, model.unary_names_ = names(meta["classes"], "classes"), names(meta["unary_names"], "unary_names")
+            model.class_feature_names_ = names(meta.get("class_feature_names", []), "class_feature_names")
+            model.representation_ = str(meta.get("representation", "raw"))
+            if isinstance(meta.get("training_source"), str):
+                model.training_source_ = meta["training_source"]
             model.scaler_ = Standardizer.from_arrays(arrays, "unary")
             model.coef_, model.intercept_ = float_array(arrays, "coef", 2), float_array(arrays, "intercept", 1)
         except MALFORMED as exc:

@@ -13,8 +13,8 @@ from kbrec._random import RandomState
 from kbrec.domain import DomainModel
 from kbrec.features import FeatureExtractor, GraphFeatures
 from kbrec.recognizers._registry import Recognizer, get_recognizer
-from kbrec.scenes import SceneBatch, read_scenes
-from kbrec.synth import SceneGenerator
+from kbrec.scenes import FeatureMap, SceneBatch, read_scenes
+from kbrec.synth import MISSING_RATE, SceneGenerator, hide_measured
 
 __all__ = ["TrainingReport", "train"]
 
@@ -46,25 +46,33 @@ class TrainingReport:
                 f"training accuracy {100 * self.training_accuracy:.1f} %")
 
 
-def _scene_batches(domain: DomainModel, scenes: str | Path) -> SceneBatch:
+def _scene_batches(domain: DomainModel, scenes: str | Path, feature_map: FeatureMap | None = None) -> SceneBatch:
     def resolve(label: str) -> str:
         try:
             return domain.resolve_class(label).name
         except KeyError:
             return label
 
-    return read_scenes(scenes, classes=domain.class_names, resolve_label=resolve, domain=domain)
+    return read_scenes(scenes, classes=domain.class_names, resolve_label=resolve, domain=domain, feature_map=feature_map)
 
 
 def train(domain: DomainModel, *, scenes: str | Path | None = None, n_scenes: int = 1500, random_state: RandomState = 0,
-          feature_set: str | None = None, recognizer: str | Recognizer = "crf", **params: Any) -> tuple[Recognizer, TrainingReport, GraphFeatures]:
-    """Fit a recogniser on ``scenes`` (a labelled scene file) or on ``n_scenes`` synthetic scenes of ``domain``."""
+          feature_set: str | None = None, recognizer: str | Recognizer = "crf", representation: str = "ontology",
+          missing_rate: float = MISSING_RATE, feature_map: FeatureMap | None = None,
+          **params: Any) -> tuple[Recognizer, TrainingReport, GraphFeatures]:
+    """Fit a recogniser on ``scenes`` (a labelled scene file) or on ``n_scenes`` synthetic scenes of ``domain``.
+
+    Synthetic training hides each measured feature value at random with probability ``missing_rate``, so that
+    the model learns what absence means (``kbrec.synth.hide_measured``). The model's ``training_source_`` says
+    what it was trained on ('synthetic' or the scene file), which decides whether recognition screens measured
+    features against the ontology (``kbrec.evaluation.screen_measured``)."""
     start = time.perf_counter()
-    extractor = FeatureExtractor(domain, feature_set)
+    extractor = FeatureExtractor(domain, feature_set, representation=representation)
     if scenes is not None:
-        batch, source = _scene_batches(domain, scenes), str(scenes)
+        batch, source = _scene_batches(domain, scenes, feature_map), str(scenes)
     else:
-        batch = SceneGenerator(domain, random_state=random_state).sample(n_scenes)
+        generator = SceneGenerator(domain, random_state=random_state)
+        batch = hide_measured(generator.sample(n_scenes), missing_rate, random_state=random_state)
         source = f"{n_scenes} synthetic scenes of {domain.name} (seed {random_state})"
     graphs = extractor.transform(batch)
     data_seconds = time.perf_counter() - start
@@ -73,6 +81,7 @@ def train(domain: DomainModel, *, scenes: str | Path | None = None, n_scenes: in
         model.random_state = random_state  # type: ignore[attr-defined]  # one seed for data and model
     start = time.perf_counter()
     model.fit(graphs)
+    model.training_source_ = "synthetic" if scenes is None else str(scenes)  # type: ignore[attr-defined]
     fit_seconds = time.perf_counter() - start
     accuracy = float(np.mean(model.predict(graphs) == graphs.labels)) if len(graphs.labels) else float("nan")
     report = TrainingReport(source, batch.n_scenes, batch.n_nodes, len(graphs.edges), extractor.feature_set.notation,

@@ -14,16 +14,26 @@ def check_params(estimator: Any) -> None:
     name = type(estimator).__name__
     for param, allowed in estimator._parameter_constraints.items():
         value = getattr(estimator, param)
-        if isinstance(allowed, set):
-            if value not in allowed:
-                options = "{" + ", ".join(repr(a) for a in sorted(allowed)) + "}"
-                raise ValueError(f"The {param!r} parameter of {name} must be one of {options}. Got {value!r}.")
-        else:
-            lo, hi = allowed
-            if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool) \
-                    or (lo is not None and not value >= lo) or (hi is not None and not value <= hi):  # NaN fails both
-                bounds = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-                raise ValueError(f"The {param!r} parameter of {name} must be a number {bounds}. Got {value!r}.")
+        alternatives = allowed if isinstance(allowed, list) else [allowed]
+        if not any(_satisfies(value, a) for a in alternatives):
+            raise ValueError(f"The {param!r} parameter of {name} must be {' or '.join(map(_describe, alternatives))}. "
+                             f"Got {value!r}.")
+
+
+def _satisfies(value: Any, allowed: Any) -> bool:
+    """One constraint: a set of options (bools match only bools), or a (low, high) range of numbers."""
+    if isinstance(allowed, set):
+        return any(value == a and isinstance(value, bool) == isinstance(a, bool) for a in allowed)
+    lo, hi = allowed
+    return (isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+            and (lo is None or value >= lo) and (hi is None or value <= hi))  # NaN fails both
+
+
+def _describe(allowed: Any) -> str:
+    if isinstance(allowed, set):
+        return "one of {" + ", ".join(repr(a) for a in sorted(allowed, key=repr)) + "}"
+    lo, hi = allowed
+    return f"a number >= {lo}" if hi is None else f"a number in [{lo}, {hi}]"
 
 
 def check_graphs(estimator: Any, graphs: Any) -> None:
@@ -36,6 +46,13 @@ def check_graphs(estimator: Any, graphs: Any) -> None:
     if pairwise is not None and tuple(graphs.pairwise_names) != pairwise:
         raise ValueError(f"X has {len(graphs.pairwise_names)} pairwise features {list(graphs.pairwise_names)}, but {name} "
                          f"expects {len(pairwise)}: {list(pairwise)}")
+    class_features = getattr(estimator, "class_feature_names_", None)
+    if class_features is not None:
+        given = tuple(graphs.class_feature_names) if graphs.class_features is not None else ()
+        if given != class_features:
+            raise ValueError(f"X has class features {list(given)} ({graphs.representation!r} representation), but "
+                             f"{name} was fitted on {list(class_features)} ({estimator.representation_!r}); extract the "
+                             f"features with FeatureExtractor(..., representation={estimator.representation_!r})")
     if graphs.confidence is not None and graphs.confidence.shape[1] != len(estimator.classes_):
         raise ValueError(f"confidence vectors have {graphs.confidence.shape[1]} entries, but {name} knows "
                          f"{len(estimator.classes_)} classes")

@@ -1,6 +1,7 @@
 """Scenes: the block-diagonal SceneBatch and the versioned JSON Lines scene file with its JSON Schema."""
 
 from kbrec.scenes._batch import SceneBatch
+from kbrec.scenes._feature_map import FeatureMap, load_feature_map
 from kbrec.scenes._summary import summarise_scene_file
 from kbrec.scenes._io import (
     COORDINATE_LIMIT,
@@ -21,11 +22,13 @@ from kbrec.scenes._io import (
 __all__ = [
     "COORDINATE_LIMIT",
     "FORMAT",
+    "FeatureMap",
     "VERSION",
     "ReadReport",
     "SceneBatch",
     "SceneFileError",
     "iter_scene_batches",
+    "load_feature_map",
     "make_header",
     "read_header",
     "read_scenes",

@@ -131,9 +131,11 @@ def _is_rotation(m: list[list[float]]) -> bool:
 class _ChunkBuilder:
     """Turns validated scene dictionaries into one SceneBatch."""
 
-    def __init__(self, classes: list[str], dynamic: bool, resolve_label: Any, max_extent: float | None = None) -> None:
+    def __init__(self, classes: list[str], dynamic: bool, resolve_label: Any, max_extent: float | None = None,
+                 feature_map: Any = None) -> None:
         self.classes, self.dynamic, self.resolve_label = classes, dynamic, resolve_label
         self.max_extent = max_extent
+        self.feature_map = feature_map
         self.reset()
 
     def reset(self) -> None:
@@ -184,6 +186,8 @@ class _ChunkBuilder:
             geometry = _geometry(obj["geometry"], f"{at}.geometry", problems)
             _check_magnitudes(geometry[1], geometry[3], f"{at}.geometry", self.max_extent, problems)
             features = obj.get("features") or {}
+            if self.feature_map is not None:
+                features = self.feature_map.apply({k: v for k, v in features.items() if v is not None and _finite(v)})
             measured = {}
             for name, value in features.items():
                 if value is None:
@@ -460,7 +464,7 @@ def _whole_document(rest: bytes, path: Path) -> tuple[dict[str, Any], Iterator[t
 
 def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str] | None = None, chunk_size: int = 1000,
                        skip_invalid: bool = False, report: ReadReport | None = None,
-                       resolve_label: Any = None, domain: Any = None) -> Iterator[SceneBatch]:
+                       resolve_label: Any = None, domain: Any = None, feature_map: Any = None) -> Iterator[SceneBatch]:
     """Stream a scene file as batches of at most ``chunk_size`` scenes.
 
     Parameters
@@ -476,6 +480,8 @@ def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str]
     domain : DomainModel, optional
         The domain the scenes are read for: a header naming another domain is refused, and object extents beyond
         the domain's largest plausible object (``domain.max_object_size``) are problems.
+    feature_map : FeatureMap, optional
+        Renames and rescales the objects' measured features (``load_feature_map``).
 
     Raises
     ------
@@ -503,7 +509,7 @@ def iter_scene_batches(path: str | Path, *, classes: tuple[str, ...] | list[str]
             return label.rsplit("#", 1)[-1] if "#" in label else label
 
         builder = _ChunkBuilder(class_list, dynamic, resolve_label or default_resolve,
-                                getattr(domain, "max_object_size", None))
+                                getattr(domain, "max_object_size", None), feature_map)
         report = report if report is not None else ReadReport()
         seen: set[str] = set()
         errors: list[str] = []

@@ -62,7 +62,7 @@ def test_json_report_fields_and_plots(tmp_path: Path) -> None:
     assert data["format"] == "kbrec-evaluation" and data["version"] == 1 and data["feature_set"] == "#2"
     for key in ("micro_precision", "micro_recall", "macro_precision", "macro_recall", "f_measure", "per_class", "confusion"):
         assert key in data
-    assert data["per_class"]["d"] == {"precision": None, "recall": None, "support": 0, "predicted": 0}
+    assert data["per_class"]["d"] == {"precision": None, "recall": None, "support": 0, "predicted": 0, "unknown": 0}
     paths = write_plots(r, tmp_path / "plots")
     import matplotlib.image
 

@@ -47,7 +47,7 @@ def test_office_features_of_a_known_scene(tmp_path: Path) -> None:
         patch("wall", "Wall", (0, 3.0, 1.3), (0, -1, 0), (3.0, 1.5)),
     ]}]
     batch = read_scenes(write(tmp_path, scenes, office.class_names))
-    fx = FeatureExtractor(office, "#4")
+    fx = FeatureExtractor(office, "#4", representation="raw")  # the computations' own values
     assert fx.unary_names == ("centroidHeight", "orientation", "boundingBoxArea", "elongation")
     assert fx.pairwise_names == ("perpendicularity", "onUnder", "verticalCentroidDistance", "areaRatio", "elongationRatio")
     g = fx.transform(batch)
@@ -66,7 +66,7 @@ def test_tabletop_support_features(tmp_path: Path) -> None:
         box("plate", "Plate", (0.0, -0.3, 0.7625), (0.26, 0.26, 0.025)),
         box("glass", "Glass", (0.3, 0.0, 0.815), (0.075, 0.075, 0.13)),
     ]}]
-    g = FeatureExtractor(tabletop).transform(read_scenes(write(tmp_path, scenes, tabletop.class_names)))
+    g = FeatureExtractor(tabletop, representation="raw").transform(read_scenes(write(tmp_path, scenes, tabletop.class_names)))
     names = g.unary_names
     plate = dict(zip(names, g.node_features[0]))
     assert plate["distanceFromSupportCentre"] == pytest.approx(0.3)
@@ -97,7 +97,7 @@ def test_missing_and_measured_features(tmp_path: Path) -> None:
 def test_support_features_without_support_are_missing(tmp_path: Path) -> None:
     tabletop = load_domain("tabletop")
     scenes = [{"id": "t", "objects": [box("m", "Mug", (0, 0, 0.8), (0.11, 0.08, 0.1))]}]
-    g = FeatureExtractor(tabletop).transform(read_scenes(write(tmp_path, scenes, tabletop.class_names)))
+    g = FeatureExtractor(tabletop, representation="raw").transform(read_scenes(write(tmp_path, scenes, tabletop.class_names)))
     col = {n: k for k, n in enumerate(g.unary_names)}
     assert np.isnan(g.node_features[0, col["distanceFromSupportBorder"]])
     assert g.node_features[0, col["volume"]] == pytest.approx(0.11 * 0.08 * 0.1)
@@ -116,3 +116,28 @@ def test_edges_from_file_are_kept_and_context_edges_otherwise(tmp_path: Path) ->
 def test_unknown_feature_set_is_a_clear_error() -> None:
     with pytest.raises(KeyError, match="No feature set 'config9'"):
         FeatureExtractor(load_domain("office"), "config9")
+
+
+def test_the_ontology_representation_logs_scale_free_features_and_measures_each_class(tmp_path: Path) -> None:
+    """Log scales for what core.owl marks kbrec:logScale, and per class the robust distance and side of each
+    property's typical value (derived through kbrec:multiplies for a product such as a horizontal area)."""
+    tabletop = load_domain("tabletop")
+    support = {"centroid": [0, 0, 0.75], "polygon": [[0.7, 0.45], [-0.7, 0.45], [-0.7, -0.45], [0.7, -0.45]]}
+    scenes = [{"id": "t", "support": support, "objects": [box("plate", "Plate", (0.0, -0.3, 0.7625), (0.26, 0.26, 0.025))]}]
+    batch = read_scenes(write(tmp_path, scenes, tabletop.class_names))
+    raw = FeatureExtractor(tabletop, representation="raw").transform(batch)
+    shaped = FeatureExtractor(tabletop).transform(batch)
+    col = {n: k for k, n in enumerate(shaped.unary_names)}
+    assert shaped.representation == "ontology" and raw.class_features is None
+    assert shaped.node_features[0, col["horizontalArea"]] == pytest.approx(np.log(0.26 * 0.26))
+    assert shaped.node_features[0, col["distanceFromSupportBorder"]] == pytest.approx(0.15)  # not scale-free: as is
+    assert "horizontalArea:distance" in shaped.class_feature_names and "volume:side" in shaped.class_feature_names
+    plate, bowl = tabletop.class_names.index("Plate"), tabletop.class_names.index("Bowl")
+    area = shaped.class_feature_names.index("horizontalArea:distance")
+    typical = tabletop.typical_values_of(tabletop.resolve_class("Plate").iri)
+    length = next(v.mean for p, v in typical.items() if p.endswith("#hasLength"))
+    width = next(v.mean for p, v in typical.items() if p.endswith("#hasWidth"))
+    assert np.log(length * width) == pytest.approx(np.log(0.26 * 0.26), abs=0.2)  # the plate is a typical plate
+    assert shaped.class_features[0, plate, area] < 0.5 < shaped.class_features[0, bowl, area]
+    side = shaped.class_feature_names.index("horizontalArea:side")
+    assert 0 < shaped.class_features[0, bowl, side] < 1  # larger than a typical bowl: positive, bounded

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import warnings
 from pathlib import Path
@@ -19,20 +20,27 @@ from kbrec.synth import SceneGenerator
 from .conftest import random_graphs
 
 
+@pytest.mark.parametrize("free", ["unary", "pairwise", "all"])
 @pytest.mark.parametrize("tying", ["full", "symmetric", "diagonal"])
 @pytest.mark.parametrize("confidence", ["multiply", "log"])
-def test_gradient_matches_finite_differences(rng, tying: str, confidence: str) -> None:
-    k = 3
+def test_gradient_matches_finite_differences(rng, tying: str, confidence: str, free: str) -> None:
+    """The objectives' analytic gradients, class features and confidences included, against central differences."""
+    from kbrec.recognizers._crf_objectives import Design, Layout, pseudo_likelihood
+
+    k, fu, fc, fp = 3, 3, 2, 2
     labels = rng.integers(0, k, 40)
     conf = rng.dirichlet(np.ones(k), size=40)
-    conf[::3] = np.nan  # some objects without confidences
-    graphs = random_graphs(rng, 8, 5, 6, k, labels=labels, confidence=conf)
-    crf = CRFRecognizer(tying=tying, confidence=confidence, max_iter=1, l2_unary=0.1, l2_pairwise=0.05)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        crf.fit(graphs)
-    x = rng.normal(size=k * 3 + k + k * k * 2 + k * k)  # unary weights and biases, pairwise weights and biases
-    objective, _, _ = crf._pseudo_likelihood(graphs, labels)
+    conf[::3] = 1.0 if confidence == "multiply" else 0.0  # objects without confidences
+    graphs = random_graphs(rng, 8, 5, 6, k, labels=labels)
+    design = Design(graphs.node_features, rng.normal(size=(40, k, fc)), graphs.edge_features,
+                    conf if confidence == "multiply" else np.log(conf + 1e-6), confidence, graphs.edges, graphs.node_ptr)
+    layout = Layout(k, fu, fc, fp)
+    crf = CRFRecognizer(tying=tying)
+    fixed = rng.normal(size=layout.n_unary)
+    objective = pseudo_likelihood(design, labels, layout, free=free, tie=crf._tie, l2_unary=0.1, l2_pairwise=0.05,
+                                  fixed_unary=fixed)
+    size = {"unary": layout.n_unary, "pairwise": layout.n_pairwise, "all": layout.n_unary + layout.n_pairwise}[free]
+    x = rng.normal(size=size)
     _, g = objective(x)
     h = 1e-6
     numeric = np.array([(objective(x + h * np.eye(len(x))[i])[0] - objective(x - h * np.eye(len(x))[i])[0]) / (2 * h)
@@ -53,6 +61,7 @@ def test_pseudo_likelihood_recovers_the_generating_model(rng) -> None:
     k, n_nodes = 3, 5
     true = CRFRecognizer(tying="full")
     true.classes_, true.unary_names_, true.pairwise_names_ = ("a", "b", "c"), ("u0", "u1", "u2"), ("p0", "p1")
+    true.class_feature_names_, true.class_weights_, true.representation_ = (), np.zeros((k, 0)), "raw"
     true.unary_weights_ = rng.normal(size=(k, 3)) * 1.5
     true.unary_bias_ = rng.normal(size=k) * 0.5
     true.pairwise_weights_ = rng.normal(size=(k, k, 2)) * 1.0
@@ -70,7 +79,7 @@ def test_pseudo_likelihood_recovers_the_generating_model(rng) -> None:
         return GraphFeatures(g.node_features, g.edges, g.edge_features, g.node_ptr, y, None, g.unary_names, g.pairwise_names, g.class_names)
 
     train, test = labelled(1500), random_graphs(rng, 200, n_nodes, 6, k)
-    learned = CRFRecognizer(inference="exact", l2_unary=1e-4, l2_pairwise=1e-4).fit(train)
+    learned = CRFRecognizer(inference="exact", training="joint", l2_unary=1e-4, l2_pairwise=1e-4).fit(train)
     u, p = true.potentials(test)
     truth = exact_map(u, p, test.edges, node_ptr=test.node_ptr)
     agreement = np.mean(learned.predict(test) == truth)
@@ -104,10 +113,9 @@ def test_confidences_enter_the_unary_factor(office_graphs) -> None:
     k = len(test.class_names)
     good = np.full((len(test.labels), k), 0.02)
     good[np.arange(len(test.labels)), test.labels] = 1.0
-    noisy = GraphFeatures(test.node_features + rng.normal(0, 2.0, test.node_features.shape), test.edges, test.edge_features,
-                          test.node_ptr, test.labels, None, test.unary_names, test.pairwise_names, test.class_names)
-    with_conf = GraphFeatures(*[getattr(noisy, f) for f in ("node_features", "edges", "edge_features", "node_ptr", "labels")],
-                              good, noisy.unary_names, noisy.pairwise_names, noisy.class_names)
+    noisy = dataclasses.replace(test, node_features=test.node_features + rng.normal(0, 2.0, test.node_features.shape),
+                                class_features=test.class_features + rng.normal(0, 2.0, test.class_features.shape))
+    with_conf = dataclasses.replace(noisy, confidence=good)
     for mode in ("multiply", "log"):
         crf = CRFRecognizer(confidence=mode, inference="icm", random_state=0).fit(train)
         without = np.mean(crf.predict(noisy) == test.labels)
@@ -124,10 +132,10 @@ def test_estimator_contract(office_graphs) -> None:
     assert crf.fit(train) is crf and crf.n_iter_ > 0 and crf.classes_ == train.class_names
     with pytest.raises(ValueError, match=r"The 'inference' parameter of CRFRecognizer must be one of \{'bp', 'exact', 'icm'\}. Got 'gibbs'."):
         CRFRecognizer("gibbs").fit(train)
-    with pytest.raises(ValueError, match="The 'l2_unary' parameter of CRFRecognizer must be a number >= 0.0. Got -1"):
+    with pytest.raises(ValueError, match=r"The 'l2_unary' parameter of CRFRecognizer must be one of \{'auto'\} or a "
+                                         r"number >= 0.0. Got -1"):
         CRFRecognizer(l2_unary=-1).fit(train)
-    fewer = GraphFeatures(test.node_features[:, :3], test.edges, test.edge_features, test.node_ptr, test.labels, None,
-                          test.unary_names[:3], test.pairwise_names, test.class_names)
+    fewer = dataclasses.replace(test, node_features=test.node_features[:, :3], unary_names=test.unary_names[:3])
     with pytest.raises(ValueError, match="X has 3 unary features .* but CRFRecognizer expects 4"):
         crf.predict(fewer)
     with pytest.raises(ValueError, match="nodes have no label"):

@@ -158,16 +158,23 @@ def test_16_a_broken_sibling_file_prints_no_traceback_for_an_unresolved_import(t
     assert "Traceback" not in err and "InvalidOperation" not in err
 
 
-def test_16_a_convergence_warning_is_one_line_without_source(model, tabletop, tmp_path, capsys) -> None:
+def test_16_non_convergence_is_one_line_without_source(model, tabletop, tmp_path, capsys) -> None:
     rng = np.random.default_rng(0)
     objects = [{"id": f"o{i}", "geometry": {**BOX, "centroid": [float(x), float(y), 0.76], "extents": [0.05, 0.05, 0.03]}}
-               for i, (x, y) in enumerate(rng.uniform(-0.3, 0.3, (400, 2)))]
-    scenes = _scene_file(tmp_path / "dense.jsonl", tabletop, objects)
-    assert main(["recognize", str(model), "--scenes", str(scenes)]) == 0
+               for i, (x, y) in enumerate(rng.uniform(-0.3, 0.3, (1500, 2)))]
+    scenes = tmp_path / "dense.jsonl"
+    head = {"format": "kbrec-scenes", "version": 1, "domain": tabletop.ontology_iri, "classes": list(tabletop.class_names)}
+    support = {"centroid": [0, 0, 0.75], "polygon": [[0.7, 0.45], [-0.7, 0.45], [-0.7, -0.45], [0.7, -0.45]]}
+    scenes.write_text(json.dumps(head) + "\n" + json.dumps({"id": "s0", "support": support, "objects": objects}) + "\n")
+    dense_model = tmp_path / "joint.npz"  # the published joint training: strong pairwise weights, BP struggles
+    assert main(["train", "tabletop", "-n", "80", "--training", "joint", "-o", str(dense_model)]) == 0
+    capsys.readouterr()
+    assert main(["recognize", str(dense_model), "--scenes", str(scenes)]) == 0
     err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if "ConvergenceWarning" in line]
-    assert lines and all(line.startswith("kbrec recognize: warning") for line in lines)
-    assert "warnings.warn" not in err and ".py:" not in err
+    lines = [line for line in err.splitlines() if "did not converge" in line]
+    assert len(lines) == 1 and lines[0].startswith("kbrec recognize: note: belief propagation did not converge on 1 "
+                                                   "of the 1 scenes")
+    assert "warnings.warn" not in err and ".py:" not in err and "Warning:" not in err
 
 
 def test_16_a_file_that_is_not_a_ply_says_so(tmp_path, capsys) -> None:

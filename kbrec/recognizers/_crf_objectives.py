@@ -1,0 +1,150 @@
+"""The CRF's training objectives on standardised arrays: the unary likelihood, and the pseudo-likelihood of the
+pairwise part (alone, the unary scores fixed, or jointly with the unary part as published), with their gradients.
+
+Shapes: ``n`` nodes, ``k`` classes, ``fu`` shared unary columns, ``fc`` class-feature columns, ``e`` edges, ``fp``
+pairwise columns. Parameters travel as one flat vector; :class:`Layout` cuts it into weights.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.special import logsumexp
+
+__all__ = ["Design", "Layout", "Objective", "pseudo_likelihood", "unary_scores"]
+
+Objective = Callable[[NDArray[np.float64]], tuple[float, NDArray[np.float64]]]
+
+
+@dataclass(frozen=True)
+class Design:
+    """A batch of scene graphs as the CRF sees it: standardised features, class features, confidences, edges."""
+
+    xu: NDArray[np.float64]                # (n, fu)
+    xc: NDArray[np.float64] | None         # (n, k, fc)
+    xp: NDArray[np.float64]                # (e, fp)
+    conf: NDArray[np.float64] | None       # (n, k): multiplied into the unary score, or added ('log')
+    conf_mode: str
+    edges: NDArray[np.int64]               # (e, 2)
+    node_ptr: NDArray[np.int64]
+
+    def select(self, keep: NDArray[np.bool_]) -> Design:
+        """The scenes where ``keep`` (n_scenes,) is True, renumbered."""
+        sizes = np.diff(self.node_ptr)
+        node_keep = np.repeat(keep, sizes)
+        index = np.cumsum(node_keep) - 1
+        edge_keep = node_keep[self.edges[:, 0]] if len(self.edges) else np.zeros(0, bool)
+        return Design(self.xu[node_keep], None if self.xc is None else self.xc[node_keep], self.xp[edge_keep],
+                      None if self.conf is None else self.conf[node_keep], self.conf_mode,
+                      index[self.edges[edge_keep]].reshape(-1, 2), np.concatenate([[0], np.cumsum(sizes[keep])]).astype(np.int64))
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each weight lives in the flat parameter vector: unary w (k, fu), v (k, fc), b (k); pairwise
+    theta (k, k, fp), B (k, k)."""
+
+    k: int
+    fu: int
+    fc: int
+    fp: int
+
+    @property
+    def n_unary(self) -> int:
+        return self.k * (self.fu + self.fc + 1)
+
+    @property
+    def n_pairwise(self) -> int:
+        return self.k * self.k * (self.fp + 1)
+
+    def unary(self, x: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        k, fu, fc = self.k, self.fu, self.fc
+        return x[:k * fu].reshape(k, fu), x[k * fu:k * (fu + fc)].reshape(k, fc), x[k * (fu + fc):self.n_unary]
+
+    def pairwise(self, x: NDArray) -> tuple[NDArray, NDArray]:
+        k, fp = self.k, self.fp
+        return x[:k * k * fp].reshape(k, k, fp), x[k * k * fp:].reshape(k, k)
+
+
+def unary_scores(d: Design, w: NDArray, v: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """phi_i(l) = (w_l . xu_i + v_l . xc_il + b_l), times the confidence c_i(l) (or plus log c_i(l))."""
+    base = d.xu @ w.T + b
+    if d.xc is not None and d.xc.shape[2]:
+        base = base + np.einsum("nlc,lc->nl", d.xc, v)
+    if d.conf is None:
+        return base
+    return base + d.conf if d.conf_mode == "log" else base * d.conf
+
+
+def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: str, tie: Callable[[NDArray], NDArray],
+                      l2_unary: float, l2_pairwise: float, fixed_unary: NDArray | None = None) -> Objective:
+    """The penalised negative pseudo-log-likelihood (mean over nodes) and its gradient in the ``free`` parameters.
+
+    ``free='unary'``: the unary weights, no edges (the exact likelihood of a model without context). ``'pairwise'``:
+    the pairwise weights, the unary ones fixed at ``fixed_unary``. ``'all'``: both (the published joint training).
+    """
+    if free not in ("unary", "pairwise", "all"):
+        raise ValueError(f"free not supported: {free!r}")
+    k, n = layout.k, len(y)
+    onehot = np.eye(k)[y]
+    use_edges = free != "unary" and len(d.edges) > 0
+    e = len(d.edges) if use_edges else 0
+    if use_edges:
+        ei, ej = d.edges[:, 0], d.edges[:, 1]
+        src = sp.csr_matrix((np.ones(e), (ei, np.arange(e))), shape=(n, e))
+        dst = sp.csr_matrix((np.ones(e), (ej, np.arange(e))), shape=(n, e))
+        by_dst = [np.flatnonzero(y[ej] == m) for m in range(k)]
+        by_src = [np.flatnonzero(y[ei] == m) for m in range(k)]
+    constant = None
+    if free == "pairwise":
+        constant = unary_scores(d, *layout.unary(fixed_unary))
+
+    def objective(x: NDArray) -> tuple[float, NDArray]:
+        if free == "pairwise":
+            cond, t_free, bb_free = constant, *layout.pairwise(x)
+        else:
+            w, v, b = layout.unary(x)
+            cond = unary_scores(d, w, v, b)
+            t_free, bb_free = layout.pairwise(x[layout.n_unary:]) if free == "all" else (None, None)
+        if use_edges:
+            t, bb = tie(t_free), tie(bb_free)
+            a_src, a_dst = np.zeros((e, k)), np.zeros((e, k))
+            for m in range(k):  # psi_e(l, y_j) for i's conditional and psi_e(y_i, l) for j's, by the fixed label
+                if len(by_dst[m]):
+                    a_src[by_dst[m]] = d.xp[by_dst[m]] @ t[:, m, :].T + bb[:, m]
+                if len(by_src[m]):
+                    a_dst[by_src[m]] = d.xp[by_src[m]] @ t[m, :, :].T + bb[m, :]
+            cond = cond + src @ a_src + dst @ a_dst
+        log_z = logsumexp(cond, axis=1)
+        loss = float(np.sum(log_z - cond[np.arange(n), y])) / n
+        r = (np.exp(cond - log_z[:, None]) - onehot) / n
+        grads = []
+        if free != "pairwise":
+            r_unary = r if d.conf is None or d.conf_mode == "log" else r * d.conf
+            gw = r_unary.T @ d.xu + l2_unary * w
+            gv = (np.einsum("nl,nlc->lc", r_unary, d.xc) if d.xc is not None and d.xc.shape[2] else np.zeros_like(v))
+            gv = gv + l2_unary * v
+            loss += 0.5 * l2_unary * float(np.sum(w * w) + np.sum(v * v))
+            grads += [gw.ravel(), gv.ravel(), r_unary.sum(axis=0)]
+        if free != "unary":
+            gt, gbb = np.zeros((k, k, layout.fp)), np.zeros((k, k))
+            if use_edges:
+                ri, rj = r[ei], r[ej]
+                for m in range(k):
+                    if len(by_dst[m]):
+                        gt[:, m, :] += ri[by_dst[m]].T @ d.xp[by_dst[m]]
+                        gbb[:, m] += ri[by_dst[m]].sum(axis=0)
+                    if len(by_src[m]):
+                        gt[m, :, :] += rj[by_src[m]].T @ d.xp[by_src[m]]
+                        gbb[m, :] += rj[by_src[m]].sum(axis=0)
+            gt = tie(gt) + l2_pairwise * t_free
+            gbb = tie(gbb) + l2_pairwise * bb_free
+            loss += 0.5 * l2_pairwise * float(np.sum(t_free * t_free) + np.sum(bb_free * bb_free))
+            grads += [gt.ravel(), gbb.ravel()]
+        return loss, np.concatenate(grads)
+
+    return objective
