@@ -10,6 +10,7 @@ Targets: training 1500 office scenes (#2) <= 1.5 s; ICM <= 0.1 ms per 10-object 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import time
 import warnings
@@ -48,10 +49,7 @@ def graphs_for(domain_name: str, n: int, seed: int, feature_set: str | None = No
 def one_scene(graphs: GraphFeatures, size: int) -> GraphFeatures:
     sizes = np.diff(graphs.node_ptr)
     s = int(np.flatnonzero(sizes == size)[0]) if np.any(sizes == size) else int(np.argmax(sizes))
-    lo, hi = int(graphs.node_ptr[s]), int(graphs.node_ptr[s + 1])
-    keep = (graphs.edges[:, 0] >= lo) & (graphs.edges[:, 0] < hi)
-    return GraphFeatures(graphs.node_features[lo:hi], graphs.edges[keep] - lo, graphs.edge_features[keep], np.array([0, hi - lo]),
-                         graphs.labels[lo:hi], None, graphs.unary_names, graphs.pairwise_names, graphs.class_names)
+    return graphs.select_scenes(np.arange(graphs.n_scenes) == s)
 
 
 def big_graph(template: GraphFeatures, n: int, rng: np.random.Generator, degree: float = 5.0) -> GraphFeatures:
@@ -62,8 +60,10 @@ def big_graph(template: GraphFeatures, n: int, rng: np.random.Generator, degree:
     edges = cKDTree(pos).query_pairs(np.sqrt(degree / np.pi), output_type="ndarray").astype(np.int64)
     nodes = rng.integers(0, len(template.node_features), n)
     edge_rows = rng.integers(0, len(template.edge_features), len(edges))
-    return GraphFeatures(template.node_features[nodes], edges, template.edge_features[edge_rows], np.array([0, n]),
-                         template.labels[nodes], None, template.unary_names, template.pairwise_names, template.class_names)
+    return dataclasses.replace(
+        template, node_features=template.node_features[nodes], edges=edges, edge_features=template.edge_features[edge_rows],
+        node_ptr=np.array([0, n]), labels=template.labels[nodes], confidence=None,
+        class_features=None if template.class_features is None else template.class_features[nodes])
 
 
 def main() -> None:

@@ -169,25 +169,38 @@ class CRFRecognizer:
         xp = np.clip(self.pairwise_scaler_.transform(graphs.edge_features), -_Z_LIMIT, _Z_LIMIT)
         xc = graphs.class_features if self.class_feature_names_ else None
         k, n = len(self.classes_), len(xu)
-        conf, has = None, np.zeros(n, bool)
-        if graphs.confidence is not None and self.confidence != "ignore":
-            conf = np.ones((n, k))
-            has = np.all(np.isfinite(graphs.confidence), axis=1)
-            c = np.clip(graphs.confidence[has], 0.0, None)
-            total = c.sum(axis=1, keepdims=True)
-            conf[has] = np.where(total > 0, c / np.where(total > 0, total, 1.0), 1.0 / k)
         if self.confidence == "features":  # learned trust: log c(l) per class, and every class's, as features
+            has = np.zeros(n, bool) if graphs.confidence is None else np.all(np.isfinite(graphs.confidence), axis=1)
             log_conf = np.zeros((n, k))
-            if conf is not None:
-                log_conf[has] = np.log(conf[has] + _EPS) - np.log(1.0 / k)  # 0: no confidence, or a uniform one
+            normalised = self._normalised_confidence(graphs, n)
+            if normalised is not None:
+                log_conf[has] = np.log(normalised[has] + _EPS) - np.log(1.0 / k)  # 0: no confidence, or a uniform one
             xu = np.concatenate([xu, log_conf, has[:, None].astype(float)], axis=1)
             xc = np.concatenate([xc if xc is not None else np.zeros((n, k, 0)), log_conf[:, :, None]], axis=2)
-            conf = None
-        elif conf is not None and self.confidence == "log":
-            log_conf = np.zeros((n, k))
-            log_conf[has] = np.log(conf[has] + _EPS)
-            conf = log_conf
-        return Design(xu, xc, xp, conf, self.confidence, graphs.edges, graphs.node_ptr)
+            return Design(xu, xc, xp, None, self.confidence, graphs.edges, graphs.node_ptr)
+        return Design(xu, xc, xp, self._design_confidence(graphs, n), self.confidence, graphs.edges, graphs.node_ptr)
+
+    def _normalised_confidence(self, graphs: GraphFeatures, n: int) -> NDArray[np.float64] | None:
+        """Confidence vectors normalised to sum to 1 (1 for every class where a node has none); None without any."""
+        if graphs.confidence is None or self.confidence == "ignore":
+            return None
+        k = len(self.classes_)
+        conf = np.ones((n, k))
+        has = np.all(np.isfinite(graphs.confidence), axis=1)
+        c = np.clip(graphs.confidence[has], 0.0, None)
+        total = c.sum(axis=1, keepdims=True)
+        conf[has] = np.where(total > 0, c / np.where(total > 0, total, 1.0), 1.0 / k)
+        return conf
+
+    def _design_confidence(self, graphs: GraphFeatures, n: int) -> NDArray[np.float64] | None:
+        """The confidence term of the unary score: the normalised confidence ('multiply'), its log ('log')."""
+        conf = self._normalised_confidence(graphs, n)
+        if conf is None or self.confidence != "log":
+            return conf
+        has = np.all(np.isfinite(graphs.confidence), axis=1)
+        log_conf = np.zeros_like(conf)
+        log_conf[has] = np.log(conf[has] + _EPS)
+        return log_conf
 
     def _layout(self) -> Layout:
         k, extra = len(self.classes_), self.confidence == "features"
@@ -196,14 +209,17 @@ class CRFRecognizer:
 
     def _tables(self, d: Design, unary_x: NDArray, pairwise_x: NDArray,
                 dtype: type = np.float64) -> tuple[NDArray, NDArray]:
+        unary = unary_scores(d, *self._layout().unary(unary_x)).astype(dtype, copy=False)
+        return unary, self._pairwise_table(d.xp, pairwise_x, dtype)
+
+    def _pairwise_table(self, xp: NDArray, pairwise_x: NDArray, dtype: type) -> NDArray:
         layout = self._layout()
-        unary = unary_scores(d, *layout.unary(unary_x)).astype(dtype, copy=False)
         t, bb = layout.pairwise(pairwise_x)
         t, bb = self._tie(t), self._tie(bb)
         k = layout.k
-        pairwise = d.xp.astype(dtype, copy=False) @ t.reshape(k * k, -1).astype(dtype).T
+        pairwise = xp.astype(dtype, copy=False) @ t.reshape(k * k, -1).astype(dtype).T
         pairwise += bb.reshape(-1).astype(dtype)  # in place: a second (n_edges, k*k) array costs more than the product
-        return unary, pairwise.reshape(-1, k, k)
+        return pairwise.reshape(-1, k, k)
 
     def potentials(self, graphs: GraphFeatures, dtype: type = np.float64) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         """Unary (n_nodes, n_classes) and pairwise (n_edges, n_classes, n_classes) log-potentials of a batch.
@@ -213,7 +229,35 @@ class CRFRecognizer:
         """
         self._check_fitted()
         check_graphs(self, graphs)
-        return self._tables(self._design(graphs), self._unary_x, self._pairwise_x, dtype)
+        if self.confidence == "features":
+            return self._tables(self._design(graphs), self._unary_x, self._pairwise_x, dtype)
+        xp = np.clip(self.pairwise_scaler_.transform(graphs.edge_features), -_Z_LIMIT, _Z_LIMIT)
+        return self._fast_unary(graphs).astype(dtype, copy=False), self._pairwise_table(xp, self._pairwise_x, dtype)
+
+    def _fast_unary(self, graphs: GraphFeatures) -> NDArray[np.float64]:
+        """The unary scores of a fitted model without building the standardised design: the standardisation is
+        folded into the weights (a missing value is the training mean, so it adds nothing beyond its indicator),
+        which saves a pass over the (n_nodes, n_columns) matrix; the same numbers as ``unary_scores`` of the
+        design."""
+        sc = self.unary_scaler_
+        f = len(sc.mean)
+        w = self.unary_weights_[:, :f] / sc.scale
+        base = self.unary_bias_ - w @ sc.mean
+        x = graphs.node_features
+        u = x.shape[1]  # the node features; the class features follow them (finite and bounded: no clip needed)
+        finite = np.isfinite(x)
+        lo, hi = sc.mean[:u] - _Z_LIMIT * sc.scale[:u], sc.mean[:u] + _Z_LIMIT * sc.scale[:u]
+        base = base + np.where(finite, np.clip(x, lo, hi), sc.mean[:u]) @ w[:, :u].T
+        if f > u:
+            cf = graphs.class_features
+            base += cf.reshape(len(x), -1) @ w[:, u:].T
+            base += np.einsum("nlc,lc->nl", cf, self.class_weights_)
+        if len(sc.indicators):
+            base += (~finite[:, sc.indicators]).astype(float) @ self.unary_weights_[:, f:].T
+        conf = self._design_confidence(graphs, len(x))
+        if conf is None:
+            return base
+        return base + conf if self.confidence == "log" else base * conf
 
     @property
     def _unary_x(self) -> NDArray:
@@ -443,25 +487,30 @@ class CRFRecognizer:
     def infer(self, graphs: GraphFeatures) -> Inference:
         """Labels, calibrated marginals, atypicality and BP's convergence for a batch, in one pass."""
         unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
-        unconverged = 0
-        if self.inference == "exact":
-            labels = exact_map(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr)
-            log_beliefs = np.log(np.maximum(exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr), 1e-300))
-        else:
-            labels = self._map(unary, pairwise, graphs.edges, graphs.node_ptr)
-            result = loopy_bp(unary, pairwise, graphs.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
-                              max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr, warn=False)
-            log_beliefs, unconverged = np.log(np.maximum(result.beliefs.astype(np.float64), 1e-300)), result.unconverged_scenes
-        atypical = self.atypicality(graphs)
-        z = log_beliefs / (self.temperature_ * self._distance_temperature(atypical))[:, None]
-        z -= z.max(axis=1, keepdims=True)
-        probabilities = np.exp(z)
-        probabilities /= probabilities.sum(axis=1, keepdims=True)
+        labels = self._map(unary, pairwise, graphs.edges, graphs.node_ptr)
+        probabilities, atypical, unconverged = self._marginals(graphs, unary, pairwise)
         if self.reject and self.class_feature_names_:
             labels = np.where(atypical > 1.0, -1, labels)
         with_edges = int(np.count_nonzero(np.bincount(np.searchsorted(graphs.node_ptr, graphs.edges[:, 0], side="right") - 1,
                                                       minlength=graphs.n_scenes))) if len(graphs.edges) else 0
         return Inference(labels.astype(np.int64), probabilities, atypical, unconverged, with_edges)
+
+    def _marginals(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
+        """Calibrated marginals, atypicality and the scenes BP did not converge on."""
+        unconverged = 0
+        if self.inference == "exact":
+            log_beliefs = np.log(np.maximum(exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr), 1e-300))
+        else:
+            result = loopy_bp(unary, pairwise, graphs.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
+                              max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr, warn=False)
+            log_beliefs = np.log(np.maximum(result.beliefs.astype(np.float64), 1e-300))
+            unconverged = result.unconverged_scenes
+        atypical = self.atypicality(graphs)
+        z = log_beliefs / (self.temperature_ * self._distance_temperature(atypical))[:, None]
+        z -= z.max(axis=1, keepdims=True)
+        probabilities = np.exp(z)
+        probabilities /= probabilities.sum(axis=1, keepdims=True)
+        return probabilities, atypical, unconverged
 
     def predict(self, graphs: GraphFeatures, *, inference: str | None = None) -> NDArray[np.int64]:
         """MAP class index per node (into ``classes_``; -1 for unknown when ``reject``), by ``inference``."""
@@ -477,7 +526,8 @@ class CRFRecognizer:
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         """Per-node class probabilities, shape (n_nodes, n_classes): sum-product BP marginals (exact with 'exact'),
         calibrated by the fitted temperature."""
-        return self.infer(graphs).probabilities
+        unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
+        return self._marginals(graphs, unary, pairwise)[0]
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path, *, domain: Any = None, feature_set: str | None = None) -> Path:
