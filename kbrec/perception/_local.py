@@ -29,6 +29,7 @@ from kbrec.perception._descriptors import DESCRIPTOR_NAMES, describe_segments, d
 from kbrec.perception._params import SegmentationParams, default_params
 from kbrec.perception._render import render_scene, scene_camera
 from kbrec.perception._segment import segment
+from kbrec.scenes import SceneBatch
 from kbrec.perception._cloud import CloudError
 from kbrec.perception._truth import match_truth
 from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
@@ -218,6 +219,9 @@ class RenderedObjects:
         Perceived / true (length, width, height) of each object: how much of it a partial view shows.
     offset : ndarray of shape (n_objects, 3)
         Perceived minus true centroid in the true object's (length, width, up) frame.
+    scenes : SceneBatch or None
+        The same segments as perceived scenes, one per frame (boxes or patches as segmented, the frame's support,
+        true labels): what a CRF meets on the robot, for training it.
     """
 
     graphs: GraphFeatures
@@ -227,6 +231,7 @@ class RenderedObjects:
     failed_frames: int
     extent_ratio: NDArray[np.float64] | None = None
     offset: NDArray[np.float64] | None = None
+    scenes: Any = None
 
 
 def upright_frame(p: Primitives) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -256,7 +261,7 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
     rng = check_random_state(random_state)
     params = default_params(domain) if params is None else params
     batch = SceneGenerator(domain, random_state=rng).sample(n_scenes)
-    rows, labels, scene_of, visible, ptr, ratios, offsets = [], [], [], [], [0], [], []
+    rows, labels, scene_of, visible, ptr, ratios, offsets, frames = [], [], [], [], [0], [], [], []
     failed = 0
     for s in range(batch.n_scenes):
         start = rng.uniform(0, 2 * np.pi)
@@ -283,6 +288,8 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
                 ratios.append(seen_ext / np.maximum(true_ext, 1e-6))
                 delta = seg.scene.primitives.centroid[ok] - batch.primitives.centroid[batch.node_ptr[s] + obj]
                 offsets.append(np.einsum("nji,nj->ni", true_frame, delta))
+                frames.append(_labelled_frame(seg.scene, np.flatnonzero(ok), labels[-1], batch.class_names,
+                                              f"{batch.scene_ids[s]}-view{v}"))
             if progress is not None:
                 progress(1)
     x = np.concatenate(rows) if rows else np.zeros((0, len(DESCRIPTOR_NAMES)))
@@ -291,7 +298,17 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
     return RenderedObjects(graphs, np.concatenate(scene_of) if scene_of else np.zeros(0, np.int64),
                            np.concatenate(visible) if visible else np.zeros(0, np.int64), n_scenes * views, failed,
                            np.concatenate(ratios) if ratios else np.zeros((0, 3)),
-                           np.concatenate(offsets) if offsets else np.zeros((0, 3)))
+                           np.concatenate(offsets) if offsets else np.zeros((0, 3)),
+                           SceneBatch.concatenate(frames) if frames else None)
+
+
+def _labelled_frame(scene: SceneBatch, keep: NDArray[np.intp], labels: NDArray[np.int64], class_names: tuple[str, ...],
+                    scene_id: str) -> SceneBatch:
+    """The segments ``keep`` of a one-frame segmentation as a labelled scene of the domain's classes."""
+    return SceneBatch(np.array([scene_id]), np.array([0, len(keep)], np.int64), scene.object_ids[keep],
+                      np.asarray(labels, np.int64), scene.primitives.take(keep),
+                      {k: v[keep] for k, v in scene.measured.items()}, None, scene.track_ids[keep], scene.supports,
+                      None, tuple(class_names))
 
 
 def train_point_recognizer(domain: DomainModel, *, n_scenes: int = 120, views: int = 2,

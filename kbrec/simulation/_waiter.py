@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,7 +17,8 @@ from numpy.typing import NDArray
 from kbrec._random import RandomState, check_random_state
 from kbrec.anchoring import ObservationBank, Detections, FrameResult, World, WorldParams, train_crf, train_matcher
 from kbrec.domain import DomainModel
-from kbrec.geometry import Camera
+from kbrec.evaluation import extractor_for
+from kbrec.geometry import Camera, Supports
 from kbrec.perception import (
     CloudError,
     PointCloudRecognizer,
@@ -37,8 +38,9 @@ __all__ = ["WaiterModels", "train_waiter_models", "waiter_cameras", "simulate_wa
            "SMALL_CLASSES"]
 
 CONFIGS = ("Loc", "CRF+A", "CRF+Loc", "CRF+A+Loc")
-"""The published ablation: local recogniser only; CRF with out-of-view anchors as context; CRF with local
-confidences (current frame only); the complete system."""
+"""The published ablation: local recogniser only; CRF with anchoring (anchors fused over frames, out-of-view ones
+as context), no confidences; CRF with local confidences on the current frame only (no world model); the complete
+system."""
 SMALL_CLASSES = ("Fork", "Knife", "Spoon")
 
 
@@ -68,14 +70,17 @@ def train_waiter_models(domain: DomainModel, *, local_scenes: int = 60, bank_sce
     local = PointCloudRecognizer(random_state=int(rng.integers(2**31))).fit(data.graphs)
     say(f"rendering {bank_scenes * 2} more frames for the recogniser's confidence bank")
     held = rendered_objects(domain, bank_scenes, views=2, random_state=rng)
-    bank = ObservationBank.from_rendered(domain.class_names, local.predict_proba(held.graphs), held)
+    held_confidence = local.predict_proba(held.graphs)
+    bank = ObservationBank.from_rendered(domain.class_names, held_confidence, held)
     seconds["local recogniser"] = time.perf_counter() - start
     start = time.perf_counter()
-    say(f"training the anchoring matcher and two CRFs on {crf_scenes} synthetic scenes")
+    say(f"training the anchoring matcher and two CRFs on {crf_scenes} synthetic scenes and the bank's frames")
     matcher = train_matcher(domain, bank=bank, random_state=rng)
-    # Log confidences (added to the unary) beat Eq. 6's product here by about 2 points in total.
-    crf_local = train_crf(domain, n_scenes=crf_scenes, bank=bank, random_state=rng, confidence="log")
-    crf_plain = train_crf(domain, n_scenes=crf_scenes, bank=bank, confidences=False, random_state=rng)
+    # The bank's frames, as perception delivered them and with confidences of a recogniser that never saw them,
+    # join the bank-perceived synthetic scenes. Log confidences (added to the unary) beat Eq. 6's product here.
+    frames = None if held.scenes is None else replace(held.scenes, confidence=held_confidence)
+    crf_local = train_crf(domain, n_scenes=crf_scenes, bank=bank, random_state=rng, confidence="log", perceived=frames)
+    crf_plain = train_crf(domain, n_scenes=crf_scenes, bank=bank, confidences=False, random_state=rng, perceived=frames)
     seconds["matcher and CRFs"] = time.perf_counter() - start
     return WaiterModels(local, bank, crf_local, crf_plain, matcher, default_params(domain), seconds)
 
@@ -170,6 +175,19 @@ def _frame_detections(frame: Any, models: WaiterModels, batch: SceneBatch, scene
     return Detections.from_scene(scene, truth=truth), labels.astype(np.int64)
 
 
+def _recognise_frame(model: Any, extractor: Any, det: Detections, names: tuple[str, ...]) -> NDArray[np.int64]:
+    """The CRF over one frame's detections with their current confidences, no anchors (the published CRF+Loc)."""
+    if not len(det):
+        return np.zeros(0, np.int64)
+    support = Supports.none(1) if det.support_polygon is None else Supports(
+        np.array([det.support_centre]), np.array([det.support_polygon]))
+    scene = SceneBatch(np.array(["frame"]), np.array([0, len(det)], np.int64),
+                       np.array([f"d{i}" for i in range(len(det))]), np.full(len(det), -1, np.int64),
+                       det.primitives(), dict(det.measured), det.confidence, np.full(len(det), "", dtype=str),
+                       support, None, names)
+    return model.predict(extractor.transform(scene))
+
+
 def simulate_waiter(domain: DomainModel, models: WaiterModels, *, tables: int = 12, stops: int = 8,
                     random_state: RandomState = 1, plot_at: tuple[int, int] | None = (0, 4),
                     progress: Callable[[int], None] | None = None) -> SimulationReport:
@@ -186,10 +204,10 @@ def simulate_waiter(domain: DomainModel, models: WaiterModels, *, tables: int = 
     context_sizes, update_ms = [], []
     plot_frame = None
     perception_s = world_s = 0.0
+    frame_features = extractor_for(models.crf_local, domain)
     for s in range(tables):
         worlds = {
             "CRF+A": World(domain, models.crf_plain, matcher=models.matcher, params=WorldParams(use_confidence=False)),
-            "CRF+Loc": World(domain, models.crf_local, matcher=models.matcher, params=WorldParams(use_context=False)),
             "CRF+A+Loc": World(domain, models.crf_local, matcher=models.matcher),
         }
         for f, camera in enumerate(waiter_cameras(batch, s, stops, rng)):
@@ -200,6 +218,7 @@ def simulate_waiter(domain: DomainModel, models: WaiterModels, *, tables: int = 
             start = time.perf_counter()
             results: dict[str, FrameResult] = {c: w.observe(det, camera, timestamp=2.0 * f) for c, w in worlds.items()}
             world_s += time.perf_counter() - start
+            frame_only = _recognise_frame(models.crf_local, frame_features, det, names)
             update_ms.append(1000 * results["CRF+A+Loc"].seconds)
             n_frames += 1
             n_det += len(det)
@@ -209,7 +228,8 @@ def simulate_waiter(domain: DomainModel, models: WaiterModels, *, tables: int = 
                 group = "small objects" if small[labels[i]] else "other objects"
                 counts[group] += 1
                 counts["total"] += 1
-                predictions = {"Loc": int(np.argmax(det.confidence[i])) if det.confidence is not None else -1}
+                predictions = {"Loc": int(np.argmax(det.confidence[i])) if det.confidence is not None else -1,
+                               "CRF+Loc": int(frame_only[i])}
                 for c, r in results.items():
                     predictions[c] = names.index(r.objects[i].class_name)
                 for c, p in predictions.items():
@@ -242,5 +262,5 @@ def simulate_waiter(domain: DomainModel, models: WaiterModels, *, tables: int = 
     return SimulationReport(
         accuracy, dict(counts), tables, n_frames, n_det, unmatched, correct / len(assoc) if assoc else float("nan"),
         duplicates, len(seen), float(np.mean(context_sizes)) if context_sizes else 0.0,
-        {**models.seconds, "perception of the sequences": perception_s, "three world models": world_s},
+        {**models.seconds, "perception of the sequences": perception_s, "world models": world_s},
         float(np.median(update_ms)) if update_ms else 0.0, plot_frame)
