@@ -1,14 +1,15 @@
 # kbrec: two commands on a fresh machine.
 #   make demo   set everything up (virtual environment, packages, Debian's libusb for open3d) and run the main job
 #   make test   set everything up and run the whole test suite
-# Other targets: make setup, make bench, make experiments (the published experiments on synthetic data), make clean.
+# Other targets: make setup, make test-fast (the tests without the slow marker, about a minute), make bench,
+# make experiments (the published experiments on synthetic data), make clean.
 
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.kbrec-installed
 
-.PHONY: setup demo test bench experiments clean
+.PHONY: setup demo test test-fast bench experiments clean
 
 setup: $(STAMP)
 
@@ -26,8 +27,11 @@ test: $(STAMP)
 	mkdir -p .reports
 	$(BIN)/python -m pytest --junitxml=.reports/junit.xml
 
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow" -q
+
 bench: $(STAMP)
-	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval bench_perception bench_anchoring bench_writeback; do ../$(BIN)/python $$b.py || exit 1; done
+	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval bench_dense bench_perception bench_anchoring bench_writeback; do ../$(BIN)/python $$b.py || exit 1; done
 
 experiments: $(STAMP)
 	$(BIN)/python experiments/run_all.py

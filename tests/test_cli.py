@@ -127,6 +127,7 @@ def test_train_from_ontology_and_from_scene_file(tmp_path, capsys) -> None:
     assert "No feature set '#9'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_eval_and_cv(tmp_path, capsys) -> None:
     scenes, model, plots = tmp_path / "test.jsonl", tmp_path / "office.npz", tmp_path / "plots"
     main(["synth", "office", "-n", "100", "--seed", "8", "-o", str(scenes), "-q"])

@@ -20,6 +20,8 @@ from kbrec.synth import SceneGenerator, relation_holds
 
 from .conftest import requires_java
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
 import runpy
 from pathlib import Path
+
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

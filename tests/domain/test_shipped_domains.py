@@ -107,7 +107,8 @@ def test_tabletop_domain(tabletop) -> None:
     unary = [tabletop.feature(i).name for i in tabletop.feature_set().features if tabletop.feature(i).kind == "unary"]
     assert unary == ["volume", "horizontalArea", "verticalArea", "horizontalElongation", "verticalElongation",
                      "distanceFromSupportCentre", "distanceFromSupportBorder"]
-    assert len(tabletop.feature_set().features) == 13
+    assert tabletop.feature_set().notation == "#3" and len(tabletop.feature_set().features) == 15  # the diner's sides
+    assert len(tabletop.feature_set("#2").features) == 13  # the published set
     table = tabletop.typical_values_of(tabletop.support_class.iri)
     assert table[K + "hasCentroidHeight"].mean == 0.75
 

@@ -15,6 +15,8 @@ from kbrec.recognizers import train
 from kbrec.scenes import load_feature_map, read_scenes
 from kbrec.synth import SceneGenerator
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 
 @pytest.fixture(scope="module")
 def home_model():

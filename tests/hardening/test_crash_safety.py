@@ -25,6 +25,8 @@ from kbrec.recognizers import CRFRecognizer
 from kbrec.scenes import make_header, read_scenes, write_scene_dicts, write_scenes
 from tests.recognizers.conftest import random_graphs
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 TARGETS = {"crf": "crf.npz", "points": "points.npz", "matcher": "matcher.npz", "bank": "bank.npz", "scenes": "scenes.jsonl"}
 LOADERS = {"crf": CRFRecognizer.load, "points": PointCloudRecognizer.load, "matcher": AnchorMatcher.load,
            "bank": ObservationBank.load, "scenes": read_scenes}

@@ -17,6 +17,8 @@ from hypothesis.extra import numpy as hnp
 from kbrec.perception import Cloud, CloudError, Segmentation, default_params, prepare, read_cloud, segment, write_cloud
 from tests.hardening.conftest import fuzz, mutated_bytes
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 PARAMS = {mode: default_params(mode=mode) for mode in ("patches", "objects", "tabletop")}
 
 

@@ -20,7 +20,7 @@ from tests.hardening.conftest import fuzz
 CAMERA = Camera((1.5, 0.0, 1.3), (0.0, 0.0, 0.75))
 
 # Coordinates near the float limit overflow inside numpy; those warnings are the expected noise of this test.
-pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
+pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore::RuntimeWarning")]
 
 
 @pytest.fixture(scope="module")

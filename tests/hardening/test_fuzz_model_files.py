@@ -26,6 +26,8 @@ from kbrec.recognizers import CRFRecognizer, LocalRecognizer, load_model
 from tests.hardening.conftest import NASTY_NUMBERS, fuzz, member_paths, mutated_bytes
 from tests.recognizers.conftest import random_graphs
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 KINDS = ("crf", "local", "points", "matcher", "bank")
 
 

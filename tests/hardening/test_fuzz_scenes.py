@@ -19,6 +19,8 @@ from hypothesis import strategies as st
 from kbrec.scenes import SceneBatch, SceneFileError, make_header, read_header, read_scenes, write_scenes
 from tests.hardening.conftest import NASTY_NUMBERS, fuzz, member_paths, mutated_bytes
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 CLASSES = ["Mug", "Plate", "Fork"]
 HEADER = {"format": "kbrec-scenes", "version": 1, "classes": CLASSES}
 

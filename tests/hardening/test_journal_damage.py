@@ -20,6 +20,8 @@ from kbrec.writeback import StoreDamagedError, WorldStore, WriteContext, check_s
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from bench_writeback import anchors  # noqa: E402  (the benchmark's realistic anchors)
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 CTX = WriteContext(robot="r1")
 COUNT = ("PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#> "
          "SELECT (COUNT(?a) AS ?n) WHERE { ?a a kbrec:Anchor }")

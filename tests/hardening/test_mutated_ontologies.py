@@ -16,6 +16,8 @@ from kbrec import OntologyLoadError, load_domain
 from kbrec._resources import ontologies_dir
 from tests.conftest import requires_java
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 K = "https://w3id.org/kbrec/ontologies/core#"
 OFFICE = "https://w3id.org/kbrec/ontologies/office#"
 DECIMAL = "http://www.w3.org/2001/XMLSchema#decimal"

@@ -12,7 +12,8 @@ from kbrec.writeback import oxigraph_executable
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-pytestmark = pytest.mark.skipif(oxigraph_executable() is None, reason="needs the oxigraph server (pip install oxigraph)")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(oxigraph_executable() is None, reason="needs the oxigraph server (pip install oxigraph)")]
 
 
 def test_concurrent_writers_and_readers_lose_nothing_and_see_no_half_world() -> None:

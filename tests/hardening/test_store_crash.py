@@ -16,6 +16,8 @@ import pytest
 
 from kbrec.writeback import WorldStore, WriteContext
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 # The child writes three versions of 2000 anchors in turn, for ever: A, then B (every anchor moved: the store
 # sends the difference), then C (every anchor renamed: the store drops and refills the graph).
 CHILD = textwrap.dedent("""

@@ -16,6 +16,7 @@ from ..conftest import ALL_FILES, ONTOLOGIES
 
 
 @pytest.mark.parametrize("name", ALL_FILES)
+@pytest.mark.slow
 def test_shipped_ontology_parses_in_rdflib_and_round_trips(name: str) -> None:
     path = ONTOLOGIES / f"{name}.owl"
     first = Graph().parse(path, format="xml")

@@ -11,6 +11,8 @@ from kbrec.cli import main
 from kbrec.perception import read_cloud
 from kbrec.scenes import read_scenes, schema
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):

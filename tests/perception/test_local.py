@@ -9,6 +9,8 @@ from kbrec._errors import ModelFileError, NotFittedError
 from kbrec.perception import DESCRIPTOR_NAMES, PointCloudRecognizer, descriptor_graphs
 from kbrec.recognizers import available_recognizers, get_recognizer, load_model
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 
 def test_it_recognises_rendered_objects_well_above_chance(point_data, point_model) -> None:
     _, test = point_data

@@ -18,6 +18,8 @@ from kbrec.synth import SceneGenerator
 
 from .conftest import random_graphs
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 
 @pytest.fixture(scope="module")
 def home():

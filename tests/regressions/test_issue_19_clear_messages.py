@@ -40,6 +40,7 @@ def _scene_file(path: Path, domain, objects: list[dict], header: dict | None = N
 BOX = {"type": "box", "centroid": [0.0, 0.0, 0.76], "extents": [0.1, 0.1, 0.05]}
 
 
+@pytest.mark.slow
 def test_9_a_synthetic_multi_scene_file_is_written_back_with_scene_scoped_ids(model, tmp_path, capsys) -> None:
     scenes = tmp_path / "s.jsonl"
     assert main(["synth", "tabletop", "-n", "20", "--seed", "4", "-o", str(scenes), "-q"]) == 0
@@ -158,6 +159,7 @@ def test_16_a_broken_sibling_file_prints_no_traceback_for_an_unresolved_import(t
     assert "Traceback" not in err and "InvalidOperation" not in err
 
 
+@pytest.mark.slow
 def test_16_non_convergence_is_one_line_without_source(model, tabletop, tmp_path, capsys) -> None:
     rng = np.random.default_rng(0)
     objects = [{"id": f"o{i}", "geometry": {**BOX, "centroid": [float(x), float(y), 0.76], "extents": [0.05, 0.05, 0.03]}}

@@ -13,6 +13,8 @@ from kbrec.cli import main
 from kbrec.simulation import CONFIGS, plot_frame, simulate_waiter, train_waiter_models, waiter_cameras
 from kbrec.synth import SceneGenerator
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 
 @pytest.fixture(scope="module")
 def tabletop():

@@ -12,6 +12,8 @@ from kbrec.writeback import WorldStore, WriteContext, write_inferences
 from ..conftest import requires_java
 from .test_place_settings import TABLE, thing
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 K = "https://w3id.org/kbrec/ontologies/core#"
 PREFIX = f"PREFIX kbrec: <{K}>\nPREFIX t: <https://w3id.org/kbrec/ontologies/tabletop#>\n"
 COMPLETE = PREFIX + "SELECT ?a WHERE { ?a a t:CompletePlaceSetting }"

@@ -14,6 +14,8 @@ from kbrec.geometry import Camera
 from kbrec.synth import SceneGenerator
 from kbrec.writeback import SparqlStore, StoreMirror, WorldStore, WriteContext
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 COUNT = ("PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#> "
          "SELECT (COUNT(?a) AS ?n) WHERE { ?a a kbrec:Anchor }")
 

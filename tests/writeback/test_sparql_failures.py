@@ -19,6 +19,8 @@ from kbrec.writeback import StoreResponseError, StoreWarning
 
 from .test_sparql_server import make_anchors, start_oxigraph
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 COUNT_ZERO = (b'{"head": {"vars": ["n"]}, "results": {"bindings": [{"n": {"type": "literal", "value": "0", '
               b'"datatype": "http://www.w3.org/2001/XMLSchema#integer"}}]}}')
 LOGIN_PAGE = b"<!DOCTYPE html><html><body><form action='/login'><input type='password'></form></body></html>"

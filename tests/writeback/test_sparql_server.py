@@ -14,6 +14,8 @@ from kbrec import load_domain
 from kbrec.anchoring import Anchor
 from kbrec.writeback import SparqlStore, StoreUnavailableError, WorldStore, WriteContext, export_owl, oxigraph_executable
 
+pytestmark = pytest.mark.slow  # seconds each: skipped by the contributors' loop, pytest -m 'not slow'
+
 PREFIX = "PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#>\n"
 
 
