@@ -67,7 +67,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _report_out(args: argparse.Namespace, report, command: str) -> None:
+def _report_out(args: argparse.Namespace, report, command: str) -> int:
+    """Print the report (text or JSON) and its notes, write the plots; the exit code."""
+    try:
+        _print_report(args, report, command)
+    except KbrecError as exc:  # the plots' folder cannot be written
+        print(f"kbrec {command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def _print_report(args: argparse.Namespace, report, command: str) -> None:
     from kbrec.evaluation import write_plots
 
     for line in report.context.get("skipped", []):
@@ -128,12 +138,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         print(f"kbrec eval: {args.scenes}: nothing to score: none of its objects has a label (kbrec recognize "
               "labels unlabelled scenes; kbrec eval needs the true labels)", file=sys.stderr)
         return EXIT_NEGATIVE
-    try:
-        _report_out(args, report, "eval")
-    except KbrecError as exc:
-        print(f"kbrec eval: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return EXIT_OK
+    return _report_out(args, report, "eval")
 
 
 def _cmd_cv(args: argparse.Namespace) -> int:
@@ -150,12 +155,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     except (KbrecError, ValueError) as exc:
         print(f"kbrec cv: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    try:
-        _report_out(args, report, "cv")
-    except KbrecError as exc:
-        print(f"kbrec cv: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return EXIT_OK
+    return _report_out(args, report, "cv")
 
 
 def _add_crf_options(p: argparse.ArgumentParser) -> None:
