@@ -122,6 +122,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             from kbrec.domain import load_domain
 
             domain = load_domain(args.target)
+            if args.refine_on:
+                return _eval_refined(args, domain, label_map, feature_map)
             model, training, _ = train(domain, n_scenes=args.train_synthetic, random_state=args.seed,
                                        feature_set=args.features, representation=args.representation,
                                        **_crf_params(args))
@@ -129,6 +131,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             print(f"  {model.selection_.summary()}", file=sys.stderr)
             context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes (seed {args.seed})",
                        "protocol": "train on the ontology, test on the file"}
+        if args.refine_on:
+            raise KbrecError("--refine-on refines an ontology before training; give an ontology, not a model file")
         report = evaluate_model(model, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
                                 context=context, feature_map=feature_map)
     except KbrecError as exc:
@@ -141,6 +145,33 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return _report_out(args, report, "eval")
 
 
+def _eval_refined(args: argparse.Namespace, domain, label_map, feature_map) -> int:
+    """``kbrec eval ONTOLOGY --refine-on DEV --scenes TEST``: refine on DEV, synthesise, train, test on TEST; beside
+    it the CRF trained on DEV's real objects, tested on the same file."""
+    import tempfile
+
+    from kbrec.evaluation import evaluate_model, labelled_scenes, refine_and_train
+    from kbrec.recognizers import train
+
+    dev, _ = labelled_scenes(domain, args.refine_on, label_map=label_map, feature_map=feature_map)
+    with tempfile.TemporaryDirectory(prefix="kbrec-eval-refine-") as tmp:
+        model, refined = refine_and_train(domain, dev, tmp, n_synthetic=args.train_synthetic, random_state=args.seed,
+                                          prior_weight=args.prior_weight, data_file=args.refine_on,
+                                          feature_set=args.features, representation=args.representation,
+                                          **_crf_params(args))
+        print(f"  refined on {args.refine_on}; synthetic training: {model.selection_.summary()}", file=sys.stderr)
+        context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes of the ontology refined on "
+                                f"{args.refine_on} (seed {args.seed})", "protocol": "refine, synthesise, train, test on the file"}
+        report = evaluate_model(model, refined, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
+                                context=context, feature_map=feature_map)
+    real, _, _ = train(domain, scenes=args.refine_on, random_state=args.seed, feature_set=args.features,
+                       representation=args.representation, feature_map=feature_map, **_crf_params(args))
+    direct = evaluate_model(real, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
+                            feature_map=feature_map)
+    report.context["baselines"] = {f"kbrec CRF trained on {args.refine_on}'s real objects": round(direct.micro_recall, 6)}
+    return _report_out(args, report, "eval")
+
+
 def _cmd_cv(args: argparse.Namespace) -> int:
     from kbrec.evaluation import cross_validate, load_label_map
     from kbrec.scenes import read_header
@@ -148,10 +179,21 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     try:
         label_map = load_label_map(args.label_map) if args.label_map else None
         domain = domain_for(args, None if args.ontology else read_header(args.scenes).get("domain"))
-        report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by, feature_set=args.features,
-                                label_map=label_map, skip_invalid=args.skip_invalid, random_state=args.seed,
-                                baselines=not args.no_baselines, representation=args.representation,
-                                feature_map=_feature_map(args), **_crf_params(args))
+        if args.refine:
+            from kbrec.evaluation import cross_validate_refined
+
+            report = cross_validate_refined(domain, args.scenes, folds=args.folds, group_by=args.group_by,
+                                            n_synthetic=args.train_synthetic, random_state=args.seed,
+                                            prior_weight=args.prior_weight, feature_set=args.features,
+                                            label_map=label_map, skip_invalid=args.skip_invalid,
+                                            feature_map=_feature_map(args), representation=args.representation,
+                                            real_trained=not args.no_baselines, **_crf_params(args))
+        else:
+            report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by,
+                                    feature_set=args.features, label_map=label_map, skip_invalid=args.skip_invalid,
+                                    random_state=args.seed, baselines=not args.no_baselines,
+                                    representation=args.representation, feature_map=_feature_map(args),
+                                    **_crf_params(args))
     except (KbrecError, ValueError) as exc:
         print(f"kbrec cv: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -222,11 +264,16 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                                    "ontology and sets aside those the sensor defines differently (said on stderr).",
                        epilog=eval_epilog + "examples:\n  kbrec eval office.npz --scenes test.jsonl --plots report/\n"
                               "  kbrec eval home --train-synthetic 1500 --scenes objects.jsonl --json\n"
-                              "  kbrec eval office.npz --scenes nyu.json --label-map nyu-to-office.json --skip-invalid")
+                              "  kbrec eval office.npz --scenes nyu.json --label-map nyu-to-office.json --skip-invalid\n"
+                              "  kbrec eval home --refine-on dev.jsonl --train-synthetic 1500 --scenes test.jsonl")
     p.add_argument("target", metavar="MODEL|ONTOLOGY", help="a model file (.npz), or an ontology to train on first")
     p.add_argument("--scenes", required=True, metavar="FILE", help="labelled scene file to evaluate on")
     p.add_argument("--ontology", metavar="FILE", help="the model's ontology, when it is not a shipped domain")
     p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="synthetic training scenes (default: 1500)")
+    p.add_argument("--refine-on", metavar="DEV.jsonl", help="refine the ontology on these labelled scenes first (kbrec refine), "
+                   "then synthesise and train; prints beside it the CRF trained on DEV's real objects")
+    p.add_argument("--prior-weight", type=float, default=10.0, metavar="W", help="with --refine-on: samples a "
+                   "knowledge-elicited value counts as (default: 10)")
     p.add_argument("--seed", type=int, default=0, help="seed for the synthetic training scenes (default: 0)")
     p.add_argument("--features", metavar="SET", help="feature set when training from an ontology (default: the domain's)")
     p.add_argument("--label-map", metavar="FILE", help='JSON object mapping your labels to classes, null to leave unscored')
@@ -246,7 +293,8 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                                    "kbrec's local recogniser and scikit-learn's RandomForest.",
                        epilog=eval_epilog + "examples:\n"
                               "  kbrec cv --scenes ../shared/data/robot-at-home/objects-dev.jsonl --folds 5 --group-by room\n"
-                              "  kbrec cv --scenes uma-offices.jsonl --folds 5 --group-by office --features '#1'")
+                              "  kbrec cv --scenes uma-offices.jsonl --folds 5 --group-by office --features '#1'\n"
+                              "  kbrec cv --scenes ../shared/data/robot-at-home/objects-dev.jsonl --group-by room --refine")
     p.add_argument("--scenes", required=True, metavar="FILE", help="labelled scene file")
     p.add_argument("--folds", type=int, default=5, help="number of folds (default: 5)")
     p.add_argument("--group-by", metavar="KEY", help="scene metadata field whose scenes must share a fold")
@@ -254,6 +302,13 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--features", metavar="SET", help="feature set (default: the domain's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the CRF's validation folds (default: 0)")
     p.add_argument("--no-baselines", action="store_true", help="skip the no-context baselines (twice as fast)")
+    p.add_argument("--refine", action="store_true", help="the published comparison: in each fold refine the ontology on "
+                   "the training folds, train on its synthetic scenes only, test on the held-out fold; beside it the "
+                   "CRF trained on the same folds' real objects")
+    p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="with --refine: synthetic training "
+                   "scenes per fold (default: 1500)")
+    p.add_argument("--prior-weight", type=float, default=10.0, metavar="W", help="with --refine: samples a "
+                   "knowledge-elicited value counts as (default: 10)")
     p.add_argument("--label-map", metavar="FILE", help="JSON object mapping your labels to classes")
     p.add_argument("--feature-map", metavar="FILE", help="JSON map of the file's feature names and scales to the ontology's")
     p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes instead of stopping")

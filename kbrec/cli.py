@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     from kbrec._cli_learn import add_learning_commands
 
     add_learning_commands(sub)
+    from kbrec._cli_refine import add_refine_command
+
+    add_refine_command(sub)
     from kbrec._cli_perception import add_perception_commands
 
     add_perception_commands(sub)

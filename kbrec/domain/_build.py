@@ -37,6 +37,11 @@ _SINGLE_CLASS_ANNOTATIONS = {"occurrence": "frequencyOfOccurrence", "repetition"
 DEFAULT_CONTEXT_NEIGHBOURS = 24  # a bound on cost, not knowledge: used when a domain does not state its own
 
 
+def _count(value: object) -> int:
+    """A kbrec:sampleCount as an int (0 where absent or not a count)."""
+    return int(value) if isinstance(value, int) and not isinstance(value, bool) and value > 0 else 0
+
+
 def _is_number(value: object) -> bool:
     """A finite int or float: NaN, infinities and integers beyond the float range are not (``"1e400"^^xsd:double``)."""
     if isinstance(value, float):
@@ -135,7 +140,7 @@ class _Builder:
                     value = None
                 bounds[key] = float(value) if value is not None else None
             result[iri] = TypicalProperty(iri, local_name(iri), str(row["label"] or local_name(iri)), str(row["unit"] or ""),
-                                          bounds["deviationScale"], bounds["minimum"], bounds["maximum"])
+                                          bounds["deviationScale"], bounds["minimum"], bounds["maximum"], bool(row["logScale"]))
         return result
 
     def relation_properties(self) -> tuple[RelationProperty, ...]:
@@ -191,10 +196,16 @@ class _Builder:
                 if row["repetition"] is not None:
                     r = self.check_value(table, row["repetition"], f"class {self.where(iri)}", "frequencyOfRepetition")
                     repetition = r.occurrence_probability if r else 0.0
+                # exact probabilities (kbrec refine) override the qualitative values
+                occurs = self.exact(row["occurrenceProbability"], f"class {self.where(iri)}: kbrec:probabilityOfOccurrence", 0.0, 1.0)
+                repeats = self.exact(row["repetitionProbability"], f"class {self.where(iri)}: kbrec:probabilityOfRepetition", 0.0, 1.0)
+                probability = probability if occurs is None else occurs
+                repetition = repetition if repeats is None else repeats
             out.append(ObjectClass(iri, local_name(iri), str(row["label"] or local_name(iri)),
                                    tuple(parents[iri]),
                                    str(row["comment"] or ""), leaf, occurrence, probability, max_instances, repetition,
-                                   local_name(str(row["shape"])) if row["shape"] else "boxShape"))
+                                   local_name(str(row["shape"])) if row["shape"] else "boxShape",
+                                   _count(row["occurrenceSamples"]), _count(row["repetitionSamples"])))
         return out
 
     def typical_values(self, known: set[str], props: dict[str, TypicalProperty], table: dict[str, QualitativeValue]) -> list[TypicalValue]:
@@ -232,8 +243,27 @@ class _Builder:
                              f"{info.unit or ''} (kbrec:minimumValue / kbrec:maximumValue in core.owl); check the "
                              "number and its unit")
                 continue
-            out.append(TypicalValue(cls, prop, mean, q.iri, info.std(mean, q.deviation_factor)))
+            std, log_std = info.std(mean, q.deviation_factor), None
+            exact = self.exact(row["standardDeviation"], f"{what}: kbrec:standardDeviation", 0.0, math.inf)
+            gsd = self.exact(row["geometricStandardDeviation"], f"{what}: kbrec:geometricStandardDeviation", 1.0, math.inf)
+            if exact is not None:
+                std = exact
+            if gsd is not None:
+                if mean <= 0:
+                    self.problem(f"{what}: a kbrec:geometricStandardDeviation needs a positive typical value, got {mean:g}")
+                    continue
+                std, log_std = mean * (gsd - 1.0), math.log(gsd)
+            out.append(TypicalValue(cls, prop, mean, q.iri, std, log_std, _count(row["samples"])))
         return out
+
+    def exact(self, value: object, what: str, lo: float, hi: float) -> float | None:
+        """An exact number that kbrec refine writes beside a qualitative value, checked to lie in [lo, hi]."""
+        if value is None:
+            return None
+        if not _is_number(value) or not lo <= float(value) <= hi:  # type: ignore[arg-type]
+            self.problem(f"{what} must be a number in [{lo:g}, {hi:g}], got {value!r}")
+            return None
+        return float(value)  # type: ignore[arg-type]
 
     def relations(self, known: set[str], table: dict[str, QualitativeValue]) -> list[Relation]:
         out = []
@@ -246,8 +276,10 @@ class _Builder:
                 self.problem(f"{what}: {local_name(target)} is not a class of this domain")
                 continue
             q = self.check_value(table, row["frequency"], what, "frequency")
+            exact = self.exact(row["probability"], f"{what}: kbrec:probabilityOfRelation", 0.0, 1.0)
             if q is not None:
-                out.append(Relation(subject, prop, target, q.iri, q.relation_probability))
+                out.append(Relation(subject, prop, target, q.iri, q.relation_probability if exact is None else exact,
+                                    _count(row["samples"])))
         return out
 
     def features(self) -> list[Feature]:

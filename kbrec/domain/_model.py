@@ -49,7 +49,8 @@ class QualitativeValue:
 
 @dataclass(frozen=True, slots=True)
 class TypicalProperty:
-    """A typical-value property (``kbrec:hasArea`` ...) with its unit, deviation scale and bounds."""
+    """A typical-value property (``kbrec:hasArea`` ...) with its unit, deviation scale and bounds; ``log_scale``: its
+    values are positive and scale-free (``kbrec:logScale``)."""
 
     iri: str
     name: str
@@ -58,6 +59,7 @@ class TypicalProperty:
     deviation_scale: float | None
     minimum: float | None
     maximum: float | None
+    log_scale: bool = False
 
     def std(self, mean: float, deviation_factor: float) -> float:
         """Standard deviation for a typical value: factor x scale, or factor x |mean| without a scale."""
@@ -78,13 +80,20 @@ class RelationProperty:
 
 @dataclass(frozen=True, slots=True)
 class TypicalValue:
-    """``class SubClassOf property value mean``, annotated with a variability that gives ``std``."""
+    """``class SubClassOf property value mean``, annotated with a variability that gives ``std``.
+
+    ``log_std`` is set where the axiom states an exact ``kbrec:geometricStandardDeviation`` (``ln`` of it): the value is
+    then log-normal with median ``mean``, and ``std = mean * (gsd - 1)`` keeps the same spread on a log scale. An exact
+    ``kbrec:standardDeviation`` sets ``std`` itself. ``samples``: how many labelled objects kbrec refine estimated the
+    value from (0 for a knowledge-elicited one)."""
 
     class_iri: str
     property_iri: str
     mean: float
     variability: str
     std: float
+    log_std: float | None = None
+    samples: int = 0
 
     @property
     def property_name(self) -> str:
@@ -93,13 +102,15 @@ class TypicalValue:
 
 @dataclass(frozen=True, slots=True)
 class Relation:
-    """``subject SubClassOf property some object``, annotated with how often it holds."""
+    """``subject SubClassOf property some object``, annotated with how often it holds; ``samples``: how many labelled
+    objects kbrec refine estimated ``probability`` from (0 for a knowledge-elicited one)."""
 
     subject_iri: str
     property_iri: str
     object_iri: str
     frequency: str
     probability: float
+    samples: int = 0
 
     @property
     def property_name(self) -> str:
@@ -121,6 +132,8 @@ class ObjectClass:
     max_instances: int = 1
     repetition_probability: float = 0.0
     shape_model: str = "boxShape"
+    occurrence_samples: int = 0
+    repetition_samples: int = 0
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,6 +12,9 @@ reads every real wall as something else. So, for a whole file, each measured fea
   leave-one-out Gaussian kernel density, which favours M0, so a feature is kept only when the ontology does
   better than the data's own shape).
 
+A feature whose class values ``kbrec refine`` estimated from labelled sensor data (``kbrec:sampleCount``) is in the
+sensor's definition by construction and is not screened.
+
 When M0 explains the file's values better (the log Bayes factor per object is below 0), the feature is set aside:
 the model recognises without it, as it learned to (synthetic training hides measured features at random), and the
 report says so, with what to do: map the feature (``--feature-map``) or fit the ontology to the sensor
@@ -45,8 +48,12 @@ class FeatureScreen:
     objects: int
     log_bayes_factor: float | None   # per object; None when there were too few objects to test
     set_aside: bool
+    fitted: bool = False             # the classes' values of it were estimated from sensor data (kbrec refine)
 
     def note(self) -> str:
+        if self.fitted:
+            return (f"measured feature {self.feature!r}: the ontology's values of it were fitted to labelled sensor "
+                    "data (kbrec refine); used as the sensor defines it, untested")
         if self.objects == 0:
             return (f"measured feature {self.feature!r}: no object carries it; recognised without it (the model "
                     "learned what its absence means)")
@@ -114,11 +121,16 @@ def screen_measured(model, extractor: FeatureExtractor, batch: SceneBatch) -> tu
     if cv is None:
         return [], batch
     screened = set(cv.columns.tolist())
+    # a property whose class values kbrec refine estimated from labelled sensor data is in the sensor's definition
+    fitted = {tv.property_iri for tv in extractor.domain.typical_values if tv.samples > 0}
     final: dict[str, FeatureScreen] = {}
     for f in extractor.unary_features:
         values = batch.measured.get(f.name)
         if f.measured and (values is None or not np.isfinite(values).any()):
             final[f.name] = FeatureScreen(feature=f.name, objects=0, log_bayes_factor=None, set_aside=False)
+        elif f.measured and f.property_iri in fitted:
+            objects = int(np.isfinite(values).sum())
+            final[f.name] = FeatureScreen(feature=f.name, objects=objects, log_bayes_factor=None, set_aside=False, fitted=True)
     candidates = [j for j, f in enumerate(extractor.unary_features) if f.measured and j in screened
                   and f.name not in final]
     aside: list[str] = []

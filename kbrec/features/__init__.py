@@ -2,7 +2,7 @@
 
 from kbrec.features import _computations  # noqa: F401  (registers the computations)
 from kbrec.features._edges import context_edges
-from kbrec.features._extract import FeatureExtractor, GraphFeatures
+from kbrec.features._extract import FeatureExtractor, GraphFeatures, unary_values
 from kbrec.features._registry import PAIRWISE, UNARY, FeatureContext
 
-__all__ = ["FeatureContext", "FeatureExtractor", "GraphFeatures", "PAIRWISE", "UNARY", "context_edges"]
+__all__ = ["FeatureContext", "FeatureExtractor", "GraphFeatures", "PAIRWISE", "UNARY", "context_edges", "unary_values"]

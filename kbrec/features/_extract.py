@@ -13,7 +13,21 @@ from kbrec.features._registry import PAIRWISE, UNARY, FeatureContext
 from kbrec.features._shaping import REPRESENTATIONS, ClassValueModel, log_shaped
 from kbrec.scenes import SceneBatch
 
-__all__ = ["GraphFeatures", "FeatureExtractor"]
+__all__ = ["GraphFeatures", "FeatureExtractor", "unary_values"]
+
+
+def unary_values(batch: SceneBatch, features: tuple[Feature, ...], context: FeatureContext) -> NDArray[np.float64]:
+    """Unshaped values of unary ``features`` per node, shape (n_nodes, len(features)): a value the scene file gives
+    under the feature's name wins over the computation; neither gives NaN (missing)."""
+    out = np.full((batch.n_nodes, len(features)), np.nan)
+    for k, f in enumerate(features):
+        given = batch.measured.get(f.name)
+        if f.computation is not None:
+            out[:, k] = UNARY[f.computation](context)
+        if given is not None:
+            has = np.isfinite(given)
+            out[has, k] = given[has]
+    return out
 
 
 @dataclass(frozen=True)
@@ -127,16 +141,7 @@ class FeatureExtractor:
 
     def unary(self, batch: SceneBatch, context: FeatureContext | None = None) -> NDArray[np.float64]:
         """Node feature matrix, shape (n_nodes, n_unary)."""
-        ctx = context or self.context(batch)
-        out = np.full((batch.n_nodes, len(self.unary_features)), np.nan)
-        for k, f in enumerate(self.unary_features):
-            given = batch.measured.get(f.name)
-            if f.computation is not None:
-                out[:, k] = UNARY[f.computation](ctx)
-            if given is not None:
-                has = np.isfinite(given)
-                out[has, k] = given[has]
-        return out
+        return unary_values(batch, self.unary_features, context or self.context(batch))
 
     def pairwise(self, batch: SceneBatch, edges: NDArray[np.int64], context: FeatureContext | None = None) -> NDArray[np.float64]:
         """Edge feature matrix, shape (n_edges, n_pairwise), for pairs (i, j) in ``edges``."""

@@ -55,6 +55,15 @@ class KBREC(DefinedNamespace):
     rootClass: URIRef
     supportClass: URIRef
     correspondsToProperty: URIRef
+    # annotation properties kbrec refine writes
+    standardDeviation: URIRef
+    geometricStandardDeviation: URIRef
+    probabilityOfRelation: URIRef
+    probabilityOfOccurrence: URIRef
+    probabilityOfRepetition: URIRef
+    sampleCount: URIRef
+    previousValue: URIRef
+    refinementPriorWeight: URIRef
     # object properties
     computedBy: URIRef
     hasClassProbability: URIRef

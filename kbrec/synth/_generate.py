@@ -27,12 +27,13 @@ from kbrec.domain import DomainModel
 from kbrec.features import context_edges
 from kbrec.geometry import Primitives, Supports, gap_axes, gap_from_axes, radius_along, rectangle_polygon, rotation_z, tilted_frames
 from kbrec.scenes import SceneBatch
-from kbrec.synth._plan import INVERSE, PRIORITY, GenerationPlan, compile_plan
+from kbrec.synth._plan import INVERSE, PRIORITY, GenerationPlan, ValueSpec, compile_plan
 
 __all__ = ["SceneGenerator", "SampledRelations", "generate_scenes", "truncated_normal"]
 
 _MIN_EXTENT = 1e-3  # metres: no synthetic box is thinner than a millimetre (patches keep a zero normal extent)
 _UP = np.array([0.0, 0.0, 1.0])
+_THINNER = 0.98  # a box's thickness at most this share of its width: its biggest face is unambiguous
 
 
 def truncated_normal(rng: np.random.Generator, mean: float, std: float, lo: float, hi: float, size: int) -> NDArray[np.float64]:
@@ -42,6 +43,16 @@ def truncated_normal(rng: np.random.Generator, mean: float, std: float, lo: floa
     a, b = ndtr((lo - mean) / std), ndtr((hi - mean) / std)
     u = a + rng.random(size) * (b - a)
     return np.clip(mean + std * ndtri(np.clip(u, 1e-300, 1 - 1e-16)), lo, hi)
+
+
+def sample_value(rng: np.random.Generator, spec: ValueSpec, size: int) -> NDArray[np.float64]:
+    """Draws of one typical value: truncated normal, or truncated log-normal where the axiom gives an exact geometric
+    deviation (the logarithm is normal around ``log(mean)``, truncated to the logarithms of the bounds)."""
+    if spec.log_std is None:
+        return truncated_normal(rng, spec.mean, spec.std, spec.lo, spec.hi, size)
+    lo = np.log(spec.lo) if spec.lo > 0 else -np.inf
+    hi = np.log(spec.hi) if np.isfinite(spec.hi) else np.inf
+    return np.exp(truncated_normal(rng, float(np.log(spec.mean)), spec.log_std, lo, hi, size))
 
 
 @dataclass(frozen=True)
@@ -90,7 +101,7 @@ class _Block:
 
             def draw(prop: str, default: float) -> NDArray[np.float64]:
                 v = spec.get(prop)
-                return np.full(n, default) if v is None else truncated_normal(rng, v.mean, v.std, v.lo, v.hi, n)
+                return np.full(n, default) if v is None else sample_value(rng, v, n)
 
             yaw = rng.uniform(0.0, 2 * np.pi, n)
             shape = plan.shape[c]
@@ -103,7 +114,10 @@ class _Block:
                 area = draw("hasArea" if shape == "patch" else "hasBiggestArea", 0.1)
                 elong = np.maximum(draw("hasElongation", 1.0), 1.0)
                 e1, e2 = np.sqrt(area * elong), np.sqrt(area / elong)
-                e3 = np.zeros(n) if shape == "patch" else np.clip(draw("hasSize", 0.01) / np.maximum(area, 1e-9), _MIN_EXTENT, e2)
+                # the thickness is at most just under the width, so that the sampled face stays the biggest one and
+                # the orientation drawn for it is the one measured (a tie would let the measurement pick another face)
+                e3 = np.zeros(n) if shape == "patch" else np.clip(draw("hasSize", 0.01) / np.maximum(area, 1e-9), _MIN_EXTENT,
+                                                                   np.maximum(e2 * _THINNER, _MIN_EXTENT))
                 self.extents[:, s] = np.stack([np.maximum(e1, _MIN_EXTENT), np.maximum(e2, _MIN_EXTENT), e3], axis=1)
                 self.axes[:, s] = tilted_frames(yaw, draw("hasOrientation", 0.0))
             if "hasCentroidHeight" in spec:
@@ -124,7 +138,7 @@ class _Block:
 
         def draw(prop: str, default: float) -> NDArray[np.float64]:
             v = spec.get(prop)
-            return np.full(n, default) if v is None else truncated_normal(rng, v.mean, v.std, v.lo, v.hi, n)
+            return np.full(n, default) if v is None else sample_value(rng, v, n)
 
         a, b = draw("hasLength", 1.0), draw("hasWidth", 1.0)
         length, width = np.maximum(np.maximum(a, b), 0.2), np.maximum(np.minimum(a, b), 0.2)

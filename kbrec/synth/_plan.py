@@ -9,7 +9,7 @@ import numpy as np
 from kbrec._errors import KbrecError
 from kbrec.domain import DomainModel, local_name
 
-__all__ = ["GenerationPlan", "ValueSpec", "RelationSpec", "SynthesisError", "compile_plan", "RELATION_KINDS"]
+__all__ = ["GenerationPlan", "ValueSpec", "RelationSpec", "SynthesisError", "compile_plan", "relation_kind", "RELATION_KINDS"]
 
 # How each relation property places its subject; user relations that are sub-properties of these behave alike.
 RELATION_KINDS = {"isOn": "on", "isUnder": "under", "isNearTo": "near", "isLeftOf": "left", "isRightOf": "right",
@@ -26,12 +26,14 @@ class SynthesisError(KbrecError, ValueError):
 
 @dataclass(frozen=True)
 class ValueSpec:
-    """A truncated Gaussian N(mean, std) on [lo, hi] for one typical value."""
+    """A truncated Gaussian N(mean, std) on [lo, hi] for one typical value; with ``log_std`` (an exact geometric
+    deviation) a log-normal with median ``mean`` and that deviation of the logarithm, truncated alike."""
 
     mean: float
     std: float
     lo: float
     hi: float
+    log_std: float | None = None
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,12 @@ class GenerationPlan:
     contact_tolerance: float
 
 
+def relation_kind(property_iri: str) -> str | None:
+    """How a relation property places its subject (on, under, near, left, right, behind, front), None if kbrec
+    cannot place it."""
+    return RELATION_KINDS.get(local_name(property_iri))
+
+
 def _spec(domain: DomainModel, class_iri: str) -> dict[str, ValueSpec]:
     props = {p.iri: p for p in domain.properties}
     out = {}
@@ -71,7 +79,7 @@ def _spec(domain: DomainModel, class_iri: str) -> dict[str, ValueSpec]:
         info = props[prop]
         lo = info.minimum if info.minimum is not None else -np.inf
         hi = info.maximum if info.maximum is not None else np.inf
-        out[local_name(prop)] = ValueSpec(tv.mean, tv.std, lo, hi)
+        out[local_name(prop)] = ValueSpec(tv.mean, tv.std, lo, hi, tv.log_std)
     return out
 
 
@@ -106,12 +114,9 @@ def compile_plan(domain: DomainModel) -> GenerationPlan:
     if problems:
         raise SynthesisError(f"{domain.source}: cannot synthesise scenes:\n" + "\n".join(f"  - {p}" for p in problems))
 
-    kinds = {}
-    for rp in domain.relation_properties:
-        kinds[rp.iri] = RELATION_KINDS.get(rp.name)
     relations = []
     for r in domain.relations:
-        kind = kinds.get(r.property_iri) or RELATION_KINDS.get(local_name(r.property_iri))
+        kind = relation_kind(r.property_iri)
         subjects = [k for k, c in enumerate(classes) if r.subject_iri in domain.ancestors(c.iri)]
         targets = [k for k, c in enumerate(classes) if r.object_iri in domain.ancestors(c.iri)]
         if kind is None or not subjects or not targets or r.probability <= 0:

@@ -1,0 +1,160 @@
+"""What a refinement changed and why, for the engineer who reviews it: a table (Markdown and JSON) and per class a
+PNG of the data's histogram against the old and the new typical distributions."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)  # noqa: E402 - files only, no screen
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from kbrec._atomic import atomic_write  # noqa: E402
+from kbrec._errors import KbrecError  # noqa: E402
+from kbrec.domain import local_name  # noqa: E402
+from kbrec.refinement._estimate import Refinement, ValueChange  # noqa: E402
+
+__all__ = ["refinement_table", "write_report"]
+
+
+def _deviation(std: float, gsd: float | None) -> str:
+    return f"x/ {gsd:.3g}" if gsd is not None else f"± {std:.3g}"
+
+
+def refinement_table(refinement: Refinement) -> dict[str, Any]:
+    """Every change as plain data (the JSON report): typical values by how far they moved, relations, occurrences."""
+    values = []
+    for c in sorted(refinement.values, key=lambda c: -c.shift):
+        old_gsd = math.exp(c.old.log_std) if c.old.log_std is not None else None
+        values.append({"class": c.class_name, "property": c.property_name, "unit": c.unit, "samples": c.n,
+                       "old": {"value": c.old.mean, "std": c.old.std, "geometric_std": old_gsd,
+                               "variability": local_name(c.old.variability)},
+                       "data": {"median": math.exp(c.location) if c.log_scale else c.location,
+                                "spread": c.spread, "log_scale": c.log_scale},
+                       "new": {"value": c.mean, "std": c.std, "variability": local_name(c.variability),
+                               "exact_std": c.exact_std, "geometric_std": c.exact_gsd},
+                       "shift_in_old_deviations": round(c.shift, 3)})
+    relations = [{"subject": local_name(r.subject_iri), "relation": local_name(r.property_iri), "object": local_name(r.object_iri),
+                  "held": r.hits, "of": r.n, "old": {"frequency": local_name(r.old_frequency), "probability": r.old_probability},
+                  "new": {"frequency": local_name(r.frequency), "probability": r.probability, "exact": r.exact}}
+                 for r in refinement.relations]
+    occurrences = [{"class": local_name(o.class_iri), "scenes": o.n, "present": o.present,
+                    "old": {"occurrence": o.old_occurrence_probability, "max_instances": o.old_max_instances,
+                            "repetition": o.old_repetition_probability},
+                    "new": {"occurrence": o.occurrence_probability, "frequency": local_name(o.occurrence),
+                            "max_instances": o.max_instances, "repetition": o.repetition_probability}}
+                   for o in refinement.occurrences]
+    return {"ontology": refinement.domain.ontology_iri, "version": refinement.domain.version_iri,
+            "scenes": refinement.n_scenes, "labelled_objects": refinement.n_objects,
+            "prior_weight": refinement.prior_weight, "typical_values": values, "relations": relations,
+            "occurrences": occurrences}
+
+
+def _markdown(refinement: Refinement, table: dict[str, Any]) -> str:
+    lines = [f"# Refinement of {refinement.domain.name}", "",
+             f"From {refinement.n_objects} labelled objects in {refinement.n_scenes} scenes; a knowledge-elicited value "
+             f"counts as {refinement.prior_weight:g} samples. Shift: how far a typical value moved, in its old "
+             "deviations (on a log scale for log-scale properties).", "",
+             "## Typical values (largest changes first)", "",
+             "| class | property | samples | old | data (median, spread) | new | shift |", "|---|---|---:|---|---|---|---:|"]
+    for c in sorted(refinement.values, key=lambda c: -c.shift):
+        old_gsd = math.exp(c.old.log_std) if c.old.log_std is not None else None
+        data = f"{math.exp(c.location):.4g} x/ {math.exp(c.spread):.3g}" if c.log_scale else f"{c.location:.4g} ± {c.spread:.3g}"
+        exact = " (exact)" if c.exact_std is not None or c.exact_gsd is not None else ""
+        lines.append(f"| {c.class_name} | {c.property_name} | {c.n} | {c.old.mean:.4g} {_deviation(c.old.std, old_gsd)} "
+                     f"({local_name(c.old.variability)}) | {data} {c.unit} | {c.mean:.4g} {_deviation(c.std, c.exact_gsd)} "
+                     f"({local_name(c.variability)}{exact}) | {c.shift:.1f} |")
+    lines += ["", "## Relations", "", "| relation | held | old | new |", "|---|---:|---|---|"]
+    for r in table["relations"]:
+        new = r["new"]
+        lines.append(f"| {r['subject']} {r['relation']} {r['object']} | {r['held']} of {r['of']} | {r['old']['frequency']} "
+                     f"({r['old']['probability']:.2f}) | {new['frequency']} ({new['probability']:.2f}"
+                     f"{', exact' if new['exact'] is not None else ''}) |")
+    lines += ["", "## Occurrence", "", "| class | in scenes | old p (max) | new p (max) | repetition old → new |",
+              "|---|---:|---|---|---|"]
+    for o in table["occurrences"]:
+        lines.append(f"| {o['class']} | {o['present']} of {o['scenes']} | {o['old']['occurrence']:.2f} ({o['old']['max_instances']}) "
+                     f"| {o['new']['occurrence']:.2f} ({o['new']['max_instances']}) | {o['old']['repetition']:.2f} → "
+                     f"{o['new']['repetition']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def _density(x: np.ndarray, mean: float, std: float, log_std: float | None) -> np.ndarray:
+    """The generator's density of a typical value at ``x`` (normal, or log-normal with an exact geometric deviation)."""
+    if log_std is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (np.log(np.maximum(x, 1e-300)) - math.log(mean)) / log_std
+            return np.where(x > 0, np.exp(-0.5 * z * z) / (x * log_std * math.sqrt(2 * math.pi)), 0.0)
+    std = max(std, 1e-12)
+    return np.exp(-0.5 * ((x - mean) / std) ** 2) / (std * math.sqrt(2 * math.pi))
+
+
+def _log10_density(y: np.ndarray, mean: float, std: float, log_std: float | None) -> np.ndarray:
+    """The same density per unit of ``log10(x)`` at ``y = log10(x)`` (what a histogram on a log axis shows)."""
+    x = 10.0 ** y
+    return _density(x, mean, std, log_std) * x * math.log(10.0)
+
+
+def _plot_class(name: str, changes: list[ValueChange], path: Path) -> None:
+    cols = min(3, len(changes))
+    rows = math.ceil(len(changes) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    for ax in axes.flat[len(changes):]:
+        ax.set_visible(False)
+    for ax, c in zip(axes.flat, changes):
+        data = c.values
+        new_log = math.log(c.exact_gsd) if c.exact_gsd is not None else None
+        if c.log_scale:  # histogram and densities per unit of log10 of the value
+            y = np.log10(data)
+            lo = math.log10(min(data.min(), c.old.mean, c.mean)) - 0.5
+            hi = math.log10(max(data.max(), c.old.mean, c.mean)) + 0.5
+            grid = np.linspace(lo, hi, 300)
+            ax.hist(y, bins=25, range=(lo, hi), density=True, color="0.75", label=f"data (n={c.n})")
+            old, new = _log10_density(grid, c.old.mean, c.old.std, c.old.log_std), _log10_density(grid, c.mean, c.std, new_log)
+            ax.set_xlabel(f"log10 of the value ({c.unit})" if c.unit else "log10 of the value", fontsize=8)
+        else:
+            spread = max(c.old.std, c.std, 1e-6)
+            lo = min(data.min(), c.old.mean - 3 * c.old.std, c.mean - 3 * spread)
+            hi = max(data.max(), c.old.mean + 3 * c.old.std, c.mean + 3 * spread)
+            grid = np.linspace(lo, hi, 300)
+            ax.hist(data, bins=25, range=(lo, hi), density=True, color="0.75", label=f"data (n={c.n})")
+            old, new = _density(grid, c.old.mean, c.old.std, c.old.log_std), _density(grid, c.mean, c.std, new_log)
+            ax.set_xlabel(c.unit, fontsize=8)
+        ax.plot(grid, old, color="tab:red", ls="--", label="old")
+        ax.plot(grid, new, color="tab:blue", label="refined")
+        ax.set_title(c.property_name, fontsize=9)
+        ax.set_yticks([])
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{name}: labelled data against the old and the refined typical values", fontsize=10)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=80)
+    plt.close(fig)
+
+
+def write_report(refinement: Refinement, folder: str | Path, *, plots: bool = True) -> list[Path]:
+    """Write ``refinement.md``, ``refinement.json`` and, with ``plots``, ``<Class>.png`` per refined class into
+    ``folder``; the paths written."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise KbrecError(f"{folder}: exists and is not a folder; give --report a folder to write the report into")
+    folder.mkdir(parents=True, exist_ok=True)
+    table = refinement_table(refinement)
+    written = []
+    for name, text in (("refinement.json", json.dumps(table, indent=2) + "\n"), ("refinement.md", _markdown(refinement, table))):
+        with atomic_write(folder / name, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        written.append(folder / name)
+    if plots:
+        by_class: dict[str, list[ValueChange]] = {}
+        for c in refinement.values:
+            by_class.setdefault(c.class_name, []).append(c)
+        for name, changes in sorted(by_class.items()):
+            written.append(folder / f"{name}.png")
+            _plot_class(name, changes, written[-1])
+    return written

@@ -1,0 +1,235 @@
+"""kbrec refine: typical values, relations and occurrences fitted to labelled scenes, written as a reviewable ontology.
+
+The labelled data are synthetic home scenes whose walls a "sensor" measures its own way (planarity about 0.3, where
+the ontology says 0.95): refinement must find that, leave what the data do not show alone, and write a file that
+validates and loads back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rdflib import Graph, Literal, URIRef
+from rdflib.namespace import OWL, RDF
+
+from kbrec import load_domain
+from kbrec._resources import ontologies_dir
+from kbrec.cli import main
+from kbrec.domain import local_name
+from kbrec.refinement import estimate_refinement, refined_graph, write_refined
+from kbrec.refinement._statistics import pool_normal, pool_probability, robust_location_spread
+from kbrec.scenes import make_header, write_scenes
+from kbrec.synth import SceneGenerator, generate_scenes
+
+K = "https://w3id.org/kbrec/ontologies/core#"
+PROV = "http://www.w3.org/ns/prov#"
+
+
+@pytest.fixture(scope="module")
+def home():
+    return load_domain("home")
+
+
+@pytest.fixture(scope="module")
+def sensor_scenes(home):
+    """60 synthetic home scenes in which every wall's planarity reads 0.3 +- 0.05 (the sensor's own definition)."""
+    batch = generate_scenes(home, 60, random_state=3)
+    rng = np.random.default_rng(0)
+    planarity = batch.measured["planarity"].copy()
+    walls = batch.labels == home.class_names.index("Wall")
+    planarity[walls] = np.clip(rng.normal(0.3, 0.05, walls.sum()), 0, 1)
+    return dataclasses.replace(batch, measured=batch.measured | {"planarity": planarity})
+
+
+def _value(domain, cls: str, prop: str):
+    return domain.typical_values_of(domain.resolve_class(cls).iri)[K + prop]
+
+
+def test_statistics_pool_like_a_conjugate_update() -> None:
+    assert pool_normal(1.0, 0.5, 10, 3.0, 0.1, 0) == (1.0, 0.5)
+    few, _ = pool_normal(1.0, 0.5, 10, 3.0, 0.1, 4)
+    many, spread = pool_normal(1.0, 0.5, 10, 3.0, 0.1, 300)
+    assert 1.0 < few < 2.0 < many < 3.0 and spread < 0.5  # 4 samples move a little, 300 nearly all the way
+    # pooling the same data twice equals pooling it once with twice its count
+    m1, s1 = pool_normal(1.0, 0.5, 10, 3.0, 0.2, 20)
+    assert np.allclose(pool_normal(m1, s1, 30, 3.0, 0.2, 20), pool_normal(1.0, 0.5, 10, 3.0, 0.2, 40))
+    p1 = pool_probability(0.25, 10, 8, 10)
+    assert math.isclose(pool_probability(p1, 20, 8, 10), pool_probability(0.25, 10, 16, 20))
+    centre, spread = robust_location_spread(np.r_[np.full(30, 2.0), 100.0])
+    assert centre == 2.0 and 0 < spread < 10  # one outlier cannot move the median; MAD 0 falls back, not to 0
+
+
+def test_refinement_finds_the_sensors_definition(home, sensor_scenes) -> None:
+    r = estimate_refinement(home, sensor_scenes)
+    wall = next(c for c in r.values if c.class_name == "Wall" and c.property_name == "hasPlanarity")
+    assert wall.n == int((sensor_scenes.labels == home.class_names.index("Wall")).sum()) > 50
+    # the data (0.3) pooled with the ontology's 0.95 worth 10 samples
+    assert wall.old.mean == 0.95 and abs(wall.mean - (10 * 0.95 + wall.n * 0.3) / (10 + wall.n)) < 0.02
+    assert wall.shift > 5 and r.largest(1)[0] is wall
+    # values the data agree with barely move: the centroid height of a wall sampled from the ontology itself
+    height = next(c for c in r.values if c.class_name == "Wall" and c.property_name == "hasCentroidHeight")
+    assert height.shift < 1.0
+
+
+def test_zero_scenes_give_an_equal_ontology(home, tmp_path) -> None:
+    empty = generate_scenes(home, 0)
+    r = estimate_refinement(home, empty)
+    assert (r.values, r.relations, r.occurrences) == ((), (), ())
+    refined = load_domain(write_refined(r, tmp_path / "same.owl"))
+    assert refined.typical_values == home.typical_values
+    assert refined.relations == home.relations and refined.classes == home.classes
+    assert refined.version_iri != home.version_iri  # a new version, derived from the old one
+
+
+def test_a_class_absent_from_the_data_is_untouched(home, sensor_scenes, tmp_path) -> None:
+    bed = home.class_names.index("Bed")
+    labels = np.where(sensor_scenes.labels == bed, -1, sensor_scenes.labels)
+    r = estimate_refinement(home, dataclasses.replace(sensor_scenes, labels=labels))
+    assert not [c for c in r.values if c.class_name == "Bed"]
+    refined = load_domain(write_refined(r, tmp_path / "no-bed.owl"))
+    iri = home.resolve_class("Bed").iri
+    assert refined.typical_values_of(iri) == home.typical_values_of(iri)
+    assert refined.resolve_class("Bed") == home.resolve_class("Bed")
+    assert [x for x in refined.relations if x.subject_iri == iri] == [x for x in home.relations if x.subject_iri == iri]
+
+
+def test_refining_twice_equals_once_with_twice_the_weight(home, sensor_scenes, tmp_path) -> None:
+    """The rule: refining on D twice equals refining once on D counted twice. Typical values agree to the 4
+    significant digits written; deviations and probabilities agree within the qualitative scale's fit tolerance
+    (a refined value that fits a qualitative value is stored as that value)."""
+    once = load_domain(write_refined(estimate_refinement(home, sensor_scenes), tmp_path / "once.owl"))
+    twice = load_domain(write_refined(estimate_refinement(once, sensor_scenes), tmp_path / "twice.owl"))
+    from kbrec.scenes import SceneBatch
+
+    double = load_domain(write_refined(estimate_refinement(home, SceneBatch.concatenate([sensor_scenes, sensor_scenes])),
+                                       tmp_path / "double.owl"))
+    a = {(t.class_iri, t.property_iri): t for t in twice.typical_values}
+    b = {(t.class_iri, t.property_iri): t for t in double.typical_values}
+    assert a.keys() == b.keys()
+    moved = 0
+    for key, t in a.items():
+        assert math.isclose(t.mean, b[key].mean, rel_tol=2e-3, abs_tol=1e-6), key
+        assert b[key].std / 1.6 <= t.std <= b[key].std * 1.6 or abs(t.std - b[key].std) < 1e-3, key
+        assert t.samples == b[key].samples
+        moved += t.samples > 0
+    assert moved > 50
+    for x, y in zip(twice.relations, double.relations):
+        assert abs(x.probability - y.probability) <= 0.11
+
+
+def test_the_file_is_reviewable_with_provenance(home, sensor_scenes, tmp_path) -> None:
+    data = tmp_path / "labelled.jsonl"
+    write_scenes(data, [sensor_scenes], make_header(home.ontology_iri, home.class_names))
+    shipped = ontologies_dir() / "home.owl"
+    before = hashlib.sha256(shipped.read_bytes()).hexdigest()
+    out = tmp_path / "refined" / "home-refined.owl"
+    out.parent.mkdir()
+    assert main(["refine", "home", "--scenes", str(data), "-o", str(out), "--report", str(tmp_path / "report")]) == 0
+    assert hashlib.sha256(shipped.read_bytes()).hexdigest() == before  # the shipped ontology is never changed
+    g = Graph().parse(out, format="xml")
+    onto = URIRef(home.ontology_iri)
+    assert (onto, RDF.type, OWL.Ontology) in g
+    assert (onto, OWL.imports, URIRef("https://w3id.org/kbrec/ontologies/core")) in g
+    derived = set(g.objects(onto, URIRef(PROV + "wasDerivedFrom")))
+    assert URIRef(home.version_iri) in derived and URIRef(data.resolve().as_uri()) in derived
+    assert len(set(g.subjects(URIRef(K + "sampleCount"), None))) > 50
+    previous = {str(v) for v in g.objects(None, URIRef(K + "previousValue"))}
+    assert any(v.startswith("0.95 (kbrec:veryLow") for v in previous)
+    assert (None, URIRef(K + "standardDeviation"), None) in g or (None, URIRef(K + "geometricStandardDeviation"), None) in g
+    # the same class and property IRIs as the original, no new classes
+    original = Graph().parse(shipped, format="xml")
+    assert set(g.subjects(RDF.type, OWL.Class)) - set(original.subjects(RDF.type, OWL.Class)) == set()
+    refined = load_domain(out)
+    assert abs(_value(refined, "Wall", "hasPlanarity").mean - 0.3) < 0.1
+    report = json.loads((tmp_path / "report" / "refinement.json").read_text())
+    assert report["typical_values"][0]["class"] == "Wall" and report["typical_values"][0]["property"] == "hasPlanarity"
+    assert "| Wall | hasPlanarity |" in (tmp_path / "report" / "refinement.md").read_text()
+    assert (tmp_path / "report" / "Wall.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_owlready2_reads_the_refined_file(home, sensor_scenes, tmp_path) -> None:
+    import owlready2
+
+    out = write_refined(estimate_refinement(home, sensor_scenes), tmp_path / "home-refined.owl")
+    world = owlready2.World()
+    owlready2.onto_path.append(str(ontologies_dir()))  # where owlready2 finds the imported core.owl
+    try:
+        onto = world.get_ontology(out.resolve().as_uri()).load()
+    finally:
+        owlready2.onto_path.remove(str(ontologies_dir()))
+    wall = world.search_one(iri=home.resolve_class("Wall").iri)
+    assert wall is not None and onto.imported_ontologies
+    assert any("hasPlanarity" in str(r) for r in wall.is_a)
+
+
+def test_the_refined_file_validates(home, sensor_scenes, tmp_path) -> None:
+    from kbrec.validation import validate
+
+    out = write_refined(estimate_refinement(home, sensor_scenes), tmp_path / "home-refined.owl")
+    result = validate(out, reasoner="owlrl")
+    assert result.conforms, result.format()
+    assert result.domain is not None and result.domain.version_iri != home.version_iri
+
+
+def test_bad_scene_files_give_a_clear_error_and_write_nothing(home, tmp_path, capsys) -> None:
+    out = tmp_path / "never.owl"
+    garbage = tmp_path / "garbage.jsonl"
+    garbage.write_text("this is not a scene file\n")
+    assert main(["refine", "home", "--scenes", str(garbage), "-o", str(out)]) == 2
+    assert "garbage.jsonl" in capsys.readouterr().err and not out.exists()
+    wrong = tmp_path / "wrong-labels.jsonl"
+    batch = generate_scenes(home, 2, random_state=0)
+    write_scenes(wrong, [batch], make_header(home.ontology_iri, home.class_names))
+    text = wrong.read_text().replace('"label":"Wall"', '"label":"Giraffe"')
+    assert "Giraffe" in text
+    wrong.write_text(text)
+    assert main(["refine", "home", "--scenes", str(wrong), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "Giraffe" in err and "Traceback" not in err and not out.exists()
+    assert main(["refine", "home", "--scenes", str(wrong), "-o", str(ontologies_dir() / "home.owl")]) == 2
+
+
+def test_an_exact_geometric_deviation_is_sampled_log_normally(home, sensor_scenes, tmp_path) -> None:
+    r = estimate_refinement(home, sensor_scenes)
+    g = refined_graph(r)
+    # write a wide geometric deviation on the walls' biggest area, by hand as a reviewer would in Protégé
+    wall, prop = URIRef(home.resolve_class("Wall").iri), URIRef(K + "hasBiggestArea")
+    for axiom in g.subjects(OWL.annotatedSource, wall):
+        target = g.value(axiom, OWL.annotatedTarget)
+        if target is not None and (target, OWL.onProperty, prop) in g:
+            g.set((axiom, URIRef(K + "geometricStandardDeviation"), Literal("2.0", datatype=URIRef("http://www.w3.org/2001/XMLSchema#decimal"))))
+    path = tmp_path / "gsd.owl"
+    g.serialize(path, format="xml")
+    (tmp_path / "catalog-v001.xml").write_text((ontologies_dir() / "catalog-v001.xml").read_text().replace(
+        'uri="core.owl"', f'uri="{(ontologies_dir() / "core.owl").as_uri()}"'))
+    domain = load_domain(path)
+    value = _value(domain, "Wall", "hasBiggestArea")
+    assert math.isclose(value.log_std, math.log(2.0))
+    batch = SceneGenerator(domain, random_state=1).sample(3000)
+    from kbrec.features import FeatureContext, unary_values
+
+    area = unary_values(batch, (domain.feature("biggestArea"),), FeatureContext(batch.primitives, batch.scene_of, batch.supports, 0.02))[:, 0]
+    logs = np.log(area[batch.labels == domain.class_names.index("Wall")])
+    assert abs(np.median(logs) - math.log(value.mean)) < 0.1
+    assert abs(np.std(logs) - math.log(2.0)) < 0.1
+    assert local_name(value.variability)  # the qualitative variability stays beside the exact deviation
+
+
+@pytest.mark.parametrize("name", ["office", "home", "tabletop"])
+def test_refining_on_the_domains_own_scenes_moves_little(name: str) -> None:
+    """Scenes sampled from an ontology measure its typical values back: refining on them moves none far. (This
+    found that home's thick boxes, thickness clipped to their width, had their orientation measured on another face.)
+    What still moves are values the boxes cannot honour all at once, such as a chair's volume above its biggest face
+    times its width."""
+    domain = load_domain(name)
+    r = estimate_refinement(domain, generate_scenes(domain, 300, random_state=3))
+    assert len(r.values) > 20
+    assert max(c.shift for c in r.values) < 3.0
+    assert max(c.shift for c in r.values if c.property_name in ("hasOrientation", "hasPlanarity", "hasColorVariation",
+                                                               "hasElongation", "hasLength", "hasWidth", "hasHeight")) < 1.0
