@@ -63,7 +63,7 @@ def add_refine_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("refine", help="fit an ontology's typical values to labelled scenes (a new, reviewable file)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Re-estimate, from labelled scenes, each class's typical values and their deviations\n"
-                                   "(median and MAD, on a log scale for log-scale properties), how often each relation holds\n"
+                                   "(median and interquartile range, on a log scale for log-scale properties), how often each relation holds\n"
                                    "(by the generator's own geometric tests), and how often each class occurs and repeats.\n"
                                    "Each estimate is pooled with the ontology's value, which counts as --prior-weight samples:\n"
                                    "4 labelled objects move a value a little, 300 nearly all the way. Measured features keep\n"

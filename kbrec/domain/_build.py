@@ -253,7 +253,8 @@ class _Builder:
                     self.problem(f"{what}: a kbrec:geometricStandardDeviation needs a positive typical value, got {mean:g}")
                     continue
                 std, log_std = mean * (gsd - 1.0), math.log(gsd)
-            out.append(TypicalValue(cls, prop, mean, q.iri, std, log_std, _count(row["samples"])))
+            weight = self.exact(row["weight"], f"{what}: kbrec:weight", 0.0, math.inf)
+            out.append(TypicalValue(cls, prop, mean, q.iri, std, log_std, _count(row["samples"]), weight or 0.0))
         return out
 
     def exact(self, value: object, what: str, lo: float, hi: float) -> float | None:

@@ -85,7 +85,7 @@ class TypicalValue:
     ``log_std`` is set where the axiom states an exact ``kbrec:geometricStandardDeviation`` (``ln`` of it): the value is
     then log-normal with median ``mean``, and ``std = mean * (gsd - 1)`` keeps the same spread on a log scale. An exact
     ``kbrec:standardDeviation`` sets ``std`` itself. ``samples``: how many labelled objects kbrec refine estimated the
-    value from (0 for a knowledge-elicited one)."""
+    value from (0 for a knowledge-elicited one); ``weight``: how many samples it counts as in the next refinement."""
 
     class_iri: str
     property_iri: str
@@ -94,6 +94,7 @@ class TypicalValue:
     std: float
     log_std: float | None = None
     samples: int = 0
+    weight: float = 0.0
 
     @property
     def property_name(self) -> str:

@@ -62,6 +62,7 @@ class KBREC(DefinedNamespace):
     probabilityOfOccurrence: URIRef
     probabilityOfRepetition: URIRef
     sampleCount: URIRef
+    weight: URIRef
     previousValue: URIRef
     refinementPriorWeight: URIRef
     # object properties

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from kbrec.domain import DomainModel, QualitativeValue, TypicalProperty, TypicalValue, local_name
 from kbrec.features import FeatureContext, unary_values
 from kbrec.geometry import radius_along
-from kbrec.refinement._statistics import pool_normal, pool_probability, robust_location_spread
+from kbrec.refinement._statistics import conflict_weight, pool_normal, pool_probability, robust_location_spread
 from kbrec.scenes import SceneBatch
 from kbrec.synth import relation_holds, relation_kind
 
@@ -58,6 +58,7 @@ class ValueChange:
     exact_std: float | None
     exact_gsd: float | None
     samples: int
+    weight: float
     values: NDArray[np.float64] = field(repr=False)
 
     @property
@@ -198,7 +199,10 @@ def _refine_value(domain: DomainModel, prop: TypicalProperty, old: TypicalValue,
         prior_std = old.log_std if old.log_std is not None else math.log1p(old.std / old.mean)
     else:
         prior_mean, prior_std = old.mean, old.std
-    weight = prior_weight + old.samples
+    if old.samples:  # a value refined before counts as the samples and prior it was pooled from
+        weight = old.weight or prior_weight + old.samples
+    else:
+        weight = conflict_weight(prior_mean, prior_std, prior_weight, location, spread)
     m, s = pool_normal(prior_mean, prior_std, weight, location, spread, len(x))
     lo = prop.minimum if prop.minimum is not None else -math.inf
     hi = prop.maximum if prop.maximum is not None else math.inf
@@ -218,7 +222,7 @@ def _refine_value(domain: DomainModel, prop: TypicalProperty, old: TypicalValue,
     return ValueChange(class_name=class_name, class_iri=old.class_iri, property_iri=old.property_iri, unit=prop.unit,
                        log_scale=log, n=len(x), location=location, spread=spread, old=old, mean=mean, std=std,
                        variability=level.iri, exact_std=exact_std, exact_gsd=exact_gsd, samples=old.samples + len(x),
-                       values=data)
+                       weight=weight + len(x), values=data)
 
 
 def estimate_refinement(domain: DomainModel, batch: SceneBatch, *, prior_weight: float = DEFAULT_PRIOR_WEIGHT) -> Refinement:

@@ -1,15 +1,18 @@
 """The statistics of refinement: robust estimates from labelled data, pooled with the ontology's value as a prior.
 
 A knowledge-elicited typical value with its deviation counts as ``weight`` samples (the prior weight plus every
-sample an earlier refinement used). The data's robust location (median) and spread (1.4826 x the median absolute
-deviation, a consistent estimate of a normal's standard deviation that one outlier cannot move) are pooled with it
-as a normal-inverse-gamma update would pool a mean and a variance:
+sample an earlier refinement used). The data's robust location (median) and spread (the interquartile range / 1.349,
+a consistent estimate of a normal's standard deviation that a few outliers cannot move) are pooled with it as a
+normal-inverse-gamma update would pool a mean and a variance:
 
     location = (w m0 + n x) / (w + n)
     variance = (w s0^2 + n s^2 + w n / (w + n) (x - m0)^2) / (w + n)
 
 so 4 samples move a value a little and 300 move it nearly all the way, and pooling the same data twice equals pooling
-it once with twice its count. Probabilities pool as a beta-binomial: ``(w p0 + hits) / (w + n)``.
+it once with twice its count. A knowledge-elicited value that the data contradict counts for less
+(``conflict_weight``: the expert is believed with heavy tails), and a refined value carries the weight it was
+pooled with into the next refinement (``kbrec:weight``). Probabilities pool as a beta-binomial:
+``(w p0 + hits) / (w + n)``.
 """
 
 from __future__ import annotations
@@ -17,21 +20,39 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["robust_location_spread", "pool_normal", "pool_probability"]
+__all__ = ["robust_location_spread", "pool_normal", "pool_probability", "conflict_weight"]
 
-_MAD_TO_STD = 1.4826          # median absolute deviation of a normal, in standard deviations
+_PRIOR_DOF = 1.0  # degrees of freedom of the heavy-tailed (Student t) belief in a knowledge-elicited value
+
+_IQR_TO_STD = 1.349           # interquartile range of a normal, in standard deviations
 _MEAN_ABS_TO_STD = 1.2533     # mean absolute deviation of a normal, in standard deviations
 
 
 def robust_location_spread(values: NDArray[np.float64]) -> tuple[float, float]:
-    """Median and a robust standard deviation of finite ``values`` (at least one). Where more than half the values
-    are equal (MAD = 0) the mean absolute deviation stands in, so that a spread is 0 only when all values are."""
+    """Median and a robust standard deviation of finite ``values`` (at least one): the interquartile range / 1.349
+    (a normal's standard deviation; a quarter of the values can be gross errors on either side). It is wider than
+    1.4826 MAD where a class's real values have heavy shoulders or two modes (a door measured as its frame or as
+    its leaf), which synthetic training must see. Where the quartiles coincide the mean absolute deviation stands
+    in, so that a spread is 0 only when all values are equal."""
     x = np.asarray(values, dtype=float)
     centre = float(np.median(x))
-    deviation = np.abs(x - centre)
-    mad = float(np.median(deviation))
-    spread = _MAD_TO_STD * mad if mad > 0 else _MEAN_ABS_TO_STD * float(np.mean(deviation))
+    q1, q3 = np.percentile(x, [25, 75])
+    spread = float(q3 - q1) / _IQR_TO_STD
+    if spread <= 0:
+        spread = _MEAN_ABS_TO_STD * float(np.mean(np.abs(x - centre)))
     return centre, spread
+
+
+def conflict_weight(prior_mean: float, prior_std: float, weight: float, mean: float, std: float) -> float:
+    """What a knowledge-elicited value counts as, given how far the data's centre lies from it.
+
+    An expert's value is believed with heavy tails (a Student t prior, one degree of freedom): where the data agree
+    with it it keeps its ``weight``; where they contradict it by ``z`` combined deviations it counts for
+    ``weight * 2 / (1 + z^2)`` (the weight a t distribution gives an observation that far out). A planarity of
+    0.95 +- 0.05 against a sensor's 0.28 +- 0.14 (z = 4.5) then counts as one sample instead of ten, rather than
+    dragging the value off the data and inflating its deviation."""
+    z2 = (mean - prior_mean) ** 2 / max(prior_std**2 + std**2, 1e-300)
+    return float(weight * min(1.0, (_PRIOR_DOF + 1.0) / (_PRIOR_DOF + z2)))
 
 
 def pool_normal(prior_mean: float, prior_std: float, weight: float, mean: float, std: float, n: int) -> tuple[float, float]:

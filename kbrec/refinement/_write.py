@@ -73,6 +73,7 @@ def _apply_value(g: Graph, c: ValueChange) -> None:
         g.set((a, K.variability, URIRef(c.variability)))
         _set_exact(g, a, K.standardDeviation, c.exact_std)
         _set_exact(g, a, K.geometricStandardDeviation, c.exact_gsd)
+        _set_exact(g, a, K.weight, c.weight)
         _annotate(g, a, c.samples, previous)
 
 

@@ -47,7 +47,12 @@ def truncated_normal(rng: np.random.Generator, mean: float, std: float, lo: floa
 
 def sample_value(rng: np.random.Generator, spec: ValueSpec, size: int) -> NDArray[np.float64]:
     """Draws of one typical value: truncated normal, or truncated log-normal where the axiom gives an exact geometric
-    deviation (the logarithm is normal around ``log(mean)``, truncated to the logarithms of the bounds)."""
+    deviation (the logarithm is normal around ``log(mean)``, truncated to the logarithms of the bounds); censored at
+    the bounds instead of truncated for a value estimated from data (see ``ValueSpec``)."""
+    if spec.censored:  # a median estimated from data: values beyond a bound sit at it
+        if spec.log_std is None:
+            return np.clip(rng.normal(spec.mean, spec.std, size), spec.lo, spec.hi)
+        return np.clip(spec.mean * np.exp(rng.normal(0.0, spec.log_std, size)), spec.lo, spec.hi)
     if spec.log_std is None:
         return truncated_normal(rng, spec.mean, spec.std, spec.lo, spec.hi, size)
     lo = np.log(spec.lo) if spec.lo > 0 else -np.inf

@@ -27,13 +27,18 @@ class SynthesisError(KbrecError, ValueError):
 @dataclass(frozen=True)
 class ValueSpec:
     """A truncated Gaussian N(mean, std) on [lo, hi] for one typical value; with ``log_std`` (an exact geometric
-    deviation) a log-normal with median ``mean`` and that deviation of the logarithm, truncated alike."""
+    deviation) a log-normal with median ``mean`` and that deviation of the logarithm, truncated alike.
+
+    ``censored``: the value was estimated from labelled data (``kbrec:sampleCount``), as the data's median; it is then
+    drawn with the values beyond a bound put at the bound, as a sensor reports them (a square footprint's
+    elongation is 1), so that it stays the median, where truncation would push it away from the bound."""
 
     mean: float
     std: float
     lo: float
     hi: float
     log_std: float | None = None
+    censored: bool = False
 
 
 @dataclass(frozen=True)
@@ -79,7 +84,7 @@ def _spec(domain: DomainModel, class_iri: str) -> dict[str, ValueSpec]:
         info = props[prop]
         lo = info.minimum if info.minimum is not None else -np.inf
         hi = info.maximum if info.maximum is not None else np.inf
-        out[local_name(prop)] = ValueSpec(tv.mean, tv.std, lo, hi, tv.log_std)
+        out[local_name(prop)] = ValueSpec(tv.mean, tv.std, lo, hi, tv.log_std, tv.samples > 0)
     return out
 
 

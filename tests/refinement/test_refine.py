@@ -23,7 +23,7 @@ from kbrec._resources import ontologies_dir
 from kbrec.cli import main
 from kbrec.domain import local_name
 from kbrec.refinement import estimate_refinement, refined_graph, write_refined
-from kbrec.refinement._statistics import pool_normal, pool_probability, robust_location_spread
+from kbrec.refinement._statistics import conflict_weight, pool_normal, pool_probability, robust_location_spread
 from kbrec.scenes import make_header, write_scenes
 from kbrec.synth import SceneGenerator, generate_scenes
 
@@ -59,6 +59,9 @@ def test_statistics_pool_like_a_conjugate_update() -> None:
     # pooling the same data twice equals pooling it once with twice its count
     m1, s1 = pool_normal(1.0, 0.5, 10, 3.0, 0.2, 20)
     assert np.allclose(pool_normal(m1, s1, 30, 3.0, 0.2, 20), pool_normal(1.0, 0.5, 10, 3.0, 0.2, 40))
+    # an elicited value the data agree with keeps its weight; one they contradict counts for little
+    assert conflict_weight(1.0, 0.5, 10, 1.2, 0.3) == 10
+    assert conflict_weight(0.95, 0.05, 10, 0.3, 0.14) < 1.0
     p1 = pool_probability(0.25, 10, 8, 10)
     assert math.isclose(pool_probability(p1, 20, 8, 10), pool_probability(0.25, 10, 16, 20))
     centre, spread = robust_location_spread(np.r_[np.full(30, 2.0), 100.0])
@@ -69,8 +72,8 @@ def test_refinement_finds_the_sensors_definition(home, sensor_scenes) -> None:
     r = estimate_refinement(home, sensor_scenes)
     wall = next(c for c in r.values if c.class_name == "Wall" and c.property_name == "hasPlanarity")
     assert wall.n == int((sensor_scenes.labels == home.class_names.index("Wall")).sum()) > 50
-    # the data (0.3) pooled with the ontology's 0.95 worth 10 samples
-    assert wall.old.mean == 0.95 and abs(wall.mean - (10 * 0.95 + wall.n * 0.3) / (10 + wall.n)) < 0.02
+    # the data (0.3) contradict the ontology's 0.95 +- 0.05 by far: the elicited value counts for under one sample
+    assert wall.old.mean == 0.95 and abs(wall.mean - 0.3) < 0.02 and wall.weight - wall.n < 1.0
     assert wall.shift > 5 and r.largest(1)[0] is wall
     # values the data agree with barely move: the centroid height of a wall sampled from the ontology itself
     height = next(c for c in r.values if c.class_name == "Wall" and c.property_name == "hasCentroidHeight")
@@ -100,9 +103,11 @@ def test_a_class_absent_from_the_data_is_untouched(home, sensor_scenes, tmp_path
 
 
 def test_refining_twice_equals_once_with_twice_the_weight(home, sensor_scenes, tmp_path) -> None:
-    """The rule: refining on D twice equals refining once on D counted twice. Typical values agree to the 4
-    significant digits written; deviations and probabilities agree within the qualitative scale's fit tolerance
-    (a refined value that fits a qualitative value is stored as that value)."""
+    """The rule: refining on D twice equals refining once on D counted twice. The pooling is exact (a refined value
+    carries its weight, kbrec:weight); typical values agree within 1 % (the 4 significant digits written, and the
+    quartiles of a few samples, which interpolate differently when each is counted twice); deviations and
+    probabilities agree within the qualitative scale's fit tolerance (a refined value that fits a qualitative value
+    is stored as that value)."""
     once = load_domain(write_refined(estimate_refinement(home, sensor_scenes), tmp_path / "once.owl"))
     twice = load_domain(write_refined(estimate_refinement(once, sensor_scenes), tmp_path / "twice.owl"))
     from kbrec.scenes import SceneBatch
@@ -114,7 +119,7 @@ def test_refining_twice_equals_once_with_twice_the_weight(home, sensor_scenes, t
     assert a.keys() == b.keys()
     moved = 0
     for key, t in a.items():
-        assert math.isclose(t.mean, b[key].mean, rel_tol=2e-3, abs_tol=1e-6), key
+        assert math.isclose(t.mean, b[key].mean, rel_tol=1e-2, abs_tol=1e-6), key
         assert b[key].std / 1.6 <= t.std <= b[key].std * 1.6 or abs(t.std - b[key].std) < 1e-3, key
         assert t.samples == b[key].samples
         moved += t.samples > 0
@@ -233,3 +238,23 @@ def test_refining_on_the_domains_own_scenes_moves_little(name: str) -> None:
     assert max(c.shift for c in r.values) < 3.0
     assert max(c.shift for c in r.values if c.property_name in ("hasOrientation", "hasPlanarity", "hasColorVariation",
                                                                "hasElongation", "hasLength", "hasWidth", "hasHeight")) < 1.0
+
+
+@pytest.mark.slow
+def test_the_protocol_commands_print_the_real_trained_crf_beside(home, sensor_scenes, tmp_path, capsys) -> None:
+    """``kbrec eval ONTOLOGY --refine-on DEV --scenes TEST`` and ``kbrec cv --refine``: refine, synthesise, train,
+    test, with the CRF trained on the same real objects beside (small sizes: the README quotes the real figures)."""
+    from kbrec.scenes import SceneBatch
+
+    dev, test = tmp_path / "dev.jsonl", tmp_path / "test.jsonl"
+    header = make_header(home.ontology_iri, home.class_names)
+    write_scenes(dev, [SceneBatch.concatenate([sensor_scenes], select=list(range(40)))], header)
+    write_scenes(test, [SceneBatch.concatenate([sensor_scenes], select=list(range(40, 60)))], header)
+    assert main(["eval", "home", "--refine-on", str(dev), "--train-synthetic", "80", "--scenes", str(test), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["protocol"] == "refine, synthesise, train, test on the file"
+    (name, accuracy), = report["baselines"].items()
+    assert "real objects" in name and 0.3 < accuracy <= 1.0 and report["micro_recall"] > 0.3
+    assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60"]) == 0
+    out = capsys.readouterr().out
+    assert "kbrec CRF trained on the same folds' real objects" in out and "micro precision/recall" in out
