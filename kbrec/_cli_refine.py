@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_OK
 from kbrec._errors import KbrecError
@@ -16,6 +17,7 @@ __all__ = ["add_refine_command"]
 def _cmd_refine(args: argparse.Namespace) -> int:
     from kbrec.domain import load_domain, local_name
     from kbrec.evaluation import labelled_scenes, load_label_map
+    from kbrec.kb import CATALOG_NAME
     from kbrec.refinement import estimate_refinement, write_refined, write_report
     from kbrec.scenes import load_feature_map
 
@@ -30,6 +32,8 @@ def _cmd_refine(args: argparse.Namespace) -> int:
             raise KbrecError(f"{args.scenes}: none of its {batch.n_nodes} objects has a label of domain {domain.name}; "
                              "refinement needs labelled objects (map your labels with --label-map)")
         refinement = estimate_refinement(domain, batch, prior_weight=args.prior_weight)
+        catalog = Path(args.output).parent / CATALOG_NAME
+        before = catalog.read_bytes() if catalog.is_file() else None
         path = write_refined(refinement, args.output, data_file=args.scenes)
     except (KbrecError, ValueError) as exc:
         print(f"kbrec refine: {exc}", file=sys.stderr)
@@ -47,6 +51,9 @@ def _cmd_refine(args: argparse.Namespace) -> int:
               f"({local_name(c.variability)}{', exact' if c.exact_std is not None or c.exact_gsd is not None else ''}; "
               f"{c.n} samples; moved {c.shift:.1f})")
     print(f"wrote {path} (validate it: kbrec validate {path}; review it in Protégé)")
+    if catalog.is_file() and catalog.read_bytes() != before:
+        print(f"{'wrote' if before is None else 'added the imports to'} {catalog}, which resolves its imports offline "
+              "(for kbrec and Protégé)")
     if args.report:
         try:
             written = write_report(refinement, args.report, plots=not args.no_plots)

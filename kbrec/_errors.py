@@ -47,10 +47,6 @@ class ReasonerUnavailableWarning(UserWarning):
     """HermiT could not run (no Java); the pure-Python OWL RL reasoner was used instead."""
 
 
-class NotFittedError(KbrecError, ValueError):
-    """A recogniser was asked to predict before ``fit`` (or ``load``)."""
-
-
 class InferenceError(KbrecError, RuntimeError):
     """Inference cannot run as asked (e.g. exact inference on a graph too large for it)."""
 
@@ -59,5 +55,12 @@ class ModelFileError(KbrecError, ValueError):
     """A model file is corrupt, truncated, of an unknown version, or does not match the current ontology."""
 
 
-class ConvergenceWarning(UserWarning):
-    """An optimiser or message-passing run stopped before converging."""
+
+def __getattr__(name: str) -> type:
+    """``NotFittedError`` and ``ConvergenceWarning`` subclass scikit-learn's, which is slow to import: they are
+    defined in ``kbrec._sklearn_errors`` and loaded on first use."""
+    if name in ("NotFittedError", "ConvergenceWarning"):
+        from kbrec import _sklearn_errors
+
+        return getattr(_sklearn_errors, name)
+    raise AttributeError(f"module 'kbrec._errors' has no attribute {name!r}")

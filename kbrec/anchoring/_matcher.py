@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from sklearn.base import BaseEstimator
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import StratifiedKFold, cross_val_predict
 from sklearn.svm import SVC
@@ -81,7 +82,7 @@ def simulated_pairs(centroid: NDArray, extents: NDArray, labels: NDArray[np.int6
     return x, y
 
 
-class AnchorMatcher:
+class AnchorMatcher(BaseEstimator):
     """Probability that a detection and an anchor are the same object.
 
     Parameters

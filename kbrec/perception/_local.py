@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from sklearn.base import BaseEstimator
 from scipy.optimize import minimize_scalar
 from sklearn.exceptions import ConvergenceWarning as SklearnConvergenceWarning
 from sklearn.neural_network import MLPClassifier
@@ -46,7 +47,7 @@ def _softmax(z: NDArray[np.float64]) -> NDArray[np.float64]:
     return p / p.sum(axis=1, keepdims=True)
 
 
-class PointCloudRecognizer:
+class PointCloudRecognizer(BaseEstimator):
     """Classifies each segment from its point descriptors alone and gives calibrated class probabilities.
 
     A multi-layer perceptron (scikit-learn) on standardised descriptors; a share of the training objects is held
@@ -71,7 +72,7 @@ class PointCloudRecognizer:
     n_iter_ : int
     """
 
-    _parameter_constraints = {"alpha": (0.0, None), "max_iter": (1, None), "calibration_fraction": (0.0, 0.5)}
+    _constraints = {"alpha": (0.0, None), "max_iter": (1, None), "calibration_fraction": (0.0, 0.5)}
 
     def __init__(self, *, hidden: tuple[int, ...] = (64,), alpha: float = 1.0, max_iter: int = 1000,
                  calibration_fraction: float = 0.2, random_state: RandomState = None) -> None:
@@ -81,7 +82,8 @@ class PointCloudRecognizer:
         self.calibration_fraction = calibration_fraction
         self.random_state = random_state
 
-    def get_params(self) -> dict[str, Any]:
+    def _saved_params(self) -> dict[str, Any]:
+        """The parameters a model file keeps (not the random state, which may be a Generator)."""
         return {"hidden": list(self.hidden), "alpha": self.alpha, "max_iter": self.max_iter,
                 "calibration_fraction": self.calibration_fraction}
 
@@ -159,7 +161,7 @@ class PointCloudRecognizer:
     def save(self, path: str | Path, *, domain: Any = None, segmentation: SegmentationParams | None = None) -> Path:
         """Save as a kbrec model file (.npz arrays + JSON header, no pickle), with the segmentation it was trained on."""
         self._check_fitted()
-        meta = {"recognizer": "points", "params": self.get_params(), "classes": list(self.classes_),
+        meta = {"recognizer": "points", "params": self._saved_params(), "classes": list(self.classes_),
                 "unary_names": list(self.unary_names_), "pairwise_names": [], "n_layers": len(self.weights_),
                 "temperature": self.temperature_,
                 "segmentation": None if segmentation is None else {"mode": segmentation.mode, "voxel_size": segmentation.voxel_size},

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from sklearn.base import BaseEstimator
 from threadpoolctl import threadpool_limits
 
 from kbrec._errors import ModelFileError, NotFittedError
@@ -51,7 +52,7 @@ class Inference:
     scenes_with_edges: int
 
 
-class CRFRecognizer:
+class CRFRecognizer(BaseEstimator):
     """Conditional random field over scene graphs, trained in stages or, as published, jointly by pseudo-likelihood.
 
     Parameters
@@ -110,7 +111,7 @@ class CRFRecognizer:
     n_iter_ : int
     """
 
-    _parameter_constraints = {
+    _constraints = {
         "inference": {"bp", "icm", "exact"},
         "training": {"staged", "joint"},
         "context": {"auto", "always", "none"},
@@ -143,11 +144,6 @@ class CRFRecognizer:
         self.bp_max_iter = bp_max_iter
         self.random_state = random_state
 
-    _PARAMS = ("inference", "training", "context", "tying", "confidence", "l2_unary", "l2_pairwise", "max_iter", "calibrate",
-               "reject", "reject_quantile", "icm_restarts", "bp_damping", "bp_tol", "bp_max_iter")
-
-    def get_params(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self._PARAMS}
 
     # ------------------------------------------------------------------ design and potentials
     def _tie(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -533,7 +529,10 @@ class CRFRecognizer:
     def save(self, path: str | Path, *, domain: Any = None, feature_set: str | None = None) -> Path:
         """Write the model (``.npz`` + JSON metadata, no pickle); ``domain`` records the ontology it was trained for."""
         self._check_fitted()
-        meta = {"recognizer": "crf", "params": {**self.get_params()}, "classes": list(self.classes_),
+        params = {k: v for k, v in self.get_params().items() if k in self._constraints}
+        # a seed is kept; a Generator is state, not a parameter a file can hold
+        params["random_state"] = self.random_state if isinstance(self.random_state, int) else None
+        meta = {"recognizer": "crf", "params": params, "classes": list(self.classes_),
                 "unary_names": list(self.unary_names_), "pairwise_names": list(self.pairwise_names_),
                 "class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
                 "n_iter": self.n_iter_, "feature_set": feature_set, "selection": self.selection_.to_json(),
@@ -558,7 +557,10 @@ class CRFRecognizer:
         if domain is not None:
             check_domain(meta, domain, str(path))
         try:
-            model = cls(**{k: v for k, v in meta["params"].items() if k in cls._parameter_constraints})
+            model = cls(**{k: v for k, v in meta["params"].items() if k in cls._constraints or k == "random_state"})
+            if model.random_state is not None and (type(model.random_state) is not int):
+                raise ModelFileError(f"{path}: params.random_state must be an integer seed or null, got "
+                                     f"{model.random_state!r}")
             check_params(model)
             model.classes_ = names(meta["classes"], "classes")
             model.unary_names_ = names(meta["unary_names"], "unary_names")

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from sklearn.base import BaseEstimator
 from sklearn.linear_model import LogisticRegression
 
 from kbrec._errors import ModelFileError, NotFittedError
@@ -18,7 +19,7 @@ from kbrec.recognizers._validation import check_graphs, check_params
 __all__ = ["LocalRecognizer"]
 
 
-class LocalRecognizer:
+class LocalRecognizer(BaseEstimator):
     """Classifies every object on its own from its unary features (no context): the baseline the CRF must beat.
 
     Parameters
@@ -34,14 +35,11 @@ class LocalRecognizer:
     intercept_ : ndarray of shape (n_classes,)
     """
 
-    _parameter_constraints = {"C": (0.0, None), "max_iter": (1, None)}
+    _constraints = {"C": (0.0, None), "max_iter": (1, None)}
 
     def __init__(self, *, C: float = 1.0, max_iter: int = 500) -> None:  # noqa: N803 - scikit-learn's name
         self.C = C
         self.max_iter = max_iter
-
-    def get_params(self) -> dict[str, Any]:
-        return {"C": self.C, "max_iter": self.max_iter}
 
     def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> LocalRecognizer:
         check_params(self)

@@ -10,9 +10,9 @@ __all__ = ["check_params", "check_graphs"]
 
 
 def check_params(estimator: Any) -> None:
-    """Check ``estimator``'s parameters against its ``_parameter_constraints``; name the parameter and the value."""
+    """Check ``estimator``'s parameters against its ``_constraints``; name the parameter and the value."""
     name = type(estimator).__name__
-    for param, allowed in estimator._parameter_constraints.items():
+    for param, allowed in estimator._constraints.items():
         value = getattr(estimator, param)
         alternatives = allowed if isinstance(allowed, list) else [allowed]
         if not any(_satisfies(value, a) for a in alternatives):

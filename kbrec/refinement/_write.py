@@ -152,9 +152,9 @@ def refined_graph(refinement: Refinement, *, data_file: str | Path | None = None
     return g
 
 
-def _write_catalog(folder: Path, source: Path) -> None:
+def _write_catalog(folder: Path, source: Path) -> Path | None:
     """A catalog beside the output that maps every import of the source (as kbrec resolved it) to its file; an
-    existing catalog gains the entries it lacks."""
+    existing catalog gains the entries it lacks. Its path when it was written, None when it had them all."""
     kb = load_ontology(source)
     wanted: dict[str, Path] = {}
     for doc in kb.documents[1:]:
@@ -164,7 +164,7 @@ def _write_catalog(folder: Path, source: Path) -> None:
     present = read_catalog(folder)
     missing = {iri: path for iri, path in wanted.items() if iri not in present}
     if not missing:
-        return
+        return None
     path = folder / CATALOG_NAME
     ET.register_namespace("", _CATALOG_NS)
     if path.is_file():
@@ -181,11 +181,13 @@ def _write_catalog(folder: Path, source: Path) -> None:
         ET.SubElement(root, f"{{{_CATALOG_NS}}}uri", {"id": f"kbrec refine: {local_name(iri)}", "name": iri, "uri": uri})
     with atomic_write(path, "wb") as fh:
         tree.write(fh, encoding="UTF-8", xml_declaration=True)
+    return path
 
 
 def write_refined(refinement: Refinement, output: str | Path, *, data_file: str | Path | None = None,
                   when: datetime | None = None) -> Path:
-    """Write the refined ontology to ``output`` (RDF/XML, atomically) and a catalog beside it; the output path."""
+    """Write the refined ontology to ``output`` (RDF/XML, atomically) and, where the folder's catalog lacks them, the
+    catalog entries that resolve its imports offline; the output path."""
     output = Path(output)
     source = Path(refinement.domain.source).resolve()
     if output.resolve() == source:
