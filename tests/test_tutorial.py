@@ -59,3 +59,16 @@ def test_a_crf_trained_with_the_point_recognisers_confidences_recognises_a_cloud
     assert "trained a CRF with local confidences" in out and "confidence bank:" in out
     kbrec("render", "tabletop", "-o", "table.ply", "--seed", "5", cwd=work)
     assert "scene table:" in kbrec("recognize", "conf.npz", "--cloud", "table.ply", "--local", "points.npz", cwd=work)
+
+
+def test_the_ontology_engineer_fits_the_ontology_to_labelled_scenes(work) -> None:
+    """The refine tutorial, on labelled synthetic scenes (the real file may be absent): refine with a report,
+    validate, retrain on the refined ontology."""
+    kbrec("synth", "home", "-n", "40", "--seed", "4", "-o", "labelled.jsonl", "-q", cwd=work)
+    out = kbrec("refine", "home", "--scenes", "labelled.jsonl", "-o", "home-refined.owl", "--report", "refine-report/",
+                cwd=work)
+    assert "largest changes" in out and "catalog-v001.xml" in out
+    assert (work / "refine-report" / "refinement.md").is_file() and (work / "refine-report" / "Wall.png").is_file()
+    assert "OK" in kbrec("validate", "home-refined.owl", cwd=work)
+    kbrec("train", "home-refined.owl", "-n", "60", "--seed", "0", "-o", "home-refined.npz", cwd=work)
+    assert (work / "home-refined.npz").is_file()
