@@ -205,7 +205,9 @@ class _Builder:
                                    tuple(parents[iri]),
                                    str(row["comment"] or ""), leaf, occurrence, probability, max_instances, repetition,
                                    local_name(str(row["shape"])) if row["shape"] else "boxShape",
-                                   _count(row["occurrenceSamples"]), _count(row["repetitionSamples"])))
+                                   _count(row["occurrenceSamples"]), _count(row["repetitionSamples"]),
+                                   self.exact(row["occurrenceWeight"], f"class {self.where(iri)}: kbrec:weight", 0.0, math.inf) or 0.0,
+                                   self.exact(row["repetitionWeight"], f"class {self.where(iri)}: kbrec:weight", 0.0, math.inf) or 0.0))
         return out
 
     def typical_values(self, known: set[str], props: dict[str, TypicalProperty], table: dict[str, QualitativeValue]) -> list[TypicalValue]:
@@ -279,8 +281,9 @@ class _Builder:
             q = self.check_value(table, row["frequency"], what, "frequency")
             exact = self.exact(row["probability"], f"{what}: kbrec:probabilityOfRelation", 0.0, 1.0)
             if q is not None:
+                weight = self.exact(row["weight"], f"{what}: kbrec:weight", 0.0, math.inf)
                 out.append(Relation(subject, prop, target, q.iri, q.relation_probability if exact is None else exact,
-                                    _count(row["samples"])))
+                                    _count(row["samples"]), weight or 0.0))
         return out
 
     def features(self) -> list[Feature]:

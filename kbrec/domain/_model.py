@@ -104,7 +104,8 @@ class TypicalValue:
 @dataclass(frozen=True, slots=True)
 class Relation:
     """``subject SubClassOf property some object``, annotated with how often it holds; ``samples``: how many labelled
-    objects kbrec refine estimated ``probability`` from (0 for a knowledge-elicited one)."""
+    objects kbrec refine estimated ``probability`` from (0 for a knowledge-elicited one), ``weight`` how many it counts
+    as in the next refinement."""
 
     subject_iri: str
     property_iri: str
@@ -112,6 +113,7 @@ class Relation:
     frequency: str
     probability: float
     samples: int = 0
+    weight: float = 0.0
 
     @property
     def property_name(self) -> str:
@@ -135,6 +137,8 @@ class ObjectClass:
     shape_model: str = "boxShape"
     occurrence_samples: int = 0
     repetition_samples: int = 0
+    occurrence_weight: float = 0.0
+    repetition_weight: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

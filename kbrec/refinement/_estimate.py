@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 from kbrec.domain import DomainModel, QualitativeValue, TypicalProperty, TypicalValue, local_name
 from kbrec.features import FeatureContext, unary_values
 from kbrec.geometry import radius_along
-from kbrec.refinement._statistics import conflict_weight, pool_normal, pool_probability, robust_location_spread
+from kbrec.refinement._statistics import (conflict_weight, pool_normal, pool_probability, probability_conflict_weight,
+                                          robust_location_spread)
 from kbrec.scenes import SceneBatch
 from kbrec.synth import relation_holds, relation_kind
 
@@ -90,6 +91,7 @@ class RelationChange:
     frequency: str
     exact: float | None
     samples: int
+    weight: float
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,6 +116,8 @@ class OccurrenceChange:
     exact_repetition: float | None
     occurrence_samples: int
     repetition_samples: int
+    occurrence_weight: float
+    repetition_weight: float
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -287,12 +291,13 @@ def _refine_relations(domain: DomainModel, batch: SceneBatch, labels: NDArray[np
         counted = np.unique(si)
         hits = int(len(np.unique(si[holds])))
         n = int(len(counted))
-        weight = prior_weight + r.samples
+        weight = (r.weight or prior_weight + r.samples) if r.samples else probability_conflict_weight(r.probability, prior_weight, hits, n)
         p = pool_probability(r.probability, weight, hits, n)
         level, fits = _nearest_probability(domain.qualitative_values, p, r.frequency, "relation")
         out.append(RelationChange(subject_iri=r.subject_iri, property_iri=r.property_iri, object_iri=r.object_iri, n=n,
                                   hits=hits, old_frequency=r.frequency, old_probability=r.probability, probability=p,
-                                  frequency=level.iri, exact=None if fits else p, samples=r.samples + n))
+                                  frequency=level.iri, exact=None if fits else p, samples=r.samples + n,
+                                  weight=weight + n))
     return out
 
 
@@ -305,14 +310,18 @@ def _refine_occurrences(domain: DomainModel, batch: SceneBatch, labels: NDArray[
         present = int((counts > 0).sum())
         if not present:
             continue  # a class the data never shows may just not have been labelled: it keeps its values
-        occurrence = pool_probability(c.occurrence_probability, prior_weight + c.occurrence_samples, present, n_scenes)
+        occurrence_weight = ((c.occurrence_weight or prior_weight + c.occurrence_samples) if c.occurrence_samples
+                             else probability_conflict_weight(c.occurrence_probability, prior_weight, present, n_scenes))
+        occurrence = pool_probability(c.occurrence_probability, occurrence_weight, present, n_scenes)
         level, fits = _nearest_probability(domain.qualitative_values, occurrence, c.occurrence, "occurrence")
         shown = counts[counts > 0]
         # the generator adds each further instance, up to maxInstances, with the repetition probability
         max_instances = max(c.max_instances, int(np.ceil(np.percentile(shown, 90))))
         extra = int(np.minimum(shown - 1, max_instances - 1).sum())
         trials = present * (max_instances - 1)
-        repetition = pool_probability(c.repetition_probability, prior_weight + c.repetition_samples, extra, trials)
+        repetition_weight = ((c.repetition_weight or prior_weight + c.repetition_samples) if c.repetition_samples
+                             else probability_conflict_weight(c.repetition_probability, prior_weight, extra, trials))
+        repetition = pool_probability(c.repetition_probability, repetition_weight, extra, trials)
         rep_level, rep_fits = _nearest_probability(domain.qualitative_values, repetition, None, "occurrence")
         out.append(OccurrenceChange(class_iri=c.iri, n=n_scenes, present=present, extra=extra, old_occurrence=c.occurrence,
                                     old_occurrence_probability=c.occurrence_probability, occurrence_probability=occurrence,
@@ -321,5 +330,7 @@ def _refine_occurrences(domain: DomainModel, batch: SceneBatch, labels: NDArray[
                                     old_repetition_probability=c.repetition_probability, repetition_probability=repetition,
                                     repetition=rep_level.iri, exact_repetition=None if rep_fits else repetition,
                                     occurrence_samples=c.occurrence_samples + n_scenes,
-                                    repetition_samples=c.repetition_samples + trials))
+                                    repetition_samples=c.repetition_samples + trials,
+                                    occurrence_weight=occurrence_weight + n_scenes,
+                                    repetition_weight=repetition_weight + trials))
     return out

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["robust_location_spread", "pool_normal", "pool_probability", "conflict_weight"]
+__all__ = ["robust_location_spread", "pool_normal", "pool_probability", "conflict_weight", "probability_conflict_weight"]
 
 _PRIOR_DOF = 1.0  # degrees of freedom of the heavy-tailed (Student t) belief in a knowledge-elicited value
 
@@ -52,6 +52,18 @@ def conflict_weight(prior_mean: float, prior_std: float, weight: float, mean: fl
     0.95 +- 0.05 against a sensor's 0.28 +- 0.14 (z = 4.5) then counts as one sample instead of ten, rather than
     dragging the value off the data and inflating its deviation."""
     z2 = (mean - prior_mean) ** 2 / max(prior_std**2 + std**2, 1e-300)
+    return float(weight * min(1.0, (_PRIOR_DOF + 1.0) / (_PRIOR_DOF + z2)))
+
+
+def probability_conflict_weight(prior: float, weight: float, hits: int, n: int) -> float:
+    """``conflict_weight`` for a probability: the elicited ``prior`` is believed as a beta distribution worth
+    ``weight`` trials (variance p(1 - p) / (weight + 1)), the data's rate has its binomial variance, and a rate far
+    from the prior discounts it alike."""
+    if n <= 0:
+        return weight
+    rate = hits / n
+    var = prior * (1 - prior) / (weight + 1) + rate * (1 - rate) / n
+    z2 = (rate - prior) ** 2 / max(var, 1e-12)
     return float(weight * min(1.0, (_PRIOR_DOF + 1.0) / (_PRIOR_DOF + z2)))
 
 

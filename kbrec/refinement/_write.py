@@ -38,11 +38,14 @@ def decimal_literal(x: float, digits: int = 4) -> Literal:
     return Literal(text.rstrip(".") if "." in text else text, datatype=XSD.decimal)
 
 
-def _annotate(g: Graph, axiom: BNode | URIRef, samples: int, previous: str) -> None:
-    for p in (K.sampleCount, K.previousValue):
+def _annotate(g: Graph, axiom: BNode | URIRef, samples: int, previous: str, weight: float | None = None) -> None:
+    """The provenance of a changed axiom: its samples, its previous value and the weight it carries forward."""
+    for p in (K.sampleCount, K.previousValue, K.weight):
         g.remove((axiom, p, None))
     g.add((axiom, K.sampleCount, Literal(samples, datatype=XSD.nonNegativeInteger)))
     g.add((axiom, K.previousValue, Literal(previous)))
+    if weight is not None:
+        g.add((axiom, K.weight, decimal_literal(weight)))
 
 
 def _set_exact(g: Graph, axiom: BNode | URIRef, prop: URIRef, value: float | None) -> None:
@@ -73,8 +76,7 @@ def _apply_value(g: Graph, c: ValueChange) -> None:
         g.set((a, K.variability, URIRef(c.variability)))
         _set_exact(g, a, K.standardDeviation, c.exact_std)
         _set_exact(g, a, K.geometricStandardDeviation, c.exact_gsd)
-        _set_exact(g, a, K.weight, c.weight)
-        _annotate(g, a, c.samples, previous)
+        _annotate(g, a, c.samples, previous, c.weight)
 
 
 def _apply_relation(g: Graph, c: RelationChange) -> None:
@@ -86,10 +88,11 @@ def _apply_relation(g: Graph, c: RelationChange) -> None:
             continue
         g.set((a, K.frequency, URIRef(c.frequency)))
         _set_exact(g, a, K.probabilityOfRelation, c.exact)
-        _annotate(g, a, c.samples, previous)
+        _annotate(g, a, c.samples, previous, c.weight)
 
 
-def _class_annotation(g: Graph, cls: URIRef, prop: URIRef, value: URIRef | Literal, samples: int, previous: str) -> None:
+def _class_annotation(g: Graph, cls: URIRef, prop: URIRef, value: URIRef | Literal, samples: int, previous: str,
+                      weight: float | None = None) -> None:
     """Set a class annotation and annotate that annotation assertion with its provenance."""
     for a in _axioms_about(g, cls, prop):
         g.remove((a, None, None))
@@ -99,14 +102,14 @@ def _class_annotation(g: Graph, cls: URIRef, prop: URIRef, value: URIRef | Liter
     g.add((axiom, OWL.annotatedSource, cls))
     g.add((axiom, OWL.annotatedProperty, prop))
     g.add((axiom, OWL.annotatedTarget, value))
-    _annotate(g, axiom, samples, previous)
+    _annotate(g, axiom, samples, previous, weight)
 
 
 def _apply_occurrence(g: Graph, c: OccurrenceChange) -> None:
     cls = URIRef(c.class_iri)
     old = f"kbrec:{local_name(c.old_occurrence)}" if c.old_occurrence else "none"
     _class_annotation(g, cls, K.frequencyOfOccurrence, URIRef(c.occurrence), c.occurrence_samples,
-                      f"{old} (p {c.old_occurrence_probability:.4g})")
+                      f"{old} (p {c.old_occurrence_probability:.4g})", c.occurrence_weight)
     g.remove((cls, K.probabilityOfOccurrence, None))
     if c.exact_occurrence is not None:
         g.add((cls, K.probabilityOfOccurrence, decimal_literal(c.exact_occurrence)))
@@ -115,7 +118,7 @@ def _apply_occurrence(g: Graph, c: OccurrenceChange) -> None:
                           str(c.old_max_instances))
     if c.max_instances > 1:
         _class_annotation(g, cls, K.frequencyOfRepetition, URIRef(c.repetition), c.repetition_samples,
-                          f"p {c.old_repetition_probability:.4g}")
+                          f"p {c.old_repetition_probability:.4g}", c.repetition_weight)
         g.remove((cls, K.probabilityOfRepetition, None))
         if c.exact_repetition is not None:
             g.add((cls, K.probabilityOfRepetition, decimal_literal(c.exact_repetition)))

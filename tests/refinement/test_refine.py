@@ -125,7 +125,7 @@ def test_refining_twice_equals_once_with_twice_the_weight(home, sensor_scenes, t
         moved += t.samples > 0
     assert moved > 50
     for x, y in zip(twice.relations, double.relations):
-        assert abs(x.probability - y.probability) <= 0.11
+        assert abs(x.probability - y.probability) <= 0.11  # a refined probability within 0.05 of a level is stored as it
 
 
 def test_the_file_is_reviewable_with_provenance(home, sensor_scenes, tmp_path) -> None:
