@@ -207,7 +207,8 @@ class _Builder:
                                    local_name(str(row["shape"])) if row["shape"] else "boxShape",
                                    _count(row["occurrenceSamples"]), _count(row["repetitionSamples"]),
                                    self.exact(row["occurrenceWeight"], f"class {self.where(iri)}: kbrec:weight", 0.0, math.inf) or 0.0,
-                                   self.exact(row["repetitionWeight"], f"class {self.where(iri)}: kbrec:weight", 0.0, math.inf) or 0.0))
+                                   self.exact(row["repetitionWeight"], f"class {self.where(iri)}: kbrec:weight", 0.0, math.inf) or 0.0,
+                                   row["small"] is True))
         return out
 
     def typical_values(self, known: set[str], props: dict[str, TypicalProperty], table: dict[str, QualitativeValue]) -> list[TypicalValue]:

@@ -139,6 +139,7 @@ class ObjectClass:
     repetition_samples: int = 0
     occurrence_weight: float = 0.0
     repetition_weight: float = 0.0
+    small: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,6 +243,13 @@ class DomainModel:
     @property
     def class_names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.recognisable_classes)
+
+    @property
+    def small_class_names(self) -> tuple[str, ...]:
+        """The recognised classes that are small objects (``kbrec:smallObject`` on them or an ancestor)."""
+        by_iri = {c.iri: c for c in self.classes}
+        return tuple(c.name for c in self.recognisable_classes
+                     if any(by_iri[a].small for a in self.ancestors(c.iri) if a in by_iri))
 
     def resolve_class(self, name_or_iri: str) -> ObjectClass:
         """The class with this local name, label or IRI (the support class included).

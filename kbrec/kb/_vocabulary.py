@@ -55,6 +55,7 @@ class KBREC(DefinedNamespace):
     rootClass: URIRef
     supportClass: URIRef
     correspondsToProperty: URIRef
+    smallObject: URIRef
     # annotation properties kbrec refine writes
     standardDeviation: URIRef
     geometricStandardDeviation: URIRef

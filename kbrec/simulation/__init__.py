@@ -5,7 +5,6 @@ from kbrec.simulation._plot import plot_frame
 from kbrec.simulation._story import FrameRecord, WaiterStory, tell_waiter_story
 from kbrec.simulation._waiter import (
     CONFIGS,
-    SMALL_CLASSES,
     SimulationReport,
     WaiterModels,
     simulate_waiter,
@@ -13,5 +12,5 @@ from kbrec.simulation._waiter import (
     waiter_cameras,
 )
 
-__all__ = ["CONFIGS", "SMALL_CLASSES", "FrameRecord", "SimulationReport", "WaiterModels", "WaiterStory", "plot_frame",
+__all__ = ["CONFIGS", "FrameRecord", "SimulationReport", "WaiterModels", "WaiterStory", "plot_frame",
            "simulate_waiter", "tell_waiter_story", "train_waiter_models", "waiter_cameras"]

@@ -34,15 +34,12 @@ from kbrec.perception import (
 from kbrec.scenes import SceneBatch
 from kbrec.synth import SceneGenerator
 
-__all__ = ["WaiterModels", "train_waiter_models", "waiter_cameras", "simulate_waiter", "SimulationReport", "CONFIGS",
-           "SMALL_CLASSES"]
+__all__ = ["WaiterModels", "train_waiter_models", "waiter_cameras", "simulate_waiter", "SimulationReport", "CONFIGS"]
 
 CONFIGS = ("Loc", "CRF+A", "CRF+Loc", "CRF+A+Loc")
 """The published ablation: local recogniser only; CRF with anchoring (anchors fused over frames, out-of-view ones
 as context), no confidences; CRF with local confidences on the current frame only (no world model); the complete
 system."""
-SMALL_CLASSES = ("Fork", "Knife", "Spoon")
-
 
 @dataclass
 class WaiterModels:
@@ -196,7 +193,7 @@ def simulate_waiter(domain: DomainModel, models: WaiterModels, *, tables: int = 
     rng = check_random_state(random_state)
     batch = SceneGenerator(domain, random_state=rng).sample(tables)
     names = domain.class_names
-    small = np.isin(np.arange(len(names)), [names.index(c) for c in SMALL_CLASSES if c in names])
+    small = np.isin(names, domain.small_class_names)  # kbrec:smallObject in the ontology (the cutlery)
     right = {c: defaultdict(int) for c in CONFIGS}
     counts: dict[str, int] = defaultdict(int)
     assoc: list[tuple[str, str]] = []
