@@ -8,6 +8,7 @@ import json
 import sys
 
 from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_NEGATIVE, EXIT_OK, domain_for
+from kbrec._cli_refine import add_prior_weight_option
 from kbrec._errors import KbrecError
 
 __all__ = ["add_learning_commands"]
@@ -272,8 +273,7 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="synthetic training scenes (default: 1500)")
     p.add_argument("--refine-on", metavar="DEV.jsonl", help="refine the ontology on these labelled scenes first (kbrec refine), "
                    "then synthesise and train; prints beside it the CRF trained on DEV's real objects")
-    p.add_argument("--prior-weight", type=float, default=10.0, metavar="W", help="with --refine-on: samples a "
-                   "knowledge-elicited value counts as (default: 10)")
+    add_prior_weight_option(p, "with --refine-on: ")
     p.add_argument("--seed", type=int, default=0, help="seed for the synthetic training scenes (default: 0)")
     p.add_argument("--features", metavar="SET", help="feature set when training from an ontology (default: the domain's)")
     p.add_argument("--label-map", metavar="FILE", help='JSON object mapping your labels to classes, null to leave unscored')
@@ -307,8 +307,7 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                    "CRF trained on the same folds' real objects")
     p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="with --refine: synthetic training "
                    "scenes per fold (default: 1500)")
-    p.add_argument("--prior-weight", type=float, default=10.0, metavar="W", help="with --refine: samples a "
-                   "knowledge-elicited value counts as (default: 10)")
+    add_prior_weight_option(p, "with --refine: ")
     p.add_argument("--label-map", metavar="FILE", help="JSON object mapping your labels to classes")
     p.add_argument("--feature-map", metavar="FILE", help="JSON map of the file's feature names and scales to the ontology's")
     p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes instead of stopping")

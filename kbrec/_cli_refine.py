@@ -11,7 +11,7 @@ from pathlib import Path
 from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_OK
 from kbrec._errors import KbrecError
 
-__all__ = ["add_refine_command"]
+__all__ = ["add_prior_weight_option", "add_refine_command"]
 
 
 def _cmd_refine(args: argparse.Namespace) -> int:
@@ -64,9 +64,15 @@ def _cmd_refine(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def add_refine_command(sub: argparse._SubParsersAction) -> None:
+def add_prior_weight_option(p: argparse.ArgumentParser, when: str = "") -> None:
+    """``--prior-weight``, for ``kbrec refine`` and the commands that refine before training."""
     from kbrec.refinement import DEFAULT_PRIOR_WEIGHT
 
+    p.add_argument("--prior-weight", type=float, default=DEFAULT_PRIOR_WEIGHT, metavar="W",
+                   help=f"{when}labelled samples a knowledge-elicited value counts as (default: {DEFAULT_PRIOR_WEIGHT:g})")
+
+
+def add_refine_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("refine", help="fit an ontology's typical values to labelled scenes (a new, reviewable file)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Re-estimate, from labelled scenes, each class's typical values and their deviations\n"
@@ -90,8 +96,7 @@ def add_refine_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.owl", help="refined ontology to write (never the input)")
     p.add_argument("--report", metavar="DIR", help="write refinement.md, refinement.json and a PNG per class into DIR")
     p.add_argument("--no-plots", action="store_true", help="with --report: only the tables")
-    p.add_argument("--prior-weight", type=float, default=DEFAULT_PRIOR_WEIGHT, metavar="W",
-                   help=f"labelled samples a knowledge-elicited value counts as (default: {DEFAULT_PRIOR_WEIGHT:g})")
+    add_prior_weight_option(p)
     p.add_argument("--label-map", metavar="FILE", help="JSON object mapping your labels to classes, null to leave out")
     p.add_argument("--feature-map", metavar="FILE", help="JSON map of the file's feature names and scales to the ontology's")
     p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes (listed on stderr) instead of stopping")

@@ -101,15 +101,11 @@ def evaluate_model(model: Recognizer, domain: DomainModel, scenes: str | Path, *
         batch = mask_measured(batch, [s.feature for s in screens if s.set_aside])
         graphs = extractor.transform(batch)
         truth.append(graphs.labels)
-        if hasattr(model, "infer"):  # labels, calibrated probabilities and BP's convergence in one pass
-            result = model.infer(graphs)
-            predicted.append(result.labels)
-            probabilities.append(result.probabilities)
-            unconverged += result.unconverged_scenes
-            with_edges += result.scenes_with_edges
-        else:
-            predicted.append(model.predict(graphs))
-            probabilities.append(model.predict_proba(graphs))
+        labels, proba, not_converged, edged = infer_labels(model, graphs)
+        predicted.append(labels)
+        probabilities.append(proba)
+        unconverged += not_converged
+        with_edges += edged
         n_scenes += batch.n_scenes
     if not truth:
         raise KbrecError(f"{scenes}: no scenes to evaluate")
@@ -119,6 +115,15 @@ def evaluate_model(model: Recognizer, domain: DomainModel, scenes: str | Path, *
                            ontology_version=domain.version_iri, feature_set=domain.feature_set(feature_set).notation,
                            scenes_file=str(scenes), n_scenes=n_scenes, skipped=report.skipped,
                            feature_screens=[s.note() for s in screens or []], **inference, **(context or {}))
+
+
+def infer_labels(model: Recognizer, graphs: GraphFeatures) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Labels, probabilities, and (scenes BP did not converge on, scenes with edges): a CRF's ``infer`` gives all in
+    one pass; another recogniser its ``predict`` and ``predict_proba``."""
+    if hasattr(model, "infer"):
+        result = model.infer(graphs)
+        return result.labels, result.probabilities, result.unconverged_scenes, result.scenes_with_edges
+    return model.predict(graphs), model.predict_proba(graphs), 0, 0
 
 
 def _trained_on_ontology(model: Recognizer) -> bool:
@@ -201,13 +206,9 @@ def _cross_predict(make: Callable[[], Recognizer], graphs: GraphFeatures, groups
             notes.append(model.selection_.summary())
         test_graphs = graphs.select_scenes(~keep_train)
         node_test = np.repeat(~keep_train, np.diff(graphs.node_ptr))
-        if hasattr(model, "infer"):
-            result = model.infer(test_graphs)
-            predicted[node_test], probabilities[node_test] = result.labels, result.probabilities
-            unconverged += result.unconverged_scenes
-            with_edges += result.scenes_with_edges
-        else:
-            predicted[node_test], probabilities[node_test] = model.predict(test_graphs), model.predict_proba(test_graphs)
+        predicted[node_test], probabilities[node_test], not_converged, edged = infer_labels(model, test_graphs)
+        unconverged += not_converged
+        with_edges += edged
         labelled = test_graphs.labels >= 0
         per_fold.append(float(np.mean(predicted[node_test][labelled] == test_graphs.labels[labelled])))
     return predicted, probabilities, per_fold, notes, (unconverged, with_edges)

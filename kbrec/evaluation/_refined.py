@@ -16,7 +16,7 @@ import numpy as np
 
 from kbrec._errors import KbrecError
 from kbrec.domain import DomainModel, load_domain
-from kbrec.evaluation._evaluate import _batches, _group_keys, cross_validate, extractor_for
+from kbrec.evaluation._evaluate import _batches, _group_keys, cross_validate, extractor_for, infer_labels
 from kbrec.evaluation._metrics import EvaluationReport, evaluate_labels
 from kbrec.evaluation._screen import mask_measured, screen_measured
 from kbrec.recognizers import Recognizer, train
@@ -55,8 +55,8 @@ def _recognise(model: Recognizer, domain: DomainModel, batch: SceneBatch) -> tup
     extractor = extractor_for(model, domain)
     screens = screen_measured(model, extractor, batch)[0]
     graphs = extractor.transform(mask_measured(batch, [s.feature for s in screens if s.set_aside]))
-    result = model.infer(graphs)
-    return result.labels, result.probabilities, [s.note() for s in screens if s.set_aside]
+    labels, probabilities, _, _ = infer_labels(model, graphs)
+    return labels, probabilities, [s.note() for s in screens if s.set_aside]
 
 
 def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: int = 5, group_by: str | None = None,

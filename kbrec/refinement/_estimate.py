@@ -11,6 +11,7 @@ generator's placement satisfies (``kbrec.synth.relation_holds``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,16 +20,14 @@ from numpy.typing import NDArray
 from kbrec.domain import DomainModel, QualitativeValue, TypicalProperty, TypicalValue, local_name
 from kbrec.features import FeatureContext, unary_values
 from kbrec.geometry import radius_along
-from kbrec.refinement._statistics import (conflict_weight, pool_normal, pool_probability, probability_conflict_weight,
-                                          robust_location_spread)
+from kbrec.refinement._statistics import (DEFAULT_PRIOR_WEIGHT, conflict_weight, pool_normal, pool_probability,
+                                          probability_conflict_weight, robust_location_spread)
 from kbrec.scenes import SceneBatch
 from kbrec.synth import relation_holds, relation_kind
 
 __all__ = ["ValueChange", "RelationChange", "OccurrenceChange", "Refinement", "estimate_refinement",
-           "DEFAULT_PRIOR_WEIGHT", "FIT_RATIO", "FIT_PROBABILITY", "LOG_NORMAL_AS_NORMAL"]
+           "FIT_RATIO", "FIT_PROBABILITY", "LOG_NORMAL_AS_NORMAL"]
 
-DEFAULT_PRIOR_WEIGHT = 10.0
-"""Samples a knowledge-elicited value counts as: 10 labelled objects move it half way to the data."""
 FIT_RATIO = 1.25
 """A qualitative variability fits an estimated deviation when their ratio is within this factor either way."""
 LOG_NORMAL_AS_NORMAL = 0.25
@@ -137,7 +136,8 @@ class Refinement:
         return sorted(self.values, key=lambda c: -c.shift)[:k]
 
 
-def _nearest_level(levels: tuple[QualitativeValue, ...], target: float, spread_of: callable, prefer: str) -> tuple[QualitativeValue, bool]:
+def _nearest_level(levels: tuple[QualitativeValue, ...], target: float, spread_of: Callable[[QualitativeValue], float],
+                   prefer: str) -> tuple[QualitativeValue, bool]:
     """The qualitative value whose spread is nearest ``target`` (ratio), and whether it fits; ``prefer`` (the old
     level) is kept when it fits."""
     def ratio(q: QualitativeValue) -> float:
@@ -193,9 +193,7 @@ def _measurements(domain: DomainModel, batch: SceneBatch) -> dict[str, NDArray[n
 
 def _refine_value(domain: DomainModel, prop: TypicalProperty, old: TypicalValue, data: NDArray[np.float64],
                   prior_weight: float, class_name: str) -> ValueChange:
-    log = prop.log_scale and old.mean > 0
-    if log:
-        data = data[data > 0]
+    log = prop.log_scale and old.mean > 0  # the caller keeps only positive values of a log-scale property
     x = np.log(data) if log else data
     location, spread = robust_location_spread(x)
     if log:

@@ -20,7 +20,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["robust_location_spread", "pool_normal", "pool_probability", "conflict_weight", "probability_conflict_weight"]
+__all__ = ["DEFAULT_PRIOR_WEIGHT", "robust_location_spread", "pool_normal", "pool_probability", "conflict_weight",
+           "probability_conflict_weight"]
+
+DEFAULT_PRIOR_WEIGHT = 10.0
+"""Samples a knowledge-elicited value counts as: 10 labelled objects move it half way to the data."""
 
 _PRIOR_DOF = 1.0  # degrees of freedom of the heavy-tailed (Student t) belief in a knowledge-elicited value
 
