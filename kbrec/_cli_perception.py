@@ -51,7 +51,8 @@ def _params(args: argparse.Namespace, domain: Any) -> Any:
 
     overrides = {"voxel_size": args.voxel_size, "ransac_distance": args.ransac_distance, "cluster_eps": args.cluster_eps,
                  "min_points": args.min_points, "color_threshold": args.color_threshold, "scale": args.scale,
-                 "up": tuple(args.up) if args.up else None, "level": "none" if args.no_level else None}
+                 "up": tuple(args.up) if args.up else None, "level": "none" if args.no_level else None,
+                 "min_size": args.min_size, "max_tilt": args.max_tilt}
     return default_params(domain, mode=args.mode, **overrides)
 
 
@@ -63,7 +64,10 @@ def _add_cloud_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("frame", "by default the floor is found and becomes z = 0 with z up")
     g.add_argument("--transform", metavar="FILE", help="sensor-to-world 4x4 matrix (JSON rows or .npy) instead of finding the floor")
     g.add_argument("--no-level", action="store_true", help="the cloud is levelled already (z up, floor at z = 0)")
-    g.add_argument("--up", type=float, nargs=3, metavar=("X", "Y", "Z"), help="rough up direction of the input (0 -1 0 for a camera frame)")
+    g.add_argument("--up", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="rough up direction of the input (0 -1 0 for a camera frame, 0 0 -1 for a camera looking down)")
+    g.add_argument("--max-tilt", type=float, metavar="DEGREES",
+                   help="how far the floor's (or support's) normal may be from --up (default: 60)")
     g.add_argument("--scale", type=float, help="multiply coordinates first (0.001 for millimetres)")
     g = p.add_argument_group("segmentation", "override the domain's defaults (see the README's perception section)")
     g.add_argument("--mode", choices=["patches", "objects", "tabletop"], help="default: from the domain")
@@ -72,6 +76,9 @@ def _add_cloud_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--cluster-eps", type=float, help="clustering neighbour distance, metres")
     g.add_argument("--min-points", type=int, help="smallest segment, points after down-sampling")
     g.add_argument("--color-threshold", type=float, help="hue difference that separates touching objects (0 = off)")
+    g.add_argument("--min-size", type=float, metavar="METRES",
+                   help="smallest segment's largest extent (default: the domain's smallest object)")
+    p.add_argument("--plot", metavar="PNG", help="also draw the segmentation: the colour image beside the segments")
 
 
 # ---------------------------------------------------------------- render
@@ -124,8 +131,14 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     for note in seg.notes:
         print(f"kbrec segment: {note}", file=sys.stderr)
     support = " and a support surface" if seg.scene.supports.present[0] else ""
-    print(f"{args.output}: {seg.n_segments} primitives ({params.mode}){support} from {len(cloud)} points "
+    cut = f", {int(seg.truncated.sum())} of them cut by the image border" if seg.truncated.any() else ""
+    print(f"{args.output}: {seg.n_segments} primitives ({params.mode}{cut}){support} from {len(cloud)} points "
           f"({len(seg.cloud)} after {params.voxel_size} m down-sampling) in {seg.seconds:.3f} s")
+    if args.plot:
+        from kbrec.perception import plot_segmentation
+
+        plot_segmentation(args.plot, cloud, seg, scale=params.scale, title=f"{args.cloud} ({params.mode})")
+        print(f"  picture: {args.plot}")
     if cloud.truth is not None:
         visible = np.bincount(cloud.truth[cloud.truth >= 0], minlength=int(cloud.truth.max(initial=-1)) + 1)
         q = match_truth(seg, visible)
@@ -153,11 +166,18 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
         store = open_cli_store("recognize", args.store, timeout=args.timeout) if args.store else None
         if args.cloud:
             params = _params(args, domain)
-            result = recognize_cloud(_load_cloud(args), domain, model, local=local, params=params,
+            cloud = _load_cloud(args)
+            result = recognize_cloud(cloud, domain, model, local=local, params=params, reject=not args.no_reject,
                                      transform=_transform(args.transform), scene_id=Path(args.cloud).stem)
+            if args.plot and result.segmentation is not None:
+                from kbrec.perception import plot_segmentation
+
+                names = [domain.class_names[k] if k >= 0 else "unknown" for k in result.scene.labels]
+                plot_segmentation(args.plot, cloud, result.segmentation, scale=params.scale, names=names,
+                                  title=f"{args.cloud}: {Path(args.model).name}")
         else:
             batch = read_scenes(args.scenes, classes=domain.class_names, domain=domain)
-            result = recognize_scenes(batch, domain, model)
+            result = recognize_scenes(batch, domain, model, reject=not args.no_reject)
         if args.output:
             write_recognition(args.output, result, domain)
     except (KbrecError, ValueError) as exc:
@@ -170,11 +190,18 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
         print()
     else:
         for scene in scenes:
-            print(f"scene {scene['id']}: {len(scene['objects'])} objects")
+            unknown = sum("unknown" in obj for obj in scene["objects"])
+            print(f"scene {scene['id']}: {len(scene['objects'])} objects" + (f", {unknown} unknown" if unknown else ""))
             for obj in scene["objects"]:
+                cut = "  (cut by the image border)" if obj.get("truncated") else ""
+                if "unknown" in obj:
+                    near = ", ".join(f"{c['class']} {c['atypicality']:.1f}x" for c in obj["unknown"]["closest"])
+                    print(f"  {obj['id']:<10} {'unknown':<16} fits no class; closest {near} its training objects' "
+                          f"spread{cut}")
+                    continue
                 probs = sorted(obj["probabilities"].items(), key=lambda kv: -kv[1])
                 runner = f", then {probs[1][0]} {probs[1][1]:.2f}" if len(probs) > 1 else ""
-                print(f"  {obj['id']:<10} {obj.get('label', '?'):<16} p={probs[0][1]:.2f}{runner}")
+                print(f"  {obj['id']:<10} {obj.get('label', '?'):<16} p={probs[0][1]:.2f}{runner}{cut}")
     if args.output:
         print(f"  written to {args.output}", file=sys.stderr)
     if store is not None:  # after the results are out: a failed write-back loses none of them
@@ -308,5 +335,8 @@ def add_perception_commands(sub: argparse._SubParsersAction) -> None:
     add_store_options(p, verify=True, help="also write the recognised objects back into this store (a directory, or "
                       "a SPARQL 1.1 server's URL)")
     p.add_argument("--robot", default="robot", help="the robot's name: its named graph in the store (default: robot)")
+    p.add_argument("--no-reject", action="store_true",
+                   help="give every object its most probable class, also those that fit no class (default: such "
+                        "objects are 'unknown', with their closest classes)")
     _add_cloud_options(p)
     p.set_defaults(func=_cmd_recognize)

@@ -51,12 +51,28 @@ class Recognition:
     notes : tuple of str
         What recognition had to say: measured features set aside (``kbrec.evaluation.screen_measured``), belief
         propagation that did not converge.
+    atypicality : ndarray of shape (n_objects, n_classes) or None
+        How far each object is from each class, in the class's own scale (``CRFRecognizer.class_atypicality``;
+        None for a recogniser without it). An object above 1 for every class is ``unknown`` (label -1).
     """
 
     scene: SceneBatch
     probabilities: NDArray[np.float64]
     segmentation: Segmentation | None = None
     notes: tuple[str, ...] = ()
+    atypicality: NDArray[np.float64] | None = None
+
+    @property
+    def unknown(self) -> NDArray[np.bool_]:
+        """Objects that fit no class (rejected, label -1)."""
+        return self.scene.labels < 0
+
+    def closest(self, i: int, n: int = 3) -> list[tuple[str, float]]:
+        """The ``n`` classes object ``i`` is least atypical for, with its atypicality (empty without one)."""
+        if self.atypicality is None or not np.isfinite(self.atypicality[i]).any():
+            return []
+        order = np.argsort(self.atypicality[i])[:n]
+        return [(self.class_names[k], float(self.atypicality[i, k])) for k in order]
 
     @property
     def class_names(self) -> tuple[str, ...]:
@@ -66,9 +82,14 @@ class Recognition:
         """Scene-file dictionaries whose objects also carry ``probabilities`` (class name -> probability)."""
         offset = 0
         polygons = self.segmentation.polygons if self.segmentation is not None else ()
+        truncated = self.segmentation.truncated if self.segmentation is not None else ()
         for scene in scene_dicts(self.scene):
             for obj in scene["objects"]:
                 obj["probabilities"] = {c: round(float(p), 6) for c, p in zip(self.class_names, self.probabilities[offset])}
+                if self.scene.labels[offset] < 0:
+                    obj["unknown"] = {"closest": [{"class": c, "atypicality": round(a, 3)} for c, a in self.closest(offset)]}
+                if offset < len(truncated) and truncated[offset]:
+                    obj["truncated"] = True
                 if offset < len(polygons) and polygons[offset] is not None and obj["geometry"]["type"] == "patch":
                     obj["geometry"]["polygon"] = np.round(polygons[offset], 6).tolist()
                 offset += 1
@@ -86,11 +107,15 @@ def _check_classes(model: Any, domain: DomainModel, what: str) -> None:
                          f"{list(domain.class_names)}; train it on this domain's ontology")
 
 
-def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, *, screen: bool = True) -> Recognition:
+def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, *, screen: bool = True,
+                     reject: bool = True) -> Recognition:
     """Run a recogniser on scenes whose objects have geometry (and optionally confidences, measured features).
 
     With ``screen``, a model trained on the ontology's synthetic scenes first tests the scenes' measured features
-    against the ontology and recognises without those the sensor defines differently (said in ``notes``)."""
+    against the ontology and recognises without those the sensor defines differently (said in ``notes``). With
+    ``reject``, an object farther from every class than nearly all of that class's training objects (atypicality
+    above 1, see ``CRFRecognizer.class_atypicality``) is ``unknown``: label -1, its closest classes kept in
+    ``atypicality``, rather than a confident wrong class."""
     if isinstance(model, PointCloudRecognizer):
         raise KbrecError("a point recogniser needs point clouds (recognize_cloud); scenes without points need a CRF "
                          "or local model trained on the ontology's features")
@@ -115,13 +140,22 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
     else:
         proba = model.predict_proba(graphs)
         labels = np.argmax(proba, axis=1).astype(np.int64)
-    return Recognition(replace(batch, labels=labels), proba, notes=tuple(notes))
+    atypicality = model.class_atypicality(graphs) if hasattr(model, "class_atypicality") else None
+    if atypicality is not None and not np.isfinite(atypicality).any():
+        atypicality = None  # a model without class features cannot tell
+    if reject and atypicality is not None:
+        unknown = atypicality.min(axis=1) > 1.0
+        labels = np.where(unknown, -1, labels)
+        if unknown.any():
+            notes.append(f"{int(unknown.sum())} of {len(labels)} objects fit no class (unknown): each is farther from "
+                         "every class's typical values than nearly all of that class's training objects")
+    return Recognition(replace(batch, labels=labels), proba, notes=tuple(notes), atypicality=atypicality)
 
 
 def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, local: PointCloudRecognizer | None = None,
                     params: SegmentationParams | None = None, transform: NDArray[np.float64] | None = None,
                     viewpoint: tuple[float, float, float] | None = None, scene_id: str = "scene-0",
-                    random_state: int | None = 0) -> Recognition:
+                    random_state: int | None = 0, reject: bool = True) -> Recognition:
     """Segment ``cloud`` and recognise its segments.
 
     Parameters
@@ -138,6 +172,8 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
         Sensor-to-world transform (else the floor is found).
     viewpoint : tuple of 3 floats, optional
         Sensor position in the world frame, to orient normals for the point descriptors.
+    reject : bool, default=True
+        Objects that fit no class are ``unknown`` (see :func:`recognize_scenes`).
     """
     params = default_params(domain) if params is None else params
     seg = segment(cloud, params, transform=transform, measured=measured_quantities(domain), scene_id=scene_id,
@@ -156,8 +192,8 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
     if isinstance(model, PointCloudRecognizer):
         labelled = replace(scene, labels=np.argmax(confidence, axis=1).astype(np.int64) if len(confidence) else scene.labels)
         return Recognition(labelled, confidence, seg)
-    result = recognize_scenes(scene, domain, model, screen=False)  # kbrec measures the cloud its own way
-    return replace(result, segmentation=seg)
+    result = recognize_scenes(scene, domain, model, screen=False, reject=reject)  # kbrec measures the cloud its own way
+    return replace(result, segmentation=seg, notes=seg.notes + result.notes)
 
 
 def write_recognition(path: str | Path, recognition: Recognition, domain: DomainModel, **header: object) -> Path:
@@ -186,7 +222,10 @@ def recognition_anchors(recognition: Recognition, *, timestamp: float = 0.0) -> 
         dist = {c: float(p) for c, p in zip(names, recognition.probabilities[i])}
         label = int(np.argmax(recognition.probabilities[i]))
         axes = b.primitives.axes[i]
+        atypical = None if recognition.atypicality is None else \
+            {c: float(a) for c, a in zip(names, recognition.atypicality[i]) if np.isfinite(a)}
         out.append(Anchor(ids[i], names[label], dist[names[label]], dist,
                           tuple(map(float, b.primitives.centroid[i])), tuple(map(float, b.primitives.extents[i])),
-                          tuple(tuple(map(float, r)) for r in axes), None, str(b.track_ids[i]), timestamp, timestamp, 1, 0))
+                          tuple(tuple(map(float, r)) for r in axes), None, str(b.track_ids[i]), timestamp, timestamp, 1, 0,
+                          unknown=bool(b.labels[i] < 0), atypicality=atypical))
     return out

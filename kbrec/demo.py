@@ -237,8 +237,10 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
         scored = labels >= 0
         truth += labels[scored].tolist()
         predicted += recognition.scene.labels[scored].tolist()
-        counts = np.bincount(recognition.scene.labels, minlength=len(domain.class_names)) if scored.size else []
-        seen = ", ".join(f"{n} {c}" for c, n in zip(domain.class_names, counts) if n) or "nothing"
+        found = recognition.scene.labels
+        counts = np.bincount(found[found >= 0], minlength=len(domain.class_names)) if scored.size else []
+        seen = ", ".join([f"{n} {c}" for c, n in zip(domain.class_names, counts) if n]
+                         + ([f"{int((found < 0).sum())} unknown"] if (found < 0).any() else [])) or "nothing"
         right = int((recognition.scene.labels[scored] == labels[scored]).sum())
         out(f"  room {k + 1}: {len(frame.cloud)} points -> {recognition.scene.n_nodes} primitives: {seen}; "
             f"{right} of {int(scored.sum())} matched primitives right"

@@ -110,6 +110,8 @@ class Anchor:
     misses: int
     features: dict[str, float] = field(default_factory=dict)
     class_iri: str = ""
+    unknown: bool = False  # fits no class: ``class_name`` is then only the most probable of them
+    atypicality: dict[str, float] | None = None  # class -> how far the object is from it, in the class's own scale
 
     @property
     def existence(self) -> float:

@@ -32,6 +32,7 @@ class KBREC(DefinedNamespace):
     PrimitiveKind: URIRef
     PhysicalObject: URIRef
     Anchor: URIRef
+    UnknownObject: URIRef
     Observation: URIRef
     Scene: URIRef
     Robot: URIRef
@@ -117,6 +118,7 @@ class KBREC(DefinedNamespace):
     recognitionProbability: URIRef
     observationCount: URIRef
     probability: URIRef
+    atypicality: URIRef
     lastSeen: URIRef
     # individuals: qualitative values, primitive kinds, computations
     null: URIRef

@@ -11,13 +11,16 @@ from kbrec.perception._local import (
     upright_frame,
 )
 from kbrec.perception._measure import MEASUREMENTS, hue_variation, planarity
+from kbrec.perception._noise import DEPTH_NOISE, depth_sigma
 from kbrec.perception._params import SegmentationParams, default_params
-from kbrec.perception._prepare import CloudWarning, PreparedCloud, find_floor, prepare
+from kbrec.perception._plot import pixel_segments, plot_segmentation
+from kbrec.perception._prepare import CloudWarning, PreparedCloud, ReferencePlane, find_floor, find_reference, prepare
 from kbrec.perception._render import SHAPE_MODELS, RenderedFrame, render_scene, scene_camera, shape_mesh
 from kbrec.perception._segment import Segmentation, min_area_rectangle, segment, segment_prepared
 from kbrec.perception._truth import SegmentationQuality, label_segments, match_truth
 
 __all__ = [
+    "DEPTH_NOISE",
     "DESCRIPTOR_NAMES",
     "PointCloudRecognizer",
     "RenderedObjects",
@@ -26,18 +29,23 @@ __all__ = [
     "CloudWarning",
     "MEASUREMENTS",
     "PreparedCloud",
+    "ReferencePlane",
     "RenderedFrame",
     "SHAPE_MODELS",
     "SegmentationParams",
     "Segmentation",
     "SegmentationQuality",
     "default_params",
+    "depth_sigma",
     "describe_segments",
     "descriptor_graphs",
     "find_floor",
+    "find_reference",
     "hue_variation",
     "label_segments",
     "match_truth",
+    "pixel_segments",
+    "plot_segmentation",
     "min_area_rectangle",
     "planarity",
     "prepare",

@@ -43,18 +43,27 @@ class Cloud:
         Index of the scene object each point belongs to (-1 background), for rendered clouds.
     source : str
         Where the cloud came from (file name), used in error messages.
+    grid : tuple of (rows, columns) or None
+        For an organised cloud (one point per pixel of a depth camera, NaN where there was no return, as Kinect
+        and RealSense drivers write them): the image's shape, with ``points`` in row-major pixel order.
     """
 
     points: Array
     colors: Array | None = None
     truth: NDArray[np.int64] | None = None
     source: str = "<cloud>"
+    grid: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        if self.grid is not None and self.grid[0] * self.grid[1] != len(self.points):
+            raise CloudError(f"{self.source}: an organised cloud of {self.grid[0]}x{self.grid[1]} pixels needs "
+                             f"{self.grid[0] * self.grid[1]} points; it has {len(self.points)}")
 
     def __len__(self) -> int:
         return len(self.points)
 
     def take(self, index: NDArray[np.intp] | NDArray[np.bool_]) -> Cloud:
-        """The points at ``index`` (with their colours and truth)."""
+        """The points at ``index`` (with their colours and truth; no longer organised)."""
         return Cloud(self.points[index], None if self.colors is None else self.colors[index],
                      None if self.truth is None else self.truth[index], self.source)
 
@@ -126,7 +135,20 @@ def read_cloud(path: str | Path) -> Cloud:
         if raw.dtype.kind == "f" and not (np.isfinite(raw).all() and np.all(raw == np.round(raw)) and np.abs(raw).max(initial=0) < 2**62):
             raise CloudError(f"{path}: the 'truth' vertex property must hold integer object indices (-1 for background)")
         truth = raw.astype(np.int64)
-    return Cloud(points, colors, truth, str(path))
+    return Cloud(points, colors, truth, str(path), _pcd_grid(path, len(points)))
+
+
+def _pcd_grid(path: Path, n_points: int) -> tuple[int, int] | None:
+    """(HEIGHT, WIDTH) of an organised PCD file (HEIGHT > 1 and one point per pixel), else None."""
+    if path.suffix.lower() != ".pcd":
+        return None
+    with open(path, "rb") as fh:
+        header, _ = _header(fh, b"DATA")
+    data = {w[0]: w[1:] for w in header or () if w}
+    width, height = (_count(data[k][0]) if data.get(k) else None for k in (b"WIDTH", b"HEIGHT"))
+    if width and height and height > 1 and width * height == n_points:
+        return height, width
+    return None
 
 
 def _open3d_message(exc: Exception) -> str:
@@ -344,12 +366,14 @@ def read_rgbd(depth: str | Path, intrinsics: str | Path | dict[str, float], *, c
             raise CloudError(f"{color}: colour image is {np.asarray(c).shape[1]}x{np.asarray(c).shape[0]}, depth is {w}x{h}")
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(c, d, depth_scale=depth_scale, depth_trunc=depth_trunc,
                                                                   convert_rgb_to_intensity=False)
-        pc = o3d.geometry.PointCloud.create_from_rgbd_image(rgbd, cam)
+        pc = o3d.geometry.PointCloud.create_from_rgbd_image(rgbd, cam, project_valid_depth_only=False)
         colors = np.asarray(pc.colors)
     else:
-        pc = o3d.geometry.PointCloud.create_from_depth_image(d, cam, depth_scale=depth_scale, depth_trunc=depth_trunc)
+        pc = o3d.geometry.PointCloud.create_from_depth_image(d, cam, depth_scale=depth_scale, depth_trunc=depth_trunc,
+                                                             project_valid_depth_only=False)
         colors = None
     points = np.asarray(pc.points)
-    if len(points) == 0:
+    if not np.isfinite(points).all(axis=1).any():
         raise CloudError(f"{depth}: the depth image has no valid returns (all zero or beyond {depth_trunc} m)")
-    return Cloud(points.copy(), None if colors is None else colors.copy(), None, str(depth))
+    grid = (h, w) if len(points) == h * w else None  # one point per pixel, NaN where there was no return
+    return Cloud(points.copy(), None if colors is None else colors.copy(), None, str(depth), grid)

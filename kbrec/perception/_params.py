@@ -7,7 +7,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from kbrec.domain import DomainModel
+from kbrec.domain import DomainModel, local_name
+from kbrec.perception._noise import DEPTH_NOISE
 
 __all__ = ["SegmentationParams", "default_params"]
 
@@ -43,11 +44,29 @@ class SegmentationParams:
     outlier_neighbours : int, default=0
         Statistical outlier removal over this many neighbours (0 turns it off).
     outlier_std : float, default=2.5
-    level : {"floor", "none"}, default="floor"
-        ``floor`` finds the floor plane and rotates the cloud so that it is z = 0 with z up; ``none`` trusts the
-        cloud to be levelled already. An explicit ``transform`` passed to :func:`segment` overrides both.
+    level : {"floor", "support", "none"}, default="floor"
+        The reference plane the cloud is levelled on (rotated so that it is horizontal with z up). ``floor``: the
+        floor becomes z = 0. ``support``: the domain's support (a table top); when a floor is in view below it, the
+        floor is still z = 0 and the support is found above it, otherwise the support itself is the reference and
+        becomes z = ``support_height``. ``none`` trusts the cloud to be levelled already. An explicit ``transform``
+        passed to :func:`segment` overrides all three.
     up : tuple of 3 floats, default=(0, 0, 1)
         Rough up direction of the input, to tell the floor from walls: ``(0, -1, 0)`` for a camera-frame cloud.
+    max_tilt : float, default=60.0
+        Degrees the reference plane's normal may be from ``up``: a camera's y axis is its up only when it looks
+        level, and a camera looking down at the floor is pitched by 30-60 degrees.
+    support_height : float or None
+        ``support`` levelling without a floor in view: the height the support gets (the domain's typical
+        centroid height of its support class).
+    support_size : tuple of 2 floats or None
+        Largest plausible (length, width) of the support (typical value plus three deviations): a lone plane
+        larger than this is a floor, not the support.
+    min_size : float, default=0.0
+        Smallest object of the domain (its classes' least typical extent minus its deviation, metres; for planar
+        patches the side of the least typical area): segments whose largest extent is smaller are fragments.
+    depth_noise : tuple of 2 floats, default=(0.0012, 0.0019)
+        The sensor's depth noise sigma(d) = a + b (d - 0.4 m)² (see :mod:`kbrec.perception._noise`): plane bands
+        widen with the distance from the sensor, and segments smaller than three sigma at their distance are noise.
     max_points : int, default=3_000_000
         Larger clouds are randomly thinned to this many points first, with a warning.
     scale : float, default=1.0
@@ -68,8 +87,13 @@ class SegmentationParams:
     structure_area: float = 1.5
     outlier_neighbours: int = 0
     outlier_std: float = 2.5
-    level: Literal["floor", "none"] = "floor"
+    level: Literal["floor", "support", "none"] = "floor"
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    max_tilt: float = 60.0
+    support_height: float | None = None
+    support_size: tuple[float, float] | None = None
+    min_size: float = 0.0
+    depth_noise: tuple[float, float] = DEPTH_NOISE
     max_points: int = 3_000_000
     scale: float = 1.0
     support_voxel_size: float = 0.015
@@ -77,8 +101,18 @@ class SegmentationParams:
     def __post_init__(self) -> None:
         if self.mode not in ("patches", "objects", "tabletop"):
             raise ValueError(f"mode not supported: {self.mode!r}; use 'patches', 'objects' or 'tabletop'")
-        if self.level not in ("floor", "none"):
-            raise ValueError(f"level not supported: {self.level!r}; use 'floor' or 'none'")
+        if self.level not in ("floor", "support", "none"):
+            raise ValueError(f"level not supported: {self.level!r}; use 'floor', 'support' or 'none'")
+        if self.level == "support" and self.support_height is None:
+            raise ValueError("level='support' needs the support's height (support_height); default_params takes it "
+                             "from a domain with a support class")
+        if not (isinstance(self.max_tilt, (int, float)) and 0 < self.max_tilt < 90):
+            raise ValueError(f"The 'max_tilt' segmentation parameter must be in (0, 90) degrees. Got {self.max_tilt!r}.")
+        if not (isinstance(self.min_size, (int, float)) and np.isfinite(self.min_size) and self.min_size >= 0):
+            raise ValueError(f"The 'min_size' segmentation parameter must be a number >= 0. Got {self.min_size!r}.")
+        noise = np.asarray(self.depth_noise, float)
+        if noise.shape != (2,) or not np.isfinite(noise).all() or (noise < 0).any():
+            raise ValueError(f"The 'depth_noise' segmentation parameter must be two numbers >= 0. Got {self.depth_noise!r}.")
         for name in ("voxel_size", "ransac_distance", "cluster_eps", "scale", "structure_area", "outlier_std",
                      "support_voxel_size"):
             value = getattr(self, name)
@@ -120,7 +154,8 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 
 def default_params(domain: DomainModel | None = None, mode: Mode | None = None, **overrides: Any) -> SegmentationParams:
     """The documented defaults for a domain: patches for a planar-patch domain, tabletop for a domain with a support
-    class, objects otherwise; ``overrides`` replace single fields."""
+    class (levelled on the support), objects otherwise; the smallest object's size and the support's height and
+    size come from the domain's typical values. ``overrides`` replace single fields."""
     if mode is None:
         if domain is None:
             raise ValueError("give a domain or a mode ('patches', 'objects', 'tabletop')")
@@ -132,4 +167,32 @@ def default_params(domain: DomainModel | None = None, mode: Mode | None = None, 
             mode = "objects"
     if mode not in _DEFAULTS:
         raise ValueError(f"mode not supported: {mode!r}; use 'patches', 'objects' or 'tabletop'")
-    return SegmentationParams(mode=mode, **_DEFAULTS[mode]).with_overrides(**overrides)
+    known = _from_domain(domain, mode) if domain is not None else {}
+    return SegmentationParams(mode=mode, **{**_DEFAULTS[mode], **known}).with_overrides(**overrides)
+
+
+_EXTENTS = ("hasLength", "hasWidth", "hasHeight")
+_AREAS = ("hasArea", "hasBiggestArea")
+
+
+def _from_domain(domain: DomainModel, mode: Mode) -> dict[str, Any]:
+    """What segmentation takes from the domain's knowledge: the smallest object and the support."""
+    values: dict[str, dict[str, tuple[float, float]]] = {}
+    for tv in domain.typical_values:  # per class: property -> (least typical value, typical value)
+        least = tv.mean * np.exp(-tv.log_std) if tv.log_std is not None else max(tv.mean - tv.std, 0.0)
+        values.setdefault(tv.class_iri, {})[local_name(tv.property_iri)] = (float(least), float(tv.mean))
+    sizes = []
+    for cls in domain.classes:
+        known = values.get(cls.iri, {})
+        extents = [known[p][0] for p in _EXTENTS if p in known]
+        areas = [np.sqrt(known[p][0]) for p in _AREAS if p in known]
+        if extents or areas:
+            sizes.append(max(extents) if extents else max(areas))
+    out: dict[str, Any] = {"min_size": float(min(sizes)) if sizes else 0.0}
+    support = values.get(domain.support_class.iri, {}) if domain.support_class is not None else {}
+    if mode == "tabletop" and "hasCentroidHeight" in support:
+        out["level"], out["support_height"] = "support", support["hasCentroidHeight"][1]
+        stds = {local_name(t.property_iri): t.std for t in domain.typical_values if t.class_iri == domain.support_class.iri}
+        if "hasLength" in support and "hasWidth" in support:
+            out["support_size"] = tuple(support[p][1] + 3 * stds[p] for p in ("hasLength", "hasWidth"))
+    return out

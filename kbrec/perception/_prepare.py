@@ -4,7 +4,8 @@ level the cloud on its floor (z up, floor at z = 0)."""
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,7 +15,8 @@ from kbrec._random import RandomState, check_random_state
 from kbrec.perception._cloud import Cloud, CloudError
 from kbrec.perception._params import SegmentationParams
 
-__all__ = ["PreparedCloud", "prepare", "voxel_down_sample", "fit_plane", "ransac_plane", "find_floor", "level_transform", "apply_transform", "CloudWarning"]
+__all__ = ["PreparedCloud", "ReferencePlane", "prepare", "voxel_down_sample", "fit_plane", "ransac_plane", "find_floor",
+           "find_reference", "level_transform", "apply_transform", "CloudWarning"]
 
 Array = NDArray[np.float64]
 _STRAY = 1e4  # metres beyond the cloud's 1-99 % range: a point that far out is a stray return
@@ -37,17 +39,31 @@ class PreparedCloud:
         surroundings from it at a finer grid).
     transform : ndarray of shape (4, 4)
         Applied to the (scaled) input points.
-    floor : tuple of (normal, offset) or None
-        The floor plane found, in input coordinates.
+    reference : ReferencePlane or None
+        The plane the cloud was levelled on (None with a given transform or no levelling).
     notes : tuple of str
-        What was corrected, for the report.
+        What was corrected and which plane was used, for the report.
+    sensor : ndarray of shape (3,) or None
+        The sensor's position in the world frame: the input's origin, for a cloud in the sensor's frame (None for
+        a cloud declared levelled already, whose sensor position is unknown).
+    edge : ndarray of shape (m, 3) or None
+        For an organised cloud, the world points of the image's border (each row's and column's outermost valid
+        pixels): a segment touching them is cut by the field of view.
     """
 
     cloud: Cloud
     full: Cloud
     transform: Array
-    floor: tuple[Array, float] | None
+    reference: ReferencePlane | None
     notes: tuple[str, ...]
+    sensor: Array | None = None
+    edge: Array | None = None
+
+    @property
+    def floor(self) -> tuple[Array, float] | None:
+        """The floor plane (normal, offset) in input coordinates, when the cloud was levelled on it."""
+        ref = self.reference
+        return (ref.normal, ref.offset) if ref is not None and ref.kind == "floor" else None
 
 
 def apply_transform(points: Array, transform: Array) -> Array:
@@ -78,7 +94,7 @@ def fit_plane(points: Array) -> tuple[Array, float]:
     return n, float(-n @ centre)
 
 
-def ransac_plane(points: Array, distance: float, iterations: int, rng: np.random.Generator, *,
+def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: np.random.Generator, *,
                  min_normal_z: float | None = None, sample_size: int = 2500) -> tuple[Array, float, NDArray[np.bool_]] | None:
     """The plane with the most points within ``distance``: (unit normal, d, inlier mask over ``points``) or None.
 
@@ -90,7 +106,12 @@ def ransac_plane(points: Array, distance: float, iterations: int, rng: np.random
     n_points = len(points)
     if n_points < 3:
         return None
-    sub = points if n_points <= sample_size else points[rng.choice(n_points, sample_size, replace=False)]
+    band = np.broadcast_to(np.asarray(distance, dtype=np.float64), (n_points,))
+    if n_points <= sample_size:
+        sub, sub_band = points, band
+    else:
+        pick_sub = rng.choice(n_points, sample_size, replace=False)
+        sub, sub_band = points[pick_sub], band[pick_sub]
     k = min(24, len(sub) - 1)
     _, neighbours = cKDTree(sub).query(sub, k=k + 1)
     first = rng.integers(0, len(sub), iterations)
@@ -106,46 +127,144 @@ def ransac_plane(points: Array, distance: float, iterations: int, rng: np.random
     if not len(normal):
         return None
     offset = -np.einsum("ij,ij->i", normal, a)
-    score = (np.abs(sub @ normal.T + offset) < distance).sum(axis=0)
+    score = (np.abs(sub @ normal.T + offset) < sub_band[:, None]).sum(axis=0)
     best = int(np.argmax(score))
     n, d = normal[best], float(offset[best])
     for _ in range(2):
-        inliers = np.abs(points @ n + d) < distance
+        inliers = np.abs(points @ n + d) < band
         if inliers.sum() < 3:
             return None
         n, d = fit_plane(points[inliers])
         if min_normal_z is not None and abs(n[2]) < min_normal_z:
             return None
-    return n, d, np.abs(points @ n + d) < distance
+    return n, d, np.abs(points @ n + d) < band
 
 
-def find_floor(points: Array, params: SegmentationParams, *, random_state: RandomState = 0) -> tuple[Array, float] | None:
-    """The floor: of the large planes whose normal is within 25 degrees of ``params.up``, the lowest one with
-    (almost) nothing below it. Returns (unit normal pointing up, offset d with n·p + d = 0) or None."""
+@dataclass(frozen=True, kw_only=True)
+class ReferencePlane:
+    """The plane a cloud was levelled on, and how well it fits.
+
+    Attributes
+    ----------
+    kind : {"floor", "support"}
+        The floor (z = 0) or the domain's support seen without a floor (z = its typical height).
+    normal, offset : ndarray (3,), float
+        The plane n·p + d = 0 in input coordinates, n pointing up.
+    height : float
+        The z the plane has after levelling.
+    inliers : int
+        Points of the (sub-sampled) cloud within the plane band.
+    rms : float
+        Root-mean-square distance of those points from the plane, metres.
+    tilt : float
+        Degrees between the plane's normal and the given rough up direction.
+    """
+
+    kind: Literal["floor", "support"]
+    normal: Array
+    offset: float
+    height: float
+    inliers: int
+    rms: float
+    tilt: float
+
+    def describe(self) -> str:
+        where = "the floor (z = 0)" if self.kind == "floor" else \
+            f"the support, no floor in view (set to its typical height z = {self.height:.2f} m)"
+        return (f"levelled on {where}: {self.inliers} points within the plane band, rms {1000 * self.rms:.1f} mm, "
+                f"normal {self.tilt:.0f} degrees from the given up direction")
+
+    def transform(self) -> Array:
+        """The 4x4 input-to-world transform: this plane to z = ``height``, its normal to +z."""
+        t = level_transform(self.normal, self.offset)
+        t[2, 3] += self.height
+        return t
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Candidate:
+    normal: Array   # in the roughly levelled frame
+    offset: float
+    count: int
+    below: float    # share of the cloud more than three band widths below the plane
+    height: float   # median z of its inliers in the roughly levelled frame
+    rms: float
+    extent: tuple[float, float]  # (length, width) of its inliers' bounding rectangle
+
+
+def _horizontal_planes(q: Array, distance: float, params: SegmentationParams, rng: np.random.Generator) -> list[_Candidate]:
+    """Iterative RANSAC over planes within ``params.max_tilt`` of +z in the roughly levelled points ``q``."""
+    least = max(50, int(0.02 * len(q)))
+    min_z = float(np.cos(np.radians(params.max_tilt)))
+    remaining = np.arange(len(q))
+    found: list[_Candidate] = []
+    for _ in range(8):
+        if len(remaining) < least:
+            break
+        plane = ransac_plane(q[remaining], distance, params.ransac_iterations, rng, min_normal_z=min_z)
+        if plane is None or plane[2].sum() < least:
+            break
+        n, d, inliers = plane
+        if n[2] < 0:
+            n, d = -n, -d
+        members = q[remaining[inliers]]
+        residual = members @ n + d
+        flat = members - np.outer(residual, n)
+        a = np.cross(n, [1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.cross(n, [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(n, a)
+        uv = np.c_[flat @ a, flat @ b]
+        lo, hi = np.percentile(uv, [1, 99], axis=0)
+        side = np.sort(hi - lo)[::-1]
+        found.append(_Candidate(normal=n, offset=d, count=int(inliers.sum()), below=float(np.mean(q @ n + d < -3 * distance)),
+                                height=float(np.median(members[:, 2])), rms=float(np.sqrt(np.mean(residual ** 2))),
+                                extent=(float(side[0]), float(side[1]))))
+        remaining = remaining[~inliers]
+    return found
+
+
+def find_reference(points: Array, params: SegmentationParams, *, random_state: RandomState = 0) -> ReferencePlane | None:
+    """The plane to level on, or None.
+
+    The cloud is first turned so that ``params.up`` is +z; of the large planes within ``params.max_tilt`` of
+    it, the floor is the lowest with (almost) nothing below it. With ``params.level == "support"`` that plane is
+    the support instead when no other horizontal plane stands 0.3 m or more above it and it is no larger than
+    the support can be (``params.support_size``): a camera looking down at a table sees no floor, and nothing
+    below the table top either. Planes with less than 30 % of the largest such plane's points do not count.
+    """
     rng = check_random_state(random_state)
     sample = points if len(points) <= 30_000 else points[rng.choice(len(points), 30_000, replace=False)]
     up = np.asarray(params.up, float) / np.linalg.norm(params.up)
+    rough = _rotation_between(up, np.array([0.0, 0.0, 1.0]))
+    q = sample @ rough.T
     distance = max(params.ransac_distance, 0.015)  # the floor is far from the sensor, where depth noise is large
-    remaining = np.arange(len(sample))
-    best: tuple[Array, float] | None = None
-    best_height = np.inf
-    for _ in range(6):
-        if len(remaining) < max(50, 0.02 * len(sample)):
-            break
-        found = ransac_plane(sample[remaining], distance, params.ransac_iterations, rng)
-        if found is None or found[2].sum() < max(50, 0.02 * len(sample)):
-            break
-        n, d, inliers = found
-        if np.dot(n, up) < 0:
-            n, d = -n, -d
-        if np.dot(n, up) >= np.cos(np.radians(25)):
-            height = sample @ n + d
-            below = np.mean(height < -3 * distance)
-            plane_height = -d  # height of the plane along n, relative to the origin
-            if below < 0.02 and plane_height < best_height:
-                best, best_height = (n, d), plane_height
-        remaining = remaining[~inliers]
-    return best
+    candidates = _horizontal_planes(q, distance, params, rng)
+    grounded = [c for c in candidates if c.below < 0.02]
+    if not grounded:
+        return None
+    # of the large ones (a noisy far end of the floor comes out as a second, small plane), the lowest: a wall the
+    # camera faces with nothing behind it is within the cone when the camera is pitched, but it rises above the floor
+    largest = max(c.count for c in grounded)
+    lowest = min((c for c in grounded if c.count >= 0.3 * largest), key=lambda c: c.height)
+    kind: Literal["floor", "support"] = "floor"
+    if params.level == "support":
+        above = any(c.height - lowest.height >= 0.3 for c in candidates if c is not lowest)
+        size = params.support_size
+        fits = size is None or (lowest.extent[0] <= size[0] and lowest.extent[1] <= size[1])
+        if not above and fits:
+            kind = "support"
+    normal = rough.T @ lowest.normal  # back in input coordinates
+    tilt = float(np.degrees(np.arccos(np.clip(normal @ up, -1.0, 1.0))))
+    height = 0.0 if kind == "floor" else float(params.support_height)
+    return ReferencePlane(kind=kind, normal=normal, offset=lowest.offset, height=height, inliers=lowest.count,
+                          rms=lowest.rms, tilt=tilt)
+
+
+def find_floor(points: Array, params: SegmentationParams, *, random_state: RandomState = 0) -> tuple[Array, float] | None:
+    """The floor: of the large planes whose normal is within ``params.max_tilt`` of ``params.up``, the lowest one
+    with (almost) nothing below it. Returns (unit normal pointing up, offset d with n·p + d = 0) or None."""
+    found = find_reference(points, replace(params, level="floor"), random_state=random_state)
+    return None if found is None else (found.normal, found.offset)
 
 
 def level_transform(normal: Array, offset: float) -> Array:
@@ -204,6 +323,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     """
     src = cloud.source
     notes: list[str] = []
+    edge = _image_edge(cloud)
     cloud = _checked(cloud)
     pts = cloud.points
     if len(cloud) == 0:
@@ -219,6 +339,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         pts = pts[finite]
     if params.scale != 1.0:
         pts = pts * params.scale
+        edge = None if edge is None else edge * params.scale
     lo, hi = np.percentile(pts, [1, 99], axis=0)
     span = float(np.max(hi - lo))
     if span > 200.0:
@@ -248,21 +369,44 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     if len(points) < params.min_points:
         raise CloudError(f"{src}: only {len(points)} points remain after {voxel_size or params.voxel_size} m down-sampling; "
                          "the cloud is too sparse or too small (lower voxel_size)")
-    floor = None
+    reference = None
+    sensor: Array | None = np.zeros(3)
     if transform is not None:
         t = np.asarray(transform, float)
         if t.shape != (4, 4) or not np.isfinite(t).all():
             raise CloudError(f"{src}: the transform must be a finite 4x4 matrix; got shape {t.shape}")
-    elif params.level == "floor":
-        floor = find_floor(points, params, random_state=rng)
-        if floor is None:
-            raise CloudError(f"{src}: no floor plane found (a large plane near the up direction {params.up} with nothing "
-                             "below it); give the sensor-to-world transform (--transform), the right up direction "
-                             "(--up 0 -1 0 for a camera-frame cloud) or level='none' (--no-level) for a levelled cloud")
-        t = level_transform(*floor)
+    elif params.level in ("floor", "support"):
+        reference = find_reference(points, params, random_state=rng)
+        if reference is None:
+            raise CloudError(f"{src}: no floor plane found (a large plane within {params.max_tilt:g} degrees of the up "
+                             f"direction {params.up} with nothing below it); give the sensor-to-world transform "
+                             "(--transform), the right up direction (--up 0 -1 0 for a camera-frame cloud) or "
+                             "level='none' (--no-level) for a levelled cloud")
+        t = reference.transform()
+        notes.append(reference.describe())
     else:
-        t = np.eye(4)
+        t, sensor = np.eye(4), None
     if not np.allclose(t, np.eye(4)):
         points, pts = apply_transform(points, t), apply_transform(pts, t)
+    if sensor is not None:
+        sensor = t[:3, 3].copy()  # the input origin, where a camera-frame cloud's sensor is
     full = Cloud(pts, cloud.colors, cloud.truth, src)
-    return PreparedCloud(Cloud(points, colors, truth, src), full, t, floor, tuple(notes))
+    edge = None if edge is None else apply_transform(edge, t)
+    return PreparedCloud(Cloud(points, colors, truth, src), full, t, reference, tuple(notes), sensor, edge)
+
+
+def _image_edge(cloud: Cloud) -> Array | None:
+    """The outermost valid pixel of every row and column of an organised cloud (None for an unorganised one)."""
+    if cloud.grid is None:
+        return None
+    image = np.asarray(cloud.points, dtype=np.float64).reshape(*cloud.grid, 3)
+    valid = np.isfinite(image).all(axis=2)
+    picked = []
+    for mask, axis in ((valid, 1), (valid.T, 1)):
+        rows = np.flatnonzero(mask.any(axis=axis))
+        first = np.argmax(mask[rows], axis=1)
+        last = mask.shape[1] - 1 - np.argmax(mask[rows, ::-1], axis=1)
+        picked += [(rows, first), (rows, last)] if mask is valid else [(first, rows), (last, rows)]
+    if not picked or not valid.any():
+        return None
+    return np.concatenate([image[r, c] for r, c in picked])

@@ -20,6 +20,7 @@ from kbrec._random import RandomState, check_random_state
 from kbrec.domain import DomainModel, local_name
 from kbrec.geometry import Camera
 from kbrec.perception._cloud import Cloud
+from kbrec.perception._noise import depth_sigma
 from kbrec.scenes import SceneBatch
 
 __all__ = ["render_scene", "scene_camera", "shape_mesh", "SHAPE_MODELS", "RenderedFrame"]
@@ -219,7 +220,7 @@ def render_scene(batch: SceneBatch, domain: DomainModel, camera: Camera | None =
         lookup[g] = idx
     truth = lookup[gid]
     if noise > 0:
-        sigma = noise * (0.0012 + 0.0019 * (t - 0.4) ** 2)
+        sigma = noise * depth_sigma(t)
         t = t + rng.normal(0.0, 1.0, len(t)) * sigma
     points = np.asarray(camera.position, float) + d * t[:, None]
     rgb = None

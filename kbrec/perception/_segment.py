@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -26,6 +26,7 @@ from kbrec._random import RandomState, check_random_state
 from kbrec.geometry import Primitives, Supports, rotation_z
 from kbrec.perception._cloud import Cloud, CloudError
 from kbrec.perception._measure import MEASUREMENTS, hue
+from kbrec.perception._noise import depth_sigma
 from kbrec.perception._params import SegmentationParams
 from kbrec.perception._prepare import PreparedCloud, fit_plane, prepare, ransac_plane, voxel_down_sample
 from kbrec.scenes import SceneBatch, scene_dicts
@@ -56,6 +57,9 @@ class Segmentation:
         Wall time of preparation and segmentation.
     polygons : tuple of ndarray or None
         Convex-hull polygon (k, 3) of each planar patch in world coordinates; None for boxes.
+    truncated : ndarray of bool, shape (n_segments,)
+        Segments that touch the border of an organised cloud's image: cut by the field of view, so their extents
+        are lower bounds (all False for an unorganised cloud, where the border is unknown).
     """
 
     scene: SceneBatch
@@ -65,13 +69,17 @@ class Segmentation:
     notes: tuple[str, ...]
     seconds: float
     polygons: tuple[Array | None, ...] = ()
+    truncated: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
 
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
-        """The scene in the file format, with each patch's polygon added to its geometry."""
+        """The scene in the file format, with each patch's polygon added to its geometry and ``"truncated": true``
+        on segments cut by the image border."""
         for scene in scene_dicts(self.scene):
-            for obj, poly in zip(scene["objects"], self.polygons):
+            for i, (obj, poly) in enumerate(zip(scene["objects"], self.polygons)):
                 if poly is not None and obj["geometry"]["type"] == "patch":
                     obj["geometry"]["polygon"] = np.round(poly, 6).tolist()
+                if i < len(self.truncated) and self.truncated[i]:
+                    obj["truncated"] = True
             yield scene
 
     @property
@@ -154,16 +162,18 @@ class _Plane:
 
 
 def _extract_planes(points: Array, params: SegmentationParams, pool: NDArray[np.intp], *, max_planes: int,
-                    rng: np.random.Generator, min_normal_z: float | None = None) -> tuple[list[_Plane], NDArray[np.intp]]:
+                    rng: np.random.Generator, min_normal_z: float | None = None,
+                    band: Array | None = None) -> tuple[list[_Plane], NDArray[np.intp]]:
     """Iterative RANSAC on ``points[pool]``; each plane's inliers split into grid-connected components of at least
-    ``min_points`` (``min_normal_z`` keeps to horizontal planes). Returns the components and the points left over."""
+    ``min_points`` (``min_normal_z`` keeps to horizontal planes). ``band`` is each point's inlier distance (default
+    ``params.ransac_distance`` for all). Returns the components and the points left over."""
     planes: list[_Plane] = []
     remaining = pool.copy()
     for _ in range(max_planes + 4):
         if len(planes) >= max_planes or len(remaining) < max(params.min_points, 3):
             break
-        found = ransac_plane(points[remaining], params.ransac_distance, params.ransac_iterations, rng,
-                             min_normal_z=min_normal_z)
+        distance = params.ransac_distance if band is None else band[remaining]
+        found = ransac_plane(points[remaining], distance, params.ransac_iterations, rng, min_normal_z=min_normal_z)
         if found is None or found[2].sum() < params.min_points:
             break
         n, d, inlier_mask = found
@@ -328,8 +338,8 @@ class _Parts:
         self.index.append(index)
 
 
-def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.Generator) -> _Parts:
-    planes, _ = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng)
+def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.Generator, band: Array) -> _Parts:
+    planes, _ = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng, band=band)
     parts = _Parts.empty()
     for pl in planes:
         centre, axes, size, area, polygon = _patch(points, pl)
@@ -337,10 +347,10 @@ def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.G
     return parts
 
 
-def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Generator) -> _Parts:
+def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Generator, band: Array) -> _Parts:
     points = cloud.points
     parts = _Parts.empty()
-    planes, rest = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng)
+    planes, rest = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng, band=band)
     keep_back = [rest]
     for pl in planes:  # large planes are structure (floor, walls, ceiling), the rest goes on to clustering
         centre, axes, size, area, _ = _patch(points, pl)
@@ -391,6 +401,39 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     return fine, parts, Supports(centre[None, :], table.polygon[None, :, :])
 
 
+def _plane_band(points: Array, params: SegmentationParams, sensor: Array | None) -> Array:
+    """Each point's plane inlier distance: ``params.ransac_distance``, widened to three standard deviations of the
+    sensor's depth noise at the point's distance (a wall 5 m from a Kinect is a slab of several centimetres, and
+    its quantised depth steps would otherwise come out as parallel walls)."""
+    if sensor is None:
+        return np.full(len(points), params.ransac_distance)
+    return np.maximum(params.ransac_distance, 3.0 * depth_sigma(np.linalg.norm(points - sensor, axis=1), params.depth_noise))
+
+
+def _resolvable(parts: _Parts, params: SegmentationParams, sensor: Array | None) -> tuple[_Parts, int]:
+    """The parts a person would call objects or surfaces, and how many fragments were dropped: a part is kept when
+    its size (a box's largest extent, the square root of a patch's area) reaches both the domain's smallest object
+    (``params.min_size``) and three standard deviations of the sensor's depth noise at its distance (what the
+    sensor cannot resolve there is noise: texture and edge artefacts, mixed pixels at depth jumps)."""
+    if not parts.index:
+        return parts, 0
+    size = np.array([np.sqrt(a) if patch else float(np.max(e))
+                     for e, a, patch in zip(parts.extents, parts.area, parts.is_patch)])
+    if sensor is not None:
+        distance = np.linalg.norm(np.array(parts.centre) - sensor, axis=1)
+        noise = 3.0 * depth_sigma(distance, params.depth_noise)
+    else:
+        noise = np.full(len(size), 3.0 * params.depth_noise[0])
+    keep = size >= np.maximum(params.min_size, noise)
+    if keep.all():
+        return parts, 0
+    kept = _Parts.empty()
+    for i in np.flatnonzero(keep):
+        kept.add(parts.centre[i], parts.axes[i], parts.extents[i], parts.index[i], patch=parts.is_patch[i],
+                 area=parts.area[i], polygon=parts.polygon[i])
+    return kept, int((~keep).sum())
+
+
 # ---------------------------------------------------------------- public entry points
 def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, measured: dict[str, str] | None = None,
                      scene_id: str = "scene-0", class_names: tuple[str, ...] = (), random_state: RandomState = 0,
@@ -403,12 +446,17 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     points = cloud.points
     support = Supports.none(1)
     if params.mode == "patches":
-        parts = _segment_patches(points, params, rng)
+        parts = _segment_patches(points, params, rng, _plane_band(points, params, prepared.sensor))
     elif params.mode == "objects":
-        parts = _segment_objects(cloud, params, rng)
+        parts = _segment_objects(cloud, params, rng, _plane_band(points, params, prepared.sensor))
     else:
         cloud, parts, support = _segment_tabletop(prepared, params, rng)
         points = cloud.points
+    parts, dropped = _resolvable(parts, params, prepared.sensor)
+    notes = prepared.notes
+    if dropped:
+        notes += (f"dropped {dropped} fragments smaller than the domain's smallest object ({100 * params.min_size:.1f} cm) "
+                  "or than three times the sensor's depth noise at their distance",)
     n = len(parts.index)
     segment_of = np.full(len(points), -1, dtype=np.int64)
     for i, idx in enumerate(parts.index):
@@ -426,8 +474,20 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
         np.array([scene_id]), np.array([0, n], dtype=np.int64), np.array([f"seg-{i}" for i in range(n)], dtype=str),
         np.full(n, -1, dtype=np.int64), prims, values, None, np.full(n, "", dtype=str), support, None,
         tuple(class_names), ({"source": cloud.source, "segmentation": params.mode},))
-    return Segmentation(scene, cloud, segment_of, prepared.transform, prepared.notes, time.perf_counter() - started,
-                        tuple(parts.polygon))
+    return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
+                        tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params))
+
+
+def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array | None,
+               params: SegmentationParams) -> NDArray[np.bool_]:
+    """Segments with a point within two grid cells of the image border's points."""
+    out = np.zeros(n, bool)
+    if edge is None or not n or not len(points):
+        return out
+    distance, nearest = cKDTree(points).query(edge, distance_upper_bound=2 * params.voxel_size)
+    hit = segment_of[nearest[np.isfinite(distance)]]
+    out[hit[hit >= 0]] = True
+    return out
 
 
 def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None = None,

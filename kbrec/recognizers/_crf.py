@@ -474,11 +474,17 @@ class CRFRecognizer(BaseEstimator):
         largest of its properties' deviations |z|, each divided by how far the class's training objects stray
         (``atypicality_scale_``), and the least of these over the classes. Above 1 the object fits no class as well
         as nearly all training objects fit theirs (NaN without class features)."""
+        return self.class_atypicality(graphs).min(axis=1)
+
+    def class_atypicality(self, graphs: GraphFeatures) -> NDArray[np.float64]:
+        """Per node and class, how far the node is from the class (shape (n_nodes, n_classes)): the largest of the
+        class's property deviations |z|, each divided by how far the class's training objects stray (NaN without
+        class features). The nearest classes of an object that fits none, and by how much it misses them."""
         self._check_fitted()
         check_graphs(self, graphs)
         if not self.class_feature_names_:
-            return np.full(len(graphs.node_features), np.nan)
-        return (self._deviations(graphs) / self.atypicality_scale_[None]).max(axis=2).min(axis=1)
+            return np.full((len(graphs.node_features), len(self.classes_)), np.nan)
+        return (self._deviations(graphs) / self.atypicality_scale_[None]).max(axis=2)
 
     def infer(self, graphs: GraphFeatures) -> Inference:
         """Labels, calibrated marginals, atypicality and BP's convergence for a batch, in one pass."""

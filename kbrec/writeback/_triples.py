@@ -157,7 +157,7 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
         yaw = math.atan2(a.axes[1][0], a.axes[0][0])
         e0, e1, e2 = (float(x) for x in a.extents)
         lines += [
-            f"{s} {t} {k}Anchor> .", f"{s} {t} {cls[a.class_name]} .",
+            f"{s} {t} {k}Anchor> .", f"{s} {t} {k}UnknownObject> ." if a.unknown else f"{s} {t} {cls[a.class_name]} .",
             f"{s} {t} <http://www.w3.org/2002/07/owl#NamedIndividual> .",  # OWL 2 DL declaration: owlready2/HermiT need it
             f'{s} {k}recognitionProbability> "{float(a.probability)!r}"{dbl} .',
             f'{s} {k}centroidX> "{float(a.centroid[0])!r}"{dbl} .', f'{s} {k}centroidY> "{float(a.centroid[1])!r}"{dbl} .',
@@ -173,6 +173,8 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
                 node = f"<{s[1:-1]}/p/{name}>"
                 lines += [f"{s} {k}hasClassProbability> {node} .", f"{node} {k}ofClass> {cls[name]} .",
                           f'{node} {k}probability> "{float(p)!r}"{dbl} .']
+                if a.atypicality and name in a.atypicality:
+                    lines.append(f'{node} {k}atypicality> "{float(a.atypicality[name])!r}"{dbl} .')
     batch = anchor_batch(list(anchors), domain.class_names, support if support is not None else Supports.none(1))
     i, j, kinds = _relations(batch, domain)
     prop = {kind: f"{k}{name}>" for kind, name in RELATION_PROPERTIES.items()}

@@ -57,7 +57,7 @@ def test_train_points_then_recognize_a_cloud(rendered, workdir, capsys) -> None:
     doc = {"header": json.loads(lines[0]), "scenes": [json.loads(x) for x in lines[1:]]}
     jsonschema.validate(doc, schema())
     for obj in doc["scenes"][0]["objects"]:
-        assert obj["label"] in doc["header"]["classes"]
+        assert obj["label"] in doc["header"]["classes"] if "unknown" not in obj else "label" not in obj
         assert abs(sum(obj["probabilities"].values()) - 1) < 1e-4
         assert len(obj["confidence"]) == len(doc["header"]["classes"])
     # Written back into a store, the objects answer SPARQL.

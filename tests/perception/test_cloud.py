@@ -33,15 +33,18 @@ def test_other_formats_read_through_open3d(tmp_path, suffix) -> None:
     np.testing.assert_allclose(back.points, np.asarray(pc.points), atol=1e-4)
 
 
-def test_rgbd_frame_back_projects_with_the_intrinsics(tmp_path) -> None:
+def test_rgbd_frame_back_projects_into_an_organised_cloud(tmp_path) -> None:
     depth = np.full((48, 64), 1500, dtype=np.uint16)  # a wall 1.5 m in front of the camera
     depth[:, :8] = 0  # no return
     o3d.io.write_image(str(tmp_path / "d.png"), o3d.geometry.Image(depth))
     (tmp_path / "k.json").write_text(json.dumps({"fx": 50.0, "fy": 50.0, "cx": 31.5, "cy": 23.5}))
     cloud = read_rgbd(tmp_path / "d.png", tmp_path / "k.json")
-    assert len(cloud) == 48 * 56
-    np.testing.assert_allclose(cloud.points[:, 2], 1.5, atol=1e-6)
-    assert cloud.points[:, 0].min() < 0 < cloud.points[:, 0].max()
+    assert cloud.grid == (48, 64) and len(cloud) == 48 * 64  # one point per pixel, as a driver writes it
+    image = cloud.points.reshape(48, 64, 3)
+    assert np.isnan(image[:, :8]).all() and np.isfinite(image[:, 8:]).all()  # no return: NaN, in place
+    np.testing.assert_allclose(image[:, 8:, 2], 1.5, atol=1e-6)
+    valid = image[:, 8:].reshape(-1, 3)
+    assert valid[:, 0].min() < 0 < valid[:, 0].max()
 
 
 def test_bad_files_name_the_file_and_the_fix(tmp_path) -> None:

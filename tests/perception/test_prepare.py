@@ -40,7 +40,8 @@ def test_invalid_points_are_dropped_and_reported(tabletop) -> None:
     pts[:100] = np.nan
     pts[100:110, 1] = np.inf
     prepared = prepare(Cloud(pts, source="scan.ply"), default_params(tabletop, voxel_size=0.05))
-    assert prepared.notes == ("dropped 110 of 4000 points with NaN or infinite coordinates",)
+    assert prepared.notes[0] == "dropped 110 of 4000 points with NaN or infinite coordinates"
+    assert prepared.notes[1].startswith("levelled on the floor (z = 0)")  # a 4 m plane is no table top
 
 
 @pytest.mark.parametrize("points, message", [

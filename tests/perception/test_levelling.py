@@ -1,0 +1,168 @@
+"""Levelling with what a real user knows (a rough up direction), organised clouds, the domain's minimum sizes and
+the sensor's noise: on rendered frames moved into a camera's frame, and on the real Kinect frames when present."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kbrec.geometry import Camera
+from kbrec.perception import (
+    Cloud,
+    default_params,
+    depth_sigma,
+    match_truth,
+    pixel_segments,
+    plot_segmentation,
+    prepare,
+    read_cloud,
+    render_scene,
+    segment,
+)
+from kbrec.synth import SceneGenerator
+
+FRAMES = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "pcl-frames"
+
+
+def _looking_down(tabletop, seed: int = 3, *, floor: bool = False):
+    """A camera 0.6 m above the table, looking steeply down at it; the cloud in the camera's frame."""
+    batch = SceneGenerator(tabletop, random_state=seed).sample(1)
+    c = batch.supports.centre[0]
+    cam = Camera(position=(c[0] + 0.25, c[1], c[2] + 0.6), target=(c[0], c[1], c[2]))
+    frame = render_scene(batch, tabletop, cam, random_state=0, floor=floor)
+    return frame, Cloud(cam.to_camera(frame.cloud.points), frame.cloud.colors, frame.cloud.truth, "down.ply"), float(c[2])
+
+
+def test_a_table_seen_from_above_without_a_floor_is_levelled_on_the_table(tabletop) -> None:
+    frame, cloud, table_height = _looking_down(tabletop)
+    assert frame.cloud.points[:, 2].min() > 0.5  # no floor in the image
+    params = default_params(tabletop, up=(0.0, 0.0, -1.0))  # "the camera looks down": 22 degrees off the truth
+    prepared = prepare(cloud, params, voxel_size=params.support_voxel_size)
+    assert prepared.reference.kind == "support" and 15 < prepared.reference.tilt < 30
+    assert "no floor in view" in prepared.notes[-1] and "rms" in prepared.notes[-1]
+    seg = segment(cloud, params)
+    assert abs(seg.scene.supports.centre[0, 2] - tabletop_support_height(tabletop)) < 0.02
+    quality = match_truth(seg, frame.visible_points)
+    found, total = quality.recovered(200)
+    assert total >= 3 and found >= 0.6 * total
+    # the table's true height differs from the typical one: heights above it are right, the level is the domain's
+    assert abs(table_height - seg.scene.supports.centre[0, 2]) < 0.2
+
+
+def tabletop_support_height(tabletop) -> float:
+    return default_params(tabletop).support_height
+
+
+def test_with_a_floor_in_view_the_floor_stays_the_reference(tabletop) -> None:
+    frame, cloud, table_height = _looking_down(tabletop, floor=True)
+    wide = Camera(position=tuple(frame.camera.position + np.array([0.9, 0.0, 0.5])), target=tuple(frame.camera.target))
+    batch = SceneGenerator(tabletop, random_state=3).sample(1)
+    far = render_scene(batch, tabletop, wide, random_state=0)
+    assert (far.cloud.points[:, 2] < 0.05).mean() > 0.1
+    params = default_params(tabletop, up=(0.0, -1.0, 0.0))
+    prepared = prepare(Cloud(wide.to_camera(far.cloud.points), source="wide.ply"), params, voxel_size=params.support_voxel_size)
+    assert prepared.reference.kind == "floor"
+    seg = segment(Cloud(wide.to_camera(far.cloud.points), far.cloud.colors, far.cloud.truth, "wide.ply"), params)
+    assert abs(seg.scene.supports.centre[0, 2] - table_height) < 0.03  # measured above the floor, not assumed
+
+
+def test_a_pitched_camera_finds_its_floor_with_the_camera_frame_up(home) -> None:
+    rng = np.random.default_rng(1)
+    floor = np.c_[rng.uniform(0.3, 4.0, 30_000), rng.uniform(-2, 2, 30_000), rng.normal(0, 0.003, 30_000)]
+    wall = np.c_[np.full(15_000, 4.0) + rng.normal(0, 0.003, 15_000), rng.uniform(-2, 2, 15_000), rng.uniform(0, 2.5, 15_000)]
+    crate = np.c_[rng.uniform(1.5, 1.9, 3000), rng.uniform(-0.2, 0.2, 3000), rng.uniform(0, 0.4, 3000)]
+    world = np.vstack([floor, wall, crate])
+    cam = Camera(position=(0.0, 0.0, 1.4), target=(1.4, 0.0, 0.0))  # pitched 45 degrees down, 1.4 m high
+    cloud = Cloud(cam.to_camera(world), None, None, "pitched.ply")
+    prepared = prepare(cloud, default_params(home, up=(0.0, -1.0, 0.0)))
+    assert prepared.reference.kind == "floor" and 40 < prepared.reference.tilt < 50
+    np.testing.assert_allclose(prepared.sensor[2], 1.4, atol=0.02)  # the camera's height above the floor
+    with pytest.raises(Exception, match="no floor plane found.*within 30 degrees"):
+        prepare(cloud, default_params(home, up=(0.0, -1.0, 0.0), max_tilt=30.0))
+
+
+def test_fragments_smaller_than_the_domain_and_the_sensor_allow_are_dropped(tabletop) -> None:
+    params = default_params(tabletop)
+    assert params.min_size == pytest.approx(0.065)  # the shipped vase: 0.10 - 0.035 m across
+    assert depth_sigma(5.0) == pytest.approx(0.0012 + 0.0019 * 4.6 ** 2)
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(-0.5, 0.5, (40_000, 2)), rng.normal(0.75, 0.001, 40_000)]
+    floor = np.c_[rng.uniform(-1.5, 1.5, (40_000, 2)), rng.normal(0.0, 0.001, 40_000)]
+    mug = np.c_[rng.uniform(0.0, 0.09, (3000, 2)), rng.uniform(0.755, 0.85, 3000)]
+    crumbs = [np.c_[rng.uniform(0, 0.012, (60, 2)) + xy, rng.uniform(0.757, 0.768, 60)]
+              for xy in ((-0.3, -0.3), (0.3, -0.2), (-0.2, 0.3))]
+    points = np.vstack([table, floor, mug, *crumbs])
+    seg = segment(Cloud(points, source="crumbs.ply"), params)
+    assert seg.n_segments == 1 and np.max(seg.scene.primitives.extents[0]) > 0.08
+    assert any("dropped 3 fragments smaller than the domain's smallest object (6.5 cm)" in n for n in seg.notes)
+    kept = segment(Cloud(points, source="crumbs.ply"), params.with_overrides(min_size=0.005))
+    assert kept.n_segments == 4
+
+
+def test_an_organised_cloud_keeps_its_grid_and_marks_segments_cut_by_the_border(tmp_path, home) -> None:
+    rows, cols = 60, 80
+    v, u = np.mgrid[0:rows, 0:cols]
+    depth = np.full((rows, cols), 2.0)
+    box = (v > 20) & (v < 40) & (u > 30) & (u < 50)
+    edge_box = (v > 25) & (v < 45) & (u >= 70)
+    depth[box] -= 0.3
+    depth[edge_box] -= 0.4
+    f = 120.0  # pixels 1.4-1.7 cm apart at these depths
+    pts = np.stack([(u - cols / 2) / f * depth, (v - rows / 2) / f * depth, depth], axis=-1).reshape(-1, 3)
+    pts[(u < 3).reshape(-1)] = np.nan  # the invalid band a Kinect leaves
+    lines = ["# .PCD v0.7", "VERSION 0.7", "FIELDS x y z", "SIZE 4 4 4", "TYPE F F F", "COUNT 1 1 1",
+             f"WIDTH {cols}", f"HEIGHT {rows}", "VIEWPOINT 0 0 0 1 0 0 0", f"POINTS {rows * cols}", "DATA ascii"]
+    lines += [" ".join("nan" if np.isnan(x) else f"{x:.5f}" for x in p) for p in pts]
+    (tmp_path / "organised.pcd").write_text("\n".join(lines) + "\n")
+    cloud = read_cloud(tmp_path / "organised.pcd")
+    assert cloud.grid == (rows, cols) and np.isnan(cloud.points).any(axis=1).sum() == rows * 3
+    params = default_params(home, level="none", ransac_distance=0.02, voxel_size=0.01, cluster_eps=0.03,
+                            min_points=10, structure_area=0.5, min_size=0.05)
+    seg = segment(cloud, params)
+    assert seg.n_segments == 3  # the back wall, the box, the box at the image's right edge
+    cut = {i for i in range(seg.n_segments) if seg.truncated[i]}
+    by_depth = np.argsort(seg.scene.primitives.centroid[:, 2])  # nearest first: the edge box, then the box
+    assert by_depth[0] in cut and by_depth[1] not in cut
+    labels = pixel_segments(cloud, seg).reshape(rows, cols)
+    assert (labels[box] == by_depth[1]).mean() > 0.9
+    png = plot_segmentation(tmp_path / "seg.png", cloud, seg)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# ---------------------------------------------------------------- the real Kinect frames (../shared/data/pcl-frames)
+def _frame(name: str) -> Path:
+    path = FRAMES / name
+    if not path.is_file():
+        pytest.skip(f"the real Kinect frames are not here ({path}); they come with ../shared/data/pcl-frames")
+    return path
+
+
+@pytest.mark.slow
+def test_real_office_frame_finds_floor_walls_and_the_door_wall(office) -> None:
+    cloud = read_cloud(_frame("office1.pcd"))
+    assert cloud.grid == (480, 640)
+    seg = segment(cloud, default_params(office, up=(0.0, -1.0, 0.0)))
+    assert any(n.startswith("levelled on the floor") for n in seg.notes)
+    p = seg.scene.primitives
+    normal_z = np.abs(p.axes[:, 2, 2])
+    area = p.area
+    floor = (normal_z > 0.95) & (np.abs(p.centroid[:, 2]) < 0.05) & (area > 1.0)
+    walls = (normal_z < 0.2) & (area > 2.0)
+    assert floor.sum() == 1
+    assert walls.sum() >= 3  # the door's wall 5 m away, the cabinet front, the left wall
+    far = walls & (p.centroid[:, 1] > 4.5)
+    assert 1 <= far.sum() <= 2, "the door's wall (and the door in it), not depth-quantised slices of it"
+    assert area[far].max() > 8.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, objects", [("milk_cartoon_all_small_clorox.pcd", 3), ("laptop_box_floor.pcd", 2)])
+def test_real_floor_frames_give_the_floor_and_their_objects(name, objects, home) -> None:
+    seg = segment(read_cloud(_frame(name)), default_params(home, up=(0.0, -1.0, 0.0)))
+    p = seg.scene.primitives
+    floor = (p.extents[:, 2] < 0.15) & (p.extents[:, 0] > 1.0)
+    assert floor.sum() == 1
+    in_view = ~floor & ~seg.truncated
+    assert abs(int(in_view.sum()) - objects) <= 1

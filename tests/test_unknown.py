@@ -1,0 +1,74 @@
+"""Objects that fit no class are ``unknown``, with their closest classes and how far off they are: in the API, the
+command line's output, the scene file and the store (as kbrec:UnknownObject)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from kbrec import load_domain
+from kbrec._pipeline import recognize_scenes
+from kbrec.cli import main
+from kbrec.scenes import make_header, scene_dicts, write_scene_dicts
+from kbrec.synth import SceneGenerator
+from kbrec.writeback import WorldStore
+
+pytestmark = pytest.mark.slow  # trains a CRF (a few seconds)
+
+
+@pytest.fixture(scope="module")
+def setting(tmp_path_factory):
+    from kbrec.recognizers import CRFRecognizer
+
+    tabletop = load_domain("tabletop")
+    from kbrec.features import FeatureExtractor
+
+    train = SceneGenerator(tabletop, random_state=0).sample(300)
+    extractor = FeatureExtractor(tabletop)
+    model = CRFRecognizer(random_state=0).fit(extractor.transform(train), train.labels)
+    workdir = tmp_path_factory.mktemp("unknown")
+    model_path = model.save(workdir / "crf.npz", domain=tabletop)
+    scenes = list(scene_dicts(SceneGenerator(tabletop, random_state=5).sample(1)))
+    giant = scenes[0]["objects"][0]
+    giant.pop("label", None)
+    giant["geometry"]["extents"] = [2.5, 1.9, 1.6]  # a wardrobe on the table: no tabletop class is like it
+    path = workdir / "scene.jsonl"
+    write_scene_dicts(path, scenes, make_header(tabletop.ontology_iri, tabletop.class_names))
+    return tabletop, model, model_path, path, giant["id"]
+
+
+def test_an_object_far_from_every_class_is_unknown_with_its_closest_classes(setting) -> None:
+    from kbrec.scenes import read_scenes
+
+    tabletop, model, _, path, giant = setting
+    batch = read_scenes(path, classes=tabletop.class_names, domain=tabletop)
+    result = recognize_scenes(batch, tabletop, model)
+    i = list(batch.object_ids).index(giant)
+    assert result.scene.labels[i] == -1 and result.unknown[i]
+    closest = result.closest(i)
+    assert len(closest) == 3 and closest[0][1] > 1.0 and closest[0][1] <= closest[1][1] <= closest[2][1]
+    assert result.unknown.sum() < batch.n_nodes  # the table's ordinary objects are still recognised
+    forced = recognize_scenes(batch, tabletop, model, reject=False)
+    assert (forced.scene.labels >= 0).all()
+
+
+def test_unknown_in_the_cli_output_the_scene_file_and_the_store(setting, tmp_path, capsys) -> None:
+    _, _, model_path, path, giant = setting
+    out_file = tmp_path / "r.jsonl"
+    assert main(["recognize", str(model_path), "--scenes", str(path), "-o", str(out_file), "--store", str(tmp_path / "kb")]) == 0
+    captured = capsys.readouterr()
+    line = next(x for x in captured.out.splitlines() if x.strip().startswith(giant))
+    assert "unknown" in line and "fits no class; closest" in line
+    assert "fit no class (unknown)" in captured.err
+    scene = json.loads(out_file.read_text().splitlines()[1])
+    obj = next(o for o in scene["objects"] if o["id"] == giant)
+    assert "label" not in obj and obj["unknown"]["closest"][0]["atypicality"] > 1.0
+    store = WorldStore(tmp_path / "kb")
+    rows = store.query("PREFIX k: <https://w3id.org/kbrec/ontologies/core#> SELECT ?a ?c ?x WHERE { ?a a k:UnknownObject ; "
+                       "k:hasClassProbability ?p . ?p k:ofClass ?c ; k:atypicality ?x }")
+    assert any(str(r["a"]).endswith("/" + giant) for r in rows)
+    assert min(float(r["x"]) for r in rows if str(r["a"]).endswith("/" + giant)) > 1.0
+    typed = store.query("PREFIX k: <https://w3id.org/kbrec/ontologies/core#> SELECT ?t WHERE { ?a a k:UnknownObject , ?t }")
+    assert not any("tabletop#" in str(r["t"]) for r in typed)  # not typed with a class it does not fit
