@@ -252,6 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
     from kbrec._cli_store import add_store_command
 
     add_store_command(sub)
+    from kbrec._cli_replay import add_replay_command
+
+    add_replay_command(sub)
 
     p = sub.add_parser("demo", help="the main job: the whole story on one domain (tabletop: the waiter robot)",
                        description="The whole story on one domain, on the embedded store, with nothing to download\n"

@@ -113,10 +113,11 @@ def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: n
         pick_sub = rng.choice(n_points, sample_size, replace=False)
         sub, sub_band = points[pick_sub], band[pick_sub]
     k = min(24, len(sub) - 1)
-    _, neighbours = cKDTree(sub).query(sub, k=k + 1)
     first = rng.integers(0, len(sub), iterations)
     pick = rng.integers(1, k + 1, (iterations, 2))
-    a, b, c = sub[first], sub[neighbours[first, pick[:, 0]]], sub[neighbours[first, pick[:, 1]]]
+    _, neighbours = cKDTree(sub).query(sub[first], k=k + 1)  # only the seeds' neighbours are needed
+    rows = np.arange(iterations)
+    a, b, c = sub[first], sub[neighbours[rows, pick[:, 0]]], sub[neighbours[rows, pick[:, 1]]]
     normal = np.cross(b - a, c - a)
     length = np.linalg.norm(normal, axis=1)
     ok = length > 1e-12
