@@ -137,7 +137,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     if args.plot:
         from kbrec.perception import plot_segmentation
 
-        plot_segmentation(args.plot, cloud, seg, scale=params.scale, title=f"{args.cloud} ({params.mode})")
+        plot_segmentation(args.plot, cloud, seg, scale=params.scale, title=f"{Path(args.cloud).name} ({params.mode})")
         print(f"  picture: {args.plot}")
     if cloud.truth is not None:
         visible = np.bincount(cloud.truth[cloud.truth >= 0], minlength=int(cloud.truth.max(initial=-1)) + 1)
@@ -174,7 +174,7 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
 
                 names = [domain.class_names[k] if k >= 0 else "unknown" for k in result.scene.labels]
                 plot_segmentation(args.plot, cloud, result.segmentation, scale=params.scale, names=names,
-                                  title=f"{args.cloud}: {Path(args.model).name}")
+                                  title=f"{Path(args.cloud).name}: {Path(args.model).name}")
         else:
             batch = read_scenes(args.scenes, classes=domain.class_names, domain=domain)
             result = recognize_scenes(batch, domain, model, reject=not args.no_reject)

@@ -47,6 +47,20 @@ def test_rgbd_frame_back_projects_into_an_organised_cloud(tmp_path) -> None:
     assert valid[:, 0].min() < 0 < valid[:, 0].max()
 
 
+def test_rgbd_pair_gives_an_organised_coloured_cloud(tmp_path) -> None:
+    depth = np.full((48, 64), 1500, dtype=np.uint16)
+    depth[:, :8] = 0
+    rgb = np.zeros((48, 64, 3), dtype=np.uint8)
+    rgb[..., 0] = 200
+    o3d.io.write_image(str(tmp_path / "d.png"), o3d.geometry.Image(depth))
+    o3d.io.write_image(str(tmp_path / "c.png"), o3d.geometry.Image(rgb))
+    (tmp_path / "k.json").write_text(json.dumps({"fx": 50.0, "fy": 50.0, "cx": 31.5, "cy": 23.5}))
+    cloud = read_rgbd(tmp_path / "d.png", tmp_path / "k.json", color=tmp_path / "c.png")
+    assert cloud.grid == (48, 64) and cloud.colors.shape == (48 * 64, 3)
+    valid = np.isfinite(cloud.points).all(axis=1)
+    np.testing.assert_allclose(cloud.colors[valid], [[200 / 255, 0, 0]] * int(valid.sum()), atol=1e-6)
+
+
 def test_bad_files_name_the_file_and_the_fix(tmp_path) -> None:
     with pytest.raises(CloudError, match="no such point-cloud file"):
         read_cloud(tmp_path / "missing.ply")
