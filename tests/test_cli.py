@@ -21,7 +21,7 @@ def test_help_lists_commands_and_examples(capsys) -> None:
 
 
 @pytest.mark.parametrize("command", ["validate", "domain", "synth", "scenes", "train", "eval", "cv", "demo", "render", "segment",
-                                     "recognize", "simulate", "query", "refine"])
+                                     "recognize", "simulate", "query", "refine", "replay"])
 def test_each_subcommand_has_help(command: str, capsys) -> None:
     with pytest.raises(SystemExit):
         main([command, "--help"])

@@ -7,7 +7,8 @@ import pytest
 PACKAGES = ["kbrec", "kbrec.kb", "kbrec.domain", "kbrec.validation", "kbrec.geometry", "kbrec.scenes", "kbrec.features",
             "kbrec.writeback",
             "kbrec.anchoring", "kbrec.simulation",
-            "kbrec.synth", "kbrec.recognizers", "kbrec.evaluation", "kbrec.perception", "kbrec.refinement"]
+            "kbrec.synth", "kbrec.recognizers", "kbrec.evaluation", "kbrec.perception", "kbrec.refinement",
+            "kbrec.ros"]
 
 
 @pytest.mark.parametrize("package", PACKAGES)

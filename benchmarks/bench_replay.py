@@ -1,0 +1,168 @@
+"""Benchmark: ``kbrec replay`` on a generated ROS 2 bag (issue 18, item 5): can it keep up with 15 frames/s of
+640x480 clouds?
+
+The bag is the waiter robot going round a synthetic restaurant table: --frames organised 640x480 colour clouds in
+the camera's optical frame (NaN where a ray hit nothing, 4.9 MB each), the robot's pose on /tf and the camera mount
+on /tf_static, 15 frames/s of bag time. It is replayed through the online world model (the chain from the camera to
+map from tf, segmentation, optionally the local point recogniser, anchoring and the CRF) into an output bag of
+Detection3DArray and MarkerArray, median of --repeats runs per configuration:
+
+1. clouds, CRF only, sqlite3 in and out;
+2. clouds, CRF + point recogniser confidences (the full system), sqlite3;
+3. the same in MCAP;
+4. a detector's Detection3DArray of the same table instead of clouds (the world model and the bag I/O alone).
+
+Each line gives frames/s and where the time goes per frame: decoding (reading the bag, CDR, PointCloud2 to
+arrays), segmentation, local recognition, world model (anchoring + CRF), writing (the output messages).
+
+    .venv/bin/python benchmarks/bench_replay.py [--frames 30] [--repeats 3] [--point-scenes 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Writer
+from scipy.spatial.transform import Rotation
+
+from kbrec import load_domain
+from kbrec.anchoring import train_crf, train_matcher
+from kbrec.perception import render_scene, train_point_recognizer
+from kbrec.ros import (
+    DETECTION3D_ARRAY,
+    POINTCLOUD2,
+    STAGES,
+    STORAGES,
+    TF_MESSAGE,
+    box_pose,
+    cloud_to_msg,
+    make_header,
+    replay_bag,
+    typestore,
+)
+from kbrec.simulation import waiter_cameras
+from kbrec.synth import SceneGenerator
+
+CAMERA = "camera_color_optical_frame"
+T0, STEP = 1_700_000_000_000_000_000, 1_000_000_000 // 15
+
+
+def organised(frame) -> tuple[np.ndarray, np.ndarray]:
+    """A rendered frame as the camera delivers it: a point per pixel in the optical frame, NaN where nothing was hit."""
+    cam = frame.camera
+    c = cam.to_camera(frame.cloud.points)
+    k = cam.intrinsics()
+    u = np.clip(np.round(k[0, 0] * c[:, 0] / c[:, 2] + k[0, 2]).astype(int), 0, cam.width - 1)
+    v = np.clip(np.round(k[1, 1] * c[:, 1] / c[:, 2] + k[1, 2]).astype(int), 0, cam.height - 1)
+    points = np.full((cam.height * cam.width, 3), np.nan)
+    colors = np.zeros_like(points)
+    points[v * cam.width + u], colors[v * cam.width + u] = c, frame.cloud.colors
+    return points, colors
+
+
+def tf(parent: str, child: str, matrix: np.ndarray, stamp: int):
+    t = typestore().types
+    x, y, z, w = Rotation.from_matrix(matrix[:3, :3]).as_quat()
+    edge = t["geometry_msgs/msg/TransformStamped"](
+        header=make_header(parent, stamp), child_frame_id=child,
+        transform=t["geometry_msgs/msg/Transform"](
+            translation=t["geometry_msgs/msg/Vector3"](x=float(matrix[0, 3]), y=float(matrix[1, 3]), z=float(matrix[2, 3])),
+            rotation=t["geometry_msgs/msg/Quaternion"](x=float(x), y=float(y), z=float(z), w=float(w))))
+    return t["tf2_msgs/msg/TFMessage"](transforms=[edge])
+
+
+def detections(batch, stamp: int):
+    t = typestore().types
+    p, names = batch.primitives, batch.class_names
+    out = []
+    for i in range(int(batch.node_ptr[1])):
+        pose = box_pose(p.centroid[i], p.axes[i])
+        hyp = t["vision_msgs/msg/ObjectHypothesisWithPose"](
+            hypothesis=t["vision_msgs/msg/ObjectHypothesis"](class_id=names[int(batch.labels[i])], score=0.7),
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)))
+        size = t["geometry_msgs/msg/Vector3"](x=float(p.extents[i, 0]), y=float(p.extents[i, 1]), z=float(p.extents[i, 2]))
+        out.append(t["vision_msgs/msg/Detection3D"](header=make_header("map", stamp), results=[hyp], id="",
+                                                    bbox=t["vision_msgs/msg/BoundingBox3D"](center=pose, size=size)))
+    return t["vision_msgs/msg/Detection3DArray"](header=make_header("map", stamp), detections=out)
+
+
+def write_bags(folder: Path, domain, n_frames: int) -> tuple[dict[str, Path], Path, float, float]:
+    """The robot's bag in both storage formats and a detector's bag; returns them, the seconds rendering took and the
+    mean number of returns (non-NaN points) per frame."""
+    batch = SceneGenerator(domain, random_state=21).sample(1)
+    cameras = waiter_cameras(batch, 0, n_frames, np.random.default_rng(3))
+    start = time.perf_counter()
+    frames = [render_scene(batch, domain, cam, scene=0, random_state=i) for i, cam in enumerate(cameras)]
+    render_s = time.perf_counter() - start
+    store = typestore()
+    bags = {}
+    for storage in STORAGES:
+        path = folder / f"robot-{storage}"
+        with Writer(path, version=8, storage_plugin=STORAGES[storage]) as w:
+            c_tf = w.add_connection("/tf", TF_MESSAGE, typestore=store)
+            c_cloud = w.add_connection("/camera/depth/points", POINTCLOUD2, typestore=store)
+            for i, frame in enumerate(frames):
+                pose = np.eye(4)
+                pose[:3, :3], pose[:3, 3] = frame.camera.rotation, frame.camera.position
+                stamp = T0 + i * STEP
+                w.write(c_tf, stamp, store.serialize_cdr(tf("map", CAMERA, pose, stamp), TF_MESSAGE))
+                points, colors = organised(frame)
+                msg = cloud_to_msg(points, colors, shape=(480, 640), frame_id=CAMERA, stamp=stamp)
+                w.write(c_cloud, stamp + 1, store.serialize_cdr(msg, POINTCLOUD2))
+        bags[storage] = path
+    detector = folder / "detector"
+    with Writer(detector, version=8) as w:
+        conn = w.add_connection("/detections", DETECTION3D_ARRAY, typestore=store)
+        for i in range(n_frames):
+            w.write(conn, T0 + i * STEP, store.serialize_cdr(detections(batch, T0 + i * STEP), DETECTION3D_ARRAY))
+    return bags, detector, render_s, float(np.mean([len(f.cloud) for f in frames]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=30)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--point-scenes", type=int, default=12, help="scenes the point recogniser is trained on")
+    args = parser.parse_args()
+    domain = load_domain("tabletop")
+    folder = Path(tempfile.mkdtemp(prefix="bench-replay-"))
+    try:
+        bags, detector, render_s, returns = write_bags(folder, domain, args.frames)
+        size = sum(f.stat().st_size for f in bags["sqlite3"].iterdir()) / 1e6
+        print(f"bag: {args.frames} organised 640x480 colour clouds ({returns:,.0f} returns each on average, the rest "
+              f"NaN) + /tf (rendered in {render_s:.1f} s), {size:.0f} MB in sqlite3")
+        start = time.perf_counter()
+        crf = train_crf(domain, n_scenes=1000, random_state=0)
+        matcher = train_matcher(domain, random_state=0)
+        points, _ = train_point_recognizer(domain, n_scenes=args.point_scenes, views=2, random_state=0)
+        print(f"models: CRF (1000 synthetic scenes), matcher, point recogniser ({args.point_scenes} scenes x 2 views) "
+              f"in {time.perf_counter() - start:.1f} s")
+        print(f"replay, median of {args.repeats} runs (target: 15 frames/s); per frame in ms:")
+        print(f"  {'configuration':<40} {'frames/s':>8} " + " ".join(f"{s:>12}" for s in STAGES) + f" {'anchors':>8}")
+        configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3"),
+                   ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3"),
+                   ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap"),
+                   ("detections (Detection3DArray), CRF", detector, None, "sqlite3")]
+        for name, bag, local, storage in configs:
+            reports = []
+            for r in range(args.repeats):
+                out = folder / f"out-{r}"
+                reports.append(replay_bag(bag, domain, crf, local=local, output=out, storage=storage, tf=bag != detector,
+                                          matcher=matcher))
+                shutil.rmtree(out)
+            report = sorted(reports, key=lambda x: x.seconds)[len(reports) // 2]
+            fps = statistics.median(x.frames_per_second for x in reports)
+            stages = " ".join(f"{1000 * report.stages[s] / report.frames:>12.1f}" for s in STAGES)
+            print(f"  {name:<40} {fps:>8.2f} {stages} {len(report.anchors):>8}")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

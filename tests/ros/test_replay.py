@@ -1,0 +1,310 @@
+"""Replaying bags through the world model: a detector's boxes and rendered point-cloud frames in, anchors out as
+Detection3DArray and MarkerArray, in both storage formats; and the bad input that must leave everything as it was."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kbrec.perception import scene_camera
+from kbrec.ros import (
+    DETECTIONS_TOPIC,
+    LEVEL_FRAME,
+    MARKERS_TOPIC,
+    POINTCLOUD2,
+    BagError,
+    cloud_to_msg,
+    replay_bag,
+)
+from tests.ros.bags import (
+    DETECTION3D_ARRAY,
+    STEP,
+    T0,
+    TF_MESSAGE,
+    camera_pose,
+    cloud_message,
+    detection_array,
+    read_bag,
+    robot_tf,
+    static_tf,
+    tf_message,
+    tree_digest,
+    write_bag,
+)
+from tests.ros.conftest import truth_boxes
+
+
+def apart(batch) -> list[int]:
+    """The objects of scene 0 more than 6 cm from every other: synthetic tables have knives lying through mugs, which
+    the world model rightly folds into one object."""
+    centroid, _ = truth_boxes(batch)
+    gap = np.linalg.norm(centroid[:, None, :2] - centroid[None, :, :2], axis=2) + np.eye(len(centroid))
+    return [int(i) for i in np.flatnonzero(gap.min(axis=1) > 0.06)]
+
+
+def detector_bag(path: Path, batch, storage: str = "sqlite3", *, frame_id: str = "map", to_frame=None) -> Path:
+    """Four frames of a detector that sees every object of scene 0 (set apart), then all again, then each half."""
+    objects = apart(batch)
+    views = [objects, objects, objects[::2], objects[1::2]]
+    messages = []
+    for f, objects in enumerate(views):
+        if to_frame is not None:  # the detector's frame in the map: the inverse of map-to-frame
+            edge = ("map", frame_id, np.linalg.inv(to_frame))
+            messages.append(("/tf", TF_MESSAGE, tf_message([edge], T0 + f * STEP), T0 + f * STEP))
+        msg = detection_array(batch, objects, T0 + f * STEP, frame_id=frame_id, to_frame=to_frame)
+        messages.append(("/detections", DETECTION3D_ARRAY, msg, T0 + f * STEP + 1))
+    return write_bag(path, messages, storage=storage)
+
+
+def check_final_detections(out: dict, batch, frame: str) -> None:
+    """The last Detection3DArray holds one detection per object the detector saw, at its box, with its class as the
+    top hypothesis."""
+    centroid, names = truth_boxes(batch)
+    _, last = out[DETECTIONS_TOPIC][-1]
+    assert last.header.frame_id == frame and len(last.detections) == len(apart(batch)) >= 8
+    for d in last.detections:
+        p = d.bbox.center.position
+        j = int(np.argmin(np.linalg.norm(centroid - [p.x, p.y, p.z], axis=1)))
+        assert np.linalg.norm(centroid[j] - [p.x, p.y, p.z]) < 1e-6
+        assert d.results[0].hypothesis.class_id == names[j] and d.id.startswith("anchor-")
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_a_detectors_bag_round_trip(tmp_path, tabletop, table_scenes, matcher, storage) -> None:
+    bag = detector_bag(tmp_path / "in", table_scenes, storage)
+    before = tree_digest(bag)
+    report = replay_bag(bag, tabletop, output=tmp_path / "out", storage=storage, matcher=matcher)
+    assert (report.kind, report.topic, report.frames, report.skipped) == ("detections", "/detections", 4, 0)
+    assert len(report.anchors) == len(apart(table_scenes)) and report.world_frame == "map"
+    assert report.written == {DETECTIONS_TOPIC: 4, MARKERS_TOPIC: 4}
+    assert tree_digest(bag) == before  # the input is only read
+    out = read_bag(tmp_path / "out")
+    assert [t for t, _ in out[DETECTIONS_TOPIC]] == [T0 + f * STEP + 1 for f in range(4)]  # at the frames' bag times
+    check_final_detections(out, table_scenes, "map")
+    ids = [[d.id for d in msg.detections] for _, msg in out[DETECTIONS_TOPIC]]
+    assert ids[0] == ids[-1]  # anchors keep their ids from frame to frame
+    markers = out[MARKERS_TOPIC][-1][1].markers
+    assert len(markers) == 2 * len(report.anchors)
+    assert "anchors in frame map" in report.format() and "frames/s" in report.format()
+
+
+def test_detections_in_a_camera_frame_are_placed_with_tf(tmp_path, tabletop, table_scenes, matcher) -> None:
+    to_camera = np.linalg.inv(camera_pose(scene_camera(table_scenes, 0)))
+    bag = detector_bag(tmp_path / "in", table_scenes, frame_id="camera", to_frame=to_camera)
+    report = replay_bag(bag, tabletop, output=tmp_path / "out", tf=True, matcher=matcher)
+    assert report.world_frame == "map" and report.frames == 4
+    check_final_detections(read_bag(tmp_path / "out"), table_scenes, "map")
+
+
+# ---------------------------------------------------------------- bad input
+def no_output(tmp_path: Path) -> None:
+    """Nothing was written beside the input: no output bag, no temporary folder."""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]
+
+
+def test_garbage_is_not_a_bag(tmp_path, tabletop, matcher) -> None:
+    (tmp_path / "in").write_bytes(b"\x00" * 64)
+    with pytest.raises(BagError, match="in: not a readable rosbag2 bag"):
+        replay_bag(tmp_path / "in", tabletop, output=tmp_path / "out", matcher=matcher)
+    no_output(tmp_path)
+    assert (tmp_path / "in").read_bytes() == b"\x00" * 64
+
+
+def test_a_missing_topic_or_one_of_another_type(tmp_path, tabletop, table_scenes, matcher) -> None:
+    bag = detector_bag(tmp_path / "in", table_scenes)
+    before = tree_digest(bag)
+    with pytest.raises(BagError, match=r"in: no topic /camera/points; its topics: /detections "
+                                       r"\(vision_msgs/msg/Detection3DArray\)\. Give --cloud-topic"):
+        replay_bag(bag, tabletop, output=tmp_path / "out", cloud_topic="/camera/points", matcher=matcher)
+    with pytest.raises(BagError, match="topic /detections holds vision_msgs/msg/Detection3DArray, not "
+                                       "sensor_msgs/msg/PointCloud2; give --cloud-topic"):
+        replay_bag(bag, tabletop, output=tmp_path / "out", cloud_topic="/detections", matcher=matcher)
+    with pytest.raises(BagError, match="tf was asked for \\(--tf\\), but the bag has no /tf or /tf_static topic"):
+        replay_bag(bag, tabletop, output=tmp_path / "out", tf=True, matcher=matcher)
+    no_output(tmp_path)
+    assert tree_digest(bag) == before
+
+
+def test_a_malformed_cloud_stops_the_replay_and_writes_nothing(tmp_path, tabletop, matcher) -> None:
+    good = cloud_to_msg(np.random.default_rng(0).uniform(0, 1, (40, 3)), stamp=T0, frame_id="map")
+    bad = cloud_to_msg(np.zeros((40, 3)), stamp=T0 + STEP, frame_id="map")
+    bad.data = bad.data[:100]
+    bag = write_bag(tmp_path / "in", [("/points", POINTCLOUD2, good, T0), ("/points", POINTCLOUD2, bad, T0 + STEP)])
+    before = tree_digest(bag)
+    with pytest.raises(BagError, match=r"in: topic /points, message 1: PointCloud2 data holds 100 bytes, but height x "
+                                       r"row_step = 1 x 480 = 480; the message is malformed"):
+        replay_bag(bag, tabletop, output=tmp_path / "out", matcher=matcher)
+    no_output(tmp_path)
+    assert tree_digest(bag) == before
+
+
+def test_a_detector_of_an_older_vision_msgs_is_read_with_its_own_types_and_refused(tmp_path, tabletop,
+                                                                                    matcher) -> None:
+    """A Foxy-era vision_msgs 2.x bag: its definitions are used to decode it, and its layout is then named."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    foxy = get_typestore(Stores.ROS2_HUMBLE)
+    types = {}
+    for name, text in {
+        "vision_msgs/msg/ObjectHypothesisWithPose": "string id\nfloat64 score\ngeometry_msgs/PoseWithCovariance pose\n",
+        "vision_msgs/msg/BoundingBox3D": "geometry_msgs/Pose center\ngeometry_msgs/Vector3 size\n",
+        "vision_msgs/msg/Detection3D": "std_msgs/Header header\nvision_msgs/ObjectHypothesisWithPose[] results\n"
+                                       "vision_msgs/BoundingBox3D bbox\nsensor_msgs/PointCloud2 source_cloud\n",
+        "vision_msgs/msg/Detection3DArray": "std_msgs/Header header\nvision_msgs/Detection3D[] detections\n",
+    }.items():
+        types.update(get_types_from_msg(text, name))
+    foxy.register(types)
+    t = foxy.types
+    pose = t["geometry_msgs/msg/Pose"](position=t["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.8),
+                                       orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+    header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="map")
+    hyp = t["vision_msgs/msg/ObjectHypothesisWithPose"](
+        id="Mug", score=0.9, pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)))
+    det = t["vision_msgs/msg/Detection3D"](
+        header=header, results=[hyp], source_cloud=cloud_to_msg(np.zeros((0, 3))),
+        bbox=t["vision_msgs/msg/BoundingBox3D"](center=pose, size=t["geometry_msgs/msg/Vector3"](x=0.1, y=0.1, z=0.1)))
+    with Writer(tmp_path / "in", version=8) as w:
+        conn = w.add_connection("/detections", DETECTION3D_ARRAY, typestore=foxy)
+        msg = t["vision_msgs/msg/Detection3DArray"](header=header, detections=[det])
+        w.write(conn, T0, foxy.serialize_cdr(msg, DETECTION3D_ARRAY))
+    with pytest.raises(BagError, match="in: topic /detections, message 0: Detection3DArray is not in the layout of "
+                                       "vision_msgs 4.x"):
+        replay_bag(tmp_path / "in", tabletop, output=tmp_path / "out", matcher=matcher)
+    no_output(tmp_path)
+
+
+def test_frames_never_connected_to_the_world_are_an_error(tmp_path, tabletop, matcher) -> None:
+    cloud = cloud_to_msg(np.ones((10, 3)), stamp=T0, frame_id="lidar")
+    bag = write_bag(tmp_path / "in", [("/tf", TF_MESSAGE, tf_message([("map", "odom", np.eye(4))], T0), T0),
+                                      ("/points", POINTCLOUD2, cloud, T0 + 1)])
+    with pytest.raises(BagError, match="none of the 1 frames on /points could be placed in the world: passed over: no "
+                                       "transform yet from lidar to map"):
+        replay_bag(bag, tabletop, output=tmp_path / "out", tf=True, matcher=matcher)
+    no_output(tmp_path)
+
+
+def test_replay_help_has_examples(capsys) -> None:
+    from kbrec.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["replay", "--help"])
+    out = capsys.readouterr().out
+    assert "examples:" in out and "--tf" in out and "ros2 bag play" in out and "/kbrec/markers" in out
+
+
+def test_conflicting_options_are_refused_first(tmp_path, tabletop) -> None:
+    with pytest.raises(ValueError, match="storage not supported: 'bag'"):
+        replay_bag(tmp_path / "in", tabletop, storage="bag")
+    with pytest.raises(ValueError, match="not both"):
+        replay_bag(tmp_path / "in", tabletop, cloud_topic="/a", detections_topic="/b")
+    with pytest.raises(ValueError, match="with tf the transforms say where up is"):
+        replay_bag(tmp_path / "in", tabletop, tf=True, up=(0, -1, 0))
+
+
+# ---------------------------------------------------------------- rendered point clouds
+def robot_bag(path: Path, views, storage: str) -> Path:
+    """The robot's bag: the camera mount on /tf_static, the robot's pose on /tf, organised colour clouds."""
+    messages = [("/tf_static", TF_MESSAGE, static_tf(T0), T0)]
+    for f, frame in enumerate(views):
+        t = T0 + f * STEP
+        messages.append(("/tf", TF_MESSAGE, robot_tf(frame.camera, t), t))
+        messages.append(("/camera/depth/points", POINTCLOUD2, cloud_message(frame, t), t + 5_000_000))
+    return write_bag(path, messages, storage=storage)
+
+
+def centres(msg) -> np.ndarray:
+    return np.array([[d.bbox.center.position.x, d.bbox.center.position.y, d.bbox.center.position.z]
+                     for d in msg.detections])
+
+
+def check_boxes_near_truth(anchors_xyz: np.ndarray, batch, views) -> None:
+    """Every object that showed >= 300 points in some view has an anchor within 10 cm of its centre (a partial view
+    shifts a box), and most anchors lie within 5 cm of an object (the rest are fragments)."""
+    centroid, _ = truth_boxes(batch)
+    seen = np.max([v.visible_points for v in views], axis=0) >= 300
+    gaps = np.linalg.norm(centroid[:, None, :] - anchors_xyz[None, :, :], axis=2)
+    assert (gaps[seen].min(axis=1) < 0.10).all()
+    assert (gaps.min(axis=0) < 0.05).mean() >= 0.7
+
+
+def check_first_frame_as_segmented_directly(first, tabletop, view) -> None:
+    """After the first frame the anchors are the segments of that frame as kbrec segments it in the world frame
+    without any bag: the organised camera-frame cloud, float32, and the tf chain lose nothing that matters."""
+    from kbrec.perception import default_params, segment
+
+    seg = segment(view.cloud, default_params(tabletop), transform=np.eye(4))
+    direct = seg.scene.primitives.centroid
+    got = centres(first)
+    assert abs(len(got) - len(direct)) <= 1
+    gaps = np.linalg.norm(got[:, None, :] - direct[None, :, :], axis=2).min(axis=1)
+    assert np.mean(gaps < 0.01) >= 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_a_robots_point_cloud_bag_round_trip(tmp_path, tabletop, table_scenes, table_views, crf, matcher,
+                                             storage) -> None:
+    bag = robot_bag(tmp_path / "in", table_views, storage)
+    before = tree_digest(bag)
+    report = replay_bag(bag, tabletop, crf, output=tmp_path / "out", storage=storage, tf=True, matcher=matcher)
+    assert (report.kind, report.frames, report.skipped, report.world_frame) == ("cloud", 3, 0, "map")
+    assert report.stages["segmentation"] > 0 and report.stages["world model"] > 0
+    assert tree_digest(bag) == before
+    out = read_bag(tmp_path / "out")
+    assert [t for t, _ in out[DETECTIONS_TOPIC]] == [T0 + f * STEP + 5_000_000 for f in range(3)]
+    _, last = out[DETECTIONS_TOPIC][-1]
+    assert last.header.frame_id == "map" and len(last.detections) == len(report.anchors)
+    assert {d.results[0].hypothesis.class_id for d in last.detections} <= set(tabletop.class_names)
+    check_first_frame_as_segmented_directly(out[DETECTIONS_TOPIC][0][1], tabletop, table_views[0])
+    check_boxes_near_truth(centres(last), table_scenes, table_views)
+    # seen from three stops, the objects are anchored once each: most anchors were observed more than once
+    assert np.mean([a.observations > 1 for a in report.anchors]) >= 0.6
+    assert len(out[MARKERS_TOPIC]) == 3
+
+
+@pytest.mark.slow
+def test_a_static_camera_without_tf_is_levelled_with_up(tmp_path, tabletop, table_scenes, table_views, crf,
+                                                        matcher) -> None:
+    from kbrec.perception import render_scene
+
+    same = [render_scene(table_scenes, tabletop, table_views[0].camera, scene=0, random_state=s) for s in range(2)]
+    messages = [("/points", POINTCLOUD2, cloud_message(f, T0 + i * STEP), T0 + i * STEP) for i, f in enumerate(same)]
+    bag = write_bag(tmp_path / "in", messages)
+    report = replay_bag(bag, tabletop, crf, output=tmp_path / "out", up=(0.0, -1.0, 0.0), matcher=matcher)
+    assert report.world_frame == LEVEL_FRAME and report.frames == 2
+    assert any("levelled on the floor" in n for n in report.notes)
+    assert np.mean([a.observations == 2 for a in report.anchors]) >= 0.7  # the same levelled frame twice
+    _, last = read_bag(tmp_path / "out")[DETECTIONS_TOPIC][-1]
+    z = [d.bbox.center.position.z for d in last.detections]
+    assert 0.7 < np.median(z) < 0.95  # on the table top, above the floor at z = 0
+
+
+@pytest.mark.slow
+def test_kbrec_replay_on_the_command_line(tmp_path, tabletop, table_views, crf, capsys) -> None:
+    from kbrec.cli import main
+    from kbrec.writeback import WorldStore
+
+    from kbrec.perception import train_point_recognizer
+
+    bag = robot_bag(tmp_path / "in.bag", table_views[:2], "mcap")
+    model = crf.save(tmp_path / "crf.npz", domain=tabletop)
+    points, _ = train_point_recognizer(tabletop, n_scenes=3, views=1, random_state=0)  # a token one: only its use counts
+    local = points.save(tmp_path / "points.npz", domain=tabletop)
+    code = main(["replay", str(bag), str(model), "--local", str(local), "--tf", "-o", str(tmp_path / "out.bag"),
+                 "--storage", "mcap", "--store", str(tmp_path / "kb"), "--robot", "waiter", "-q"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "replayed 2 frames of /camera/depth/points (sensor_msgs/msg/PointCloud2)" in captured.out
+    assert "frames/s" in captured.out and "anchors in frame map" in captured.out and "local recognition" in captured.out
+    assert "wrote" in captured.err and "anchors into" in captured.err
+    out = read_bag(tmp_path / "out.bag")
+    n = len(out[DETECTIONS_TOPIC][-1][1].detections)
+    stored = WorldStore(tmp_path / "kb").query(
+        "SELECT (COUNT(?a) AS ?n) WHERE { ?a a <https://w3id.org/kbrec/ontologies/core#Anchor> }")
+    assert n > 5 and stored[0]["n"] == n
+    # bad input on the command line: exit 2, the message on stderr, nothing written
+    assert main(["replay", str(bag), str(model), "--cloud-topic", "/nope", "-o", str(tmp_path / "x.bag"), "-q"]) == 2
+    assert "kbrec replay: " in capsys.readouterr().err and not (tmp_path / "x.bag").exists()
