@@ -31,7 +31,7 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow" -q
 
 bench: $(STAMP)
-	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval bench_refine bench_dense bench_perception bench_anchoring bench_writeback; do ../$(BIN)/python $$b.py || exit 1; done
+	cd benchmarks && for b in bench_domain_load bench_synth bench_features bench_crf bench_eval bench_refine bench_dense bench_perception bench_frames bench_replay bench_anchoring bench_writeback; do ../$(BIN)/python $$b.py || exit 1; done
 
 experiments: $(STAMP)
 	$(BIN)/python experiments/run_all.py

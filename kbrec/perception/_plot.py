@@ -100,7 +100,7 @@ def plot_segmentation(path: str | Path, cloud: Cloud, segmentation: Segmentation
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
+    fig.savefig(buffer, format="png", dpi=80)
     plt.close(fig)
     path = Path(path)
     with atomic_write(path, "wb") as fh:
