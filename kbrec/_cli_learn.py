@@ -34,22 +34,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.recognizer == "points":
         from kbrec._cli_perception import train_points
 
-        try:
-            return train_points(args, load_domain(args.ontology))
-        except KbrecError as exc:
-            print(f"kbrec train: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+        return train_points(args, load_domain(args.ontology))
     if args.local:
         from kbrec._cli_perception import train_with_confidences
 
         if args.recognizer != "crf" or args.scenes:
             print("kbrec train: --local trains a CRF on synthetic scenes; drop --recognizer / --scenes", file=sys.stderr)
             return EXIT_BAD_INPUT
-        try:
-            return train_with_confidences(args, load_domain(args.ontology))
-        except KbrecError as exc:
-            print(f"kbrec train: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+        return train_with_confidences(args, load_domain(args.ontology))
     params = _crf_params(args) if args.recognizer == "crf" else {}
     try:
         domain = load_domain(args.ontology)
@@ -69,12 +61,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _report_out(args: argparse.Namespace, report, command: str) -> int:
-    """Print the report (text or JSON) and its notes, write the plots; the exit code."""
-    try:
-        _print_report(args, report, command)
-    except KbrecError as exc:  # the plots' folder cannot be written
-        print(f"kbrec {command}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    """Print the report (text or JSON) and its notes, write the plots (a KbrecError when their folder cannot be
+    written); the exit code."""
+    _print_report(args, report, command)
     return EXIT_OK
 
 
@@ -111,34 +100,30 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from kbrec.recognizers import load_model, train
     from kbrec.recognizers._model_io import load_model_file  # the metadata names the ontology to load
 
-    try:
-        label_map = load_label_map(args.label_map) if args.label_map else None
-        feature_map = _feature_map(args)
-        if args.target.endswith(".npz"):
-            meta, _ = load_model_file(args.target)
-            domain = domain_for(args, meta.get("ontology_iri"))
-            model = load_model(args.target, domain=domain)
-            context = {"evaluated": args.target, "protocol": "trained model"}
-        else:
-            from kbrec.domain import load_domain
+    label_map = load_label_map(args.label_map) if args.label_map else None
+    feature_map = _feature_map(args)
+    if args.target.endswith(".npz"):
+        meta, _ = load_model_file(args.target)
+        domain = domain_for(args, meta.get("ontology_iri"))
+        model = load_model(args.target, domain=domain)
+        context = {"evaluated": args.target, "protocol": "trained model"}
+    else:
+        from kbrec.domain import load_domain
 
-            domain = load_domain(args.target)
-            if args.refine_on:
-                return _eval_refined(args, domain, label_map, feature_map)
-            model, training, _ = train(domain, n_scenes=args.train_synthetic, random_state=args.seed,
-                                       feature_set=args.features, representation=args.representation,
-                                       **_crf_params(args))
-            print(training.format(), file=sys.stderr)
-            print(f"  {model.selection_.summary()}", file=sys.stderr)
-            context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes (seed {args.seed})",
-                       "protocol": "train on the ontology, test on the file"}
+        domain = load_domain(args.target)
         if args.refine_on:
-            raise KbrecError("--refine-on refines an ontology before training; give an ontology, not a model file")
-        report = evaluate_model(model, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
-                                context=context, feature_map=feature_map)
-    except KbrecError as exc:
-        print(f"kbrec eval: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+            return _eval_refined(args, domain, label_map, feature_map)
+        model, training, _ = train(domain, n_scenes=args.train_synthetic, random_state=args.seed,
+                                   feature_set=args.features, representation=args.representation,
+                                   **_crf_params(args))
+        print(training.format(), file=sys.stderr)
+        print(f"  {model.selection_.summary()}", file=sys.stderr)
+        context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes (seed {args.seed})",
+                   "protocol": "train on the ontology, test on the file"}
+    if args.refine_on:
+        raise KbrecError("--refine-on refines an ontology before training; give an ontology, not a model file")
+    report = evaluate_model(model, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
+                            context=context, feature_map=feature_map)
     if report.n_objects == 0:
         print(f"kbrec eval: {args.scenes}: nothing to score: none of its objects has a label (kbrec recognize "
               "labels unlabelled scenes; kbrec eval needs the true labels)", file=sys.stderr)
@@ -177,27 +162,23 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     from kbrec.evaluation import cross_validate, load_label_map
     from kbrec.scenes import read_header
 
-    try:
-        label_map = load_label_map(args.label_map) if args.label_map else None
-        domain = domain_for(args, None if args.ontology else read_header(args.scenes).get("domain"))
-        if args.refine:
-            from kbrec.evaluation import cross_validate_refined
+    label_map = load_label_map(args.label_map) if args.label_map else None
+    domain = domain_for(args, None if args.ontology else read_header(args.scenes).get("domain"))
+    if args.refine:
+        from kbrec.evaluation import cross_validate_refined
 
-            report = cross_validate_refined(domain, args.scenes, folds=args.folds, group_by=args.group_by,
-                                            n_synthetic=args.train_synthetic, random_state=args.seed,
-                                            prior_weight=args.prior_weight, feature_set=args.features,
-                                            label_map=label_map, skip_invalid=args.skip_invalid,
-                                            feature_map=_feature_map(args), representation=args.representation,
-                                            real_trained=not args.no_baselines, **_crf_params(args))
-        else:
-            report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by,
-                                    feature_set=args.features, label_map=label_map, skip_invalid=args.skip_invalid,
-                                    random_state=args.seed, baselines=not args.no_baselines,
-                                    representation=args.representation, feature_map=_feature_map(args),
-                                    **_crf_params(args))
-    except (KbrecError, ValueError) as exc:
-        print(f"kbrec cv: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        report = cross_validate_refined(domain, args.scenes, folds=args.folds, group_by=args.group_by,
+                                        n_synthetic=args.train_synthetic, random_state=args.seed,
+                                        prior_weight=args.prior_weight, feature_set=args.features,
+                                        label_map=label_map, skip_invalid=args.skip_invalid,
+                                        feature_map=_feature_map(args), representation=args.representation,
+                                        real_trained=not args.no_baselines, **_crf_params(args))
+    else:
+        report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by,
+                                feature_set=args.features, label_map=label_map, skip_invalid=args.skip_invalid,
+                                random_state=args.seed, baselines=not args.no_baselines,
+                                representation=args.representation, feature_map=_feature_map(args),
+                                **_crf_params(args))
     return _report_out(args, report, "cv")
 
 

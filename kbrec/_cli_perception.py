@@ -11,17 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_OK, domain_for
+from kbrec._cli_common import EXIT_OK, domain_for
 from kbrec._cli_store import add_store_options, open_cli_store
 from kbrec._errors import KbrecError
 
 __all__ = ["add_perception_commands", "train_points"]
 
-
-
-def _fail(command: str, exc: BaseException) -> int:
-    print(f"kbrec {command}: {exc}", file=sys.stderr)
-    return EXIT_BAD_INPUT
 
 
 def _load_cloud(args: argparse.Namespace) -> Any:
@@ -88,17 +83,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from kbrec.scenes import make_header, write_scenes
     from kbrec.synth import SceneGenerator
 
-    try:
-        domain = load_domain(args.ontology)
-        batch = SceneGenerator(domain, random_state=args.seed).sample(args.scene + 1).scene(args.scene)
-        camera = scene_camera(batch, 0, azimuth=np.radians(args.azimuth))
-        frame = render_scene(batch, domain, camera, noise=args.noise, colors=not args.no_color, random_state=args.seed)
-        write_cloud(args.output, frame.cloud)
-        if args.truth:
-            write_scenes(args.truth, [batch], make_header(domain.ontology_iri or domain.name, domain.class_names,
-                                                          source=f"kbrec render (seed {args.seed})", seed=args.seed))
-    except (KbrecError, ValueError) as exc:
-        return _fail("render", exc)
+    domain = load_domain(args.ontology)
+    batch = SceneGenerator(domain, random_state=args.seed).sample(args.scene + 1).scene(args.scene)
+    camera = scene_camera(batch, 0, azimuth=np.radians(args.azimuth))
+    frame = render_scene(batch, domain, camera, noise=args.noise, colors=not args.no_color, random_state=args.seed)
+    write_cloud(args.output, frame.cloud)
+    if args.truth:
+        write_scenes(args.truth, [batch], make_header(domain.ontology_iri or domain.name, domain.class_names,
+                                                      source=f"kbrec render (seed {args.seed})", seed=args.seed))
     seen = int((frame.visible_points > 0).sum())
     print(f"{args.output}: {len(frame.cloud)} points of scene {args.scene} (seed {args.seed}) from "
           f"({', '.join(f'{c:.2f}' for c in camera.position)}); {seen} of {batch.n_nodes} objects in view")
@@ -114,20 +106,17 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from kbrec.perception import match_truth, segment
     from kbrec.scenes import make_header, write_scene_dicts
 
-    try:
-        domain = load_domain(args.domain)
-        params = _params(args, domain)
-        cloud = _load_cloud(args)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            seg = segment(cloud, params, transform=_transform(args.transform), measured=measured_quantities(domain),
-                          scene_id=Path(args.cloud).stem, class_names=domain.class_names)
-        for w in caught:
-            print(f"kbrec segment: warning: {w.message}", file=sys.stderr)
-        write_scene_dicts(args.output, seg.scene_dicts(), make_header(domain.ontology_iri or domain.name, domain.class_names,
-                                                                      source=f"kbrec segment {args.cloud}"))
-    except (KbrecError, ValueError) as exc:
-        return _fail("segment", exc)
+    domain = load_domain(args.domain)
+    params = _params(args, domain)
+    cloud = _load_cloud(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        seg = segment(cloud, params, transform=_transform(args.transform), measured=measured_quantities(domain),
+                      scene_id=Path(args.cloud).stem, class_names=domain.class_names)
+    for w in caught:
+        print(f"kbrec segment: warning: {w.message}", file=sys.stderr)
+    write_scene_dicts(args.output, seg.scene_dicts(), make_header(domain.ontology_iri or domain.name, domain.class_names,
+                                                                  source=f"kbrec segment {args.cloud}"))
     for note in seg.notes:
         print(f"kbrec segment: {note}", file=sys.stderr)
     support = " and a support surface" if seg.scene.supports.present[0] else ""
@@ -157,31 +146,28 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     from kbrec.scenes import read_scenes
 
 
-    try:
-        meta, _ = load_model_file(args.model)
-        domain = domain_for(args, meta.get("ontology_iri"))
-        model = load_model(args.model, domain=domain)
-        local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
-        # the store first: a held lock or a server that is down is found before the work, not after it
-        store = open_cli_store("recognize", args.store, timeout=args.timeout) if args.store else None
-        if args.cloud:
-            params = _params(args, domain)
-            cloud = _load_cloud(args)
-            result = recognize_cloud(cloud, domain, model, local=local, params=params, reject=not args.no_reject,
-                                     transform=_transform(args.transform), scene_id=Path(args.cloud).stem)
-            if args.plot and result.segmentation is not None:
-                from kbrec.perception import plot_segmentation
+    meta, _ = load_model_file(args.model)
+    domain = domain_for(args, meta.get("ontology_iri"))
+    model = load_model(args.model, domain=domain)
+    local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
+    # the store first: a held lock or a server that is down is found before the work, not after it
+    store = open_cli_store("recognize", args.store, timeout=args.timeout) if args.store else None
+    if args.cloud:
+        params = _params(args, domain)
+        cloud = _load_cloud(args)
+        result = recognize_cloud(cloud, domain, model, local=local, params=params, reject=not args.no_reject,
+                                 transform=_transform(args.transform), scene_id=Path(args.cloud).stem)
+        if args.plot and result.segmentation is not None:
+            from kbrec.perception import plot_segmentation
 
-                names = [domain.class_names[k] if k >= 0 else "unknown" for k in result.scene.labels]
-                plot_segmentation(args.plot, cloud, result.segmentation, scale=params.scale, names=names,
-                                  title=f"{Path(args.cloud).name}: {Path(args.model).name}")
-        else:
-            batch = read_scenes(args.scenes, classes=domain.class_names, domain=domain)
-            result = recognize_scenes(batch, domain, model, reject=not args.no_reject)
-        if args.output:
-            write_recognition(args.output, result, domain)
-    except (KbrecError, ValueError) as exc:
-        return _fail("recognize", exc)
+            names = [domain.class_names[k] if k >= 0 else "unknown" for k in result.scene.labels]
+            plot_segmentation(args.plot, cloud, result.segmentation, scale=params.scale, names=names,
+                              title=f"{Path(args.cloud).name}: {Path(args.model).name}")
+    else:
+        batch = read_scenes(args.scenes, classes=domain.class_names, domain=domain)
+        result = recognize_scenes(batch, domain, model, reject=not args.no_reject)
+    if args.output:
+        write_recognition(args.output, result, domain)
     for note in result.notes:
         print(f"kbrec recognize: note: {note}", file=sys.stderr)
     scenes = list(result.scene_dicts())
@@ -213,8 +199,8 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
                                   WriteContext(robot=args.robot, model=Path(args.model).name),
                                   support=result.scene.supports, verify=args.verify)
         except (KbrecError, ValueError) as exc:
-            return _fail("recognize", f"{exc}\n  (the recognition above is complete; nothing was written to "
-                                      f"{args.store})")
+            raise KbrecError(f"{exc}\n  (the recognition above is complete; nothing was written to "
+                             f"{args.store})") from None
         checked = ", read back and counted" if args.verify else ""
         print(f"kbrec recognize: wrote {written.anchors} objects into {args.store} (graph {written.graph}{checked})",
               file=sys.stderr)

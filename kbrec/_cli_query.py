@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from kbrec._cli_store import add_store_options, open_cli_store
+from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_NEGATIVE, EXIT_OK
 from kbrec._errors import KbrecError
 
 __all__ = ["add_query_command", "add_reason_command"]
@@ -55,7 +56,7 @@ def _cmd_query(args: argparse.Namespace) -> int:
         rows = store.query(text, **bindings)
     except (OSError, KbrecError) as exc:
         print(f"kbrec query: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     names = list(rows[0]) if rows else []
     if args.format == "json":
         json.dump(rows, sys.stdout, indent=1)
@@ -70,7 +71,7 @@ def _cmd_query(args: argparse.Namespace) -> int:
         for r in rows:
             print("  ".join(str(r[n]).ljust(widths[n]) for n in names))
         print(f"({len(rows)} rows)", file=sys.stderr)
-    return 0
+    return EXIT_OK
 
 
 def add_query_command(sub: argparse._SubParsersAction) -> None:
@@ -95,18 +96,14 @@ def _cmd_reason(args: argparse.Namespace) -> int:
     from kbrec import load_domain
     from kbrec.writeback import WriteContext, write_inferences
 
-    try:
-        domain = load_domain(args.ontology)
-        context = WriteContext(world=args.world, robot=args.robot)
-        store = open_cli_store("reason", args.store, timeout=args.timeout, must_exist=True)
-        report = write_inferences(store, domain, context, reasoner=args.reasoner)
-    except (KbrecError, ValueError) as exc:
-        print(f"kbrec reason: {exc}", file=sys.stderr)
-        return 2
+    domain = load_domain(args.ontology)
+    context = WriteContext(world=args.world, robot=args.robot)
+    store = open_cli_store("reason", args.store, timeout=args.timeout, must_exist=True)
+    report = write_inferences(store, domain, context, reasoner=args.reasoner)
     print(report.summary())
     if report.result.note:
         print(f"  ({report.result.note})")
-    return 0 if report.result.consistent and not report.overtaken else 1
+    return EXIT_OK if report.result.consistent and not report.overtaken else EXIT_NEGATIVE
 
 
 def add_reason_command(sub: argparse._SubParsersAction) -> None:

@@ -22,22 +22,18 @@ def _cmd_refine(args: argparse.Namespace) -> int:
     from kbrec.scenes import load_feature_map
 
     start = time.perf_counter()
-    try:
-        domain = load_domain(args.ontology)
-        label_map = load_label_map(args.label_map) if args.label_map else None
-        feature_map = load_feature_map(args.feature_map) if args.feature_map else None
-        batch, read = labelled_scenes(domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
-                                      feature_map=feature_map)
-        if not (batch.labels >= 0).any():
-            raise KbrecError(f"{args.scenes}: none of its {batch.n_nodes} objects has a label of domain {domain.name}; "
-                             "refinement needs labelled objects (map your labels with --label-map)")
-        refinement = estimate_refinement(domain, batch, prior_weight=args.prior_weight)
-        catalog = Path(args.output).parent / CATALOG_NAME
-        before = catalog.read_bytes() if catalog.is_file() else None
-        path = write_refined(refinement, args.output, data_file=args.scenes)
-    except (KbrecError, ValueError) as exc:
-        print(f"kbrec refine: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    domain = load_domain(args.ontology)
+    label_map = load_label_map(args.label_map) if args.label_map else None
+    feature_map = load_feature_map(args.feature_map) if args.feature_map else None
+    batch, read = labelled_scenes(domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
+                                  feature_map=feature_map)
+    if not (batch.labels >= 0).any():
+        raise KbrecError(f"{args.scenes}: none of its {batch.n_nodes} objects has a label of domain {domain.name}; "
+                         "refinement needs labelled objects (map your labels with --label-map)")
+    refinement = estimate_refinement(domain, batch, prior_weight=args.prior_weight)
+    catalog = Path(args.output).parent / CATALOG_NAME
+    before = catalog.read_bytes() if catalog.is_file() else None
+    path = write_refined(refinement, args.output, data_file=args.scenes)
     for line in read.skipped:
         print(f"kbrec refine: skipped {line}", file=sys.stderr)
     seconds = time.perf_counter() - start

@@ -7,18 +7,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_OK, domain_for
+from kbrec._cli_common import EXIT_OK, domain_for
 from kbrec._cli_store import add_store_options, open_cli_store
 from kbrec._errors import KbrecError
 
 __all__ = ["add_replay_command"]
 
 _NOTES_SHOWN = 10
-
-
-def _fail(exc: BaseException | str) -> int:
-    print(f"kbrec replay: {exc}", file=sys.stderr)
-    return EXIT_BAD_INPUT
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -29,24 +24,21 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from kbrec.recognizers._model_io import load_model_file  # the metadata names the ontology to load
     from kbrec.ros import replay_bag
 
-    try:
-        meta, _ = load_model_file(args.model)
-        domain = domain_for(args, meta.get("ontology_iri"))
-        model = load_model(args.model, domain=domain)
-        local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
-        # the store first: a held lock or a server that is down is found before the work, not after it
-        store = open_cli_store("replay", args.store, timeout=args.timeout) if args.store else None
-        with tqdm(desc="replaying", unit="frame", disable=True if args.quiet else None, file=sys.stderr) as bar:
-            def total(n: int) -> None:
-                bar.total = n
-                bar.refresh()
+    meta, _ = load_model_file(args.model)
+    domain = domain_for(args, meta.get("ontology_iri"))
+    model = load_model(args.model, domain=domain)
+    local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
+    # the store first: a held lock or a server that is down is found before the work, not after it
+    store = open_cli_store("replay", args.store, timeout=args.timeout) if args.store else None
+    with tqdm(desc="replaying", unit="frame", disable=True if args.quiet else None, file=sys.stderr) as bar:
+        def total(n: int) -> None:
+            bar.total = n
+            bar.refresh()
 
-            report = replay_bag(args.bag, domain, model, local=local, output=args.output, storage=args.storage,
-                                cloud_topic=args.cloud_topic, detections_topic=args.detections_topic, tf=args.tf,
-                                world_frame=args.world_frame, up=tuple(args.up) if args.up else None,
-                                progress=bar.update, on_total=total)
-    except (KbrecError, ValueError) as exc:
-        return _fail(exc)
+        report = replay_bag(args.bag, domain, model, local=local, output=args.output, storage=args.storage,
+                            cloud_topic=args.cloud_topic, detections_topic=args.detections_topic, tf=args.tf,
+                            world_frame=args.world_frame, up=tuple(args.up) if args.up else None,
+                            progress=bar.update, on_total=total)
     notes = sorted(report.notes.items(), key=lambda kv: -kv[1])
     for text, n in notes[:_NOTES_SHOWN]:
         print(f"kbrec replay: note ({n} frame{'s' if n > 1 else ''}): {text}", file=sys.stderr)
@@ -62,7 +54,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                                   support=report.support, verify=args.verify)
         except (KbrecError, ValueError) as exc:
             where = f" and {report.output} is written" if report.output else ""
-            return _fail(f"{exc}\n  (the replay above is complete{where}; nothing was written to {args.store})")
+            raise KbrecError(f"{exc}\n  (the replay above is complete{where}; nothing was written to "
+                             f"{args.store})") from None
         checked = ", read back and counted" if args.verify else ""
         print(f"kbrec replay: wrote {written.anchors} anchors into {args.store} (graph {written.graph}{checked})",
               file=sys.stderr)

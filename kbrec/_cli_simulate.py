@@ -8,6 +8,7 @@ import sys
 import warnings
 
 from kbrec._cli_store import add_store_options, open_cli_store
+from kbrec._cli_common import EXIT_OK
 from kbrec._errors import KbrecError
 
 __all__ = ["add_simulate_command"]
@@ -19,40 +20,36 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from kbrec.domain import load_domain
     from kbrec.simulation import plot_frame, simulate_waiter, train_waiter_models
 
-    try:
-        domain = load_domain(args.ontology)
-        store = open_cli_store("simulate", args.store, timeout=args.timeout) if args.store else None  # before the work
-        if domain.support_class is None:
-            raise KbrecError(f"{args.ontology}: the waiter simulation needs a domain with a support class (a table), "
-                             "like the shipped tabletop domain")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            models = train_waiter_models(domain, local_scenes=args.local_scenes, bank_scenes=args.bank_scenes,
-                                         crf_scenes=args.crf_scenes, random_state=args.seed,
-                                         progress=lambda text: print(f"kbrec simulate: {text}", file=sys.stderr))
-            with tqdm(total=args.tables * args.stops, desc="simulating the waiter robot", unit="frame", disable=None,
-                      file=sys.stderr) as bar:
-                report = simulate_waiter(domain, models, tables=args.tables, stops=args.stops, random_state=args.seed + 1,
-                                         plot_at=(0, min(4, args.stops - 1)), progress=bar.update)
-        if store is not None and report.plot_frame is not None:
-            from kbrec.writeback import WriteContext
+    domain = load_domain(args.ontology)
+    store = open_cli_store("simulate", args.store, timeout=args.timeout) if args.store else None  # before the work
+    if domain.support_class is None:
+        raise KbrecError(f"{args.ontology}: the waiter simulation needs a domain with a support class (a table), "
+                         "like the shipped tabletop domain")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        models = train_waiter_models(domain, local_scenes=args.local_scenes, bank_scenes=args.bank_scenes,
+                                     crf_scenes=args.crf_scenes, random_state=args.seed,
+                                     progress=lambda text: print(f"kbrec simulate: {text}", file=sys.stderr))
+        with tqdm(total=args.tables * args.stops, desc="simulating the waiter robot", unit="frame", disable=None,
+                  file=sys.stderr) as bar:
+            report = simulate_waiter(domain, models, tables=args.tables, stops=args.stops, random_state=args.seed + 1,
+                                     plot_at=(0, min(4, args.stops - 1)), progress=bar.update)
+    if store is not None and report.plot_frame is not None:
+        from kbrec.writeback import WriteContext
 
-            written = store.write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
-                                  support=report.plot_frame["support"], verify=args.verify)
-            print(f"kbrec simulate: wrote {written.anchors} anchors of the pictured table into {args.store} "
-                  f"(graph {written.graph})", file=sys.stderr)
-        if args.plot and report.plot_frame is not None:
-            plot_frame(report.plot_frame, args.plot)
-            print(f"kbrec simulate: wrote {args.plot}", file=sys.stderr)
-    except (KbrecError, ValueError) as exc:
-        print(f"kbrec simulate: {exc}", file=sys.stderr)
-        return 2
+        written = store.write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
+                              support=report.plot_frame["support"], verify=args.verify)
+        print(f"kbrec simulate: wrote {written.anchors} anchors of the pictured table into {args.store} "
+              f"(graph {written.graph})", file=sys.stderr)
+    if args.plot and report.plot_frame is not None:
+        plot_frame(report.plot_frame, args.plot)
+        print(f"kbrec simulate: wrote {args.plot}", file=sys.stderr)
     if args.json:
         json.dump(report.to_dict(), sys.stdout, indent=2)
         print()
     else:
         print(report.format())
-    return 0
+    return EXIT_OK
 
 
 def add_simulate_command(sub: argparse._SubParsersAction) -> None:

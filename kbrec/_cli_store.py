@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from kbrec._cli_common import EXIT_BAD_INPUT, EXIT_NEGATIVE, EXIT_OK
 from kbrec._errors import KbrecError
 
 __all__ = ["add_store_command", "add_store_options", "open_cli_store"]
@@ -49,9 +50,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
         report = check_store(args.folder)
     except KbrecError as exc:
         print(f"kbrec store check: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     print(report.summary())
-    return 0 if report.ok else 1
+    return EXIT_OK if report.ok else EXIT_NEGATIVE
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:
@@ -61,11 +62,11 @@ def _cmd_recover(args: argparse.Namespace) -> int:
         report = recover_store(args.folder, args.to)
     except (KbrecError, OSError) as exc:
         print(f"kbrec store recover: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     print(report.summary())
     print(f"  check it with 'kbrec store check {args.to}', then move it in place of {args.folder} (keep the "
           "damaged folder until you are sure)", file=sys.stderr)
-    return 0
+    return EXIT_OK
 
 
 def add_store_command(sub: argparse._SubParsersAction) -> None:

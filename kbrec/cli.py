@@ -1,6 +1,9 @@
 """The ``kbrec`` command line: thin subcommands over the public API, results to stdout, diagnostics to stderr.
 
-Exit codes: 0 ok, 1 negative result (validation found problems), 2 bad input or load error, 3 not implemented.
+Exit codes (``kbrec._cli_common``): 0 ok, 1 negative result (validation found problems), 2 bad input or load error,
+3 not implemented. Each command module registers its subcommands (``add_*_command(subparsers)``); a command raises
+``KbrecError`` (or ``ValueError``) for bad input, and :func:`main` prints it as one ``kbrec COMMAND: ...`` line on
+stderr and exits 2; commands catch only what they must answer differently.
 """
 
 from __future__ import annotations
@@ -96,11 +99,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 def _cmd_domain(args: argparse.Namespace) -> int:
     from kbrec.domain import describe, load_domain
 
-    try:
-        model = load_domain(args.ontology)
-    except KbrecError as exc:
-        print(f"kbrec domain: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    model = load_domain(args.ontology)
     if args.json:
         json.dump(model.to_dict(), sys.stdout, indent=2)
         print()
@@ -113,13 +112,9 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     from kbrec.domain import load_domain
     from kbrec.synth import write_synthetic
 
-    try:
-        domain = load_domain(args.ontology)
-        summary = write_synthetic(domain, args.n, args.output, random_state=args.seed, block_size=args.block_size,
-                                  progress=not args.quiet)
-    except KbrecError as exc:
-        print(f"kbrec synth: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    domain = load_domain(args.ontology)
+    summary = write_synthetic(domain, args.n, args.output, random_state=args.seed, block_size=args.block_size,
+                              progress=not args.quiet)
     print(summary)
     return EXIT_OK
 
@@ -128,24 +123,20 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     from kbrec.scenes import summarise_scene_file
 
     classes, resolve, domain = None, None, None
-    try:
-        if args.domain:
-            from kbrec.domain import load_domain
+    if args.domain:
+        from kbrec.domain import load_domain
 
-            domain = load_domain(args.domain)
-            classes = domain.class_names
+        domain = load_domain(args.domain)
+        classes = domain.class_names
 
-            def resolve(label: str) -> str:
-                try:
-                    return domain.resolve_class(label).name
-                except KeyError:
-                    return label
+        def resolve(label: str) -> str:
+            try:
+                return domain.resolve_class(label).name
+            except KeyError:
+                return label
 
-        summary = summarise_scene_file(args.file, classes=classes, skip_invalid=args.skip_invalid, resolve_label=resolve,
-                                       domain=domain)
-    except KbrecError as exc:
-        print(f"kbrec scenes: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    summary = summarise_scene_file(args.file, classes=classes, skip_invalid=args.skip_invalid, resolve_label=resolve,
+                                   domain=domain)
     for line in summary["skipped"]:
         print(f"kbrec scenes: skipped {line}", file=sys.stderr)
     if args.json:
@@ -164,11 +155,7 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from kbrec.demo import run_demo
 
-    try:
-        return run_demo(args.domain, report=args.report, reasoner=args.reasoner, stops=args.stops, quick=args.quick)
-    except KbrecError as exc:
-        print(f"kbrec demo: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    return run_demo(args.domain, report=args.report, reasoner=args.reasoner, stops=args.stops, quick=args.quick)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -291,7 +278,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     with warnings.catch_warnings(record=True) as caught:  # shown as one line each, without source lines
         warnings.simplefilter("default")
-        code = int(args.func(args))
+        try:
+            code = int(args.func(args))
+        except (KbrecError, ValueError) as exc:  # bad input: one line that names the file, the thing and the fix
+            print(f"kbrec {args.command}: {exc}", file=sys.stderr)
+            code = EXIT_BAD_INPUT
     _print_warnings(args.command, caught)
     return code
 
