@@ -67,6 +67,10 @@ class WorldParams:
     change_log : int, default=10000
         How many changes ``changed_since`` can look back over (each holds an anchor snapshot, about 3 KB; a
         robot seeing 15 objects per frame logs 15 changes per frame).
+    reject : bool, default=True
+        An anchor whose fused features fit no class (the CRF's ``class_atypicality`` above 1 for every class) is
+        ``unknown``: ``Anchor.unknown``, with its per-class ``atypicality``; the store types it
+        ``kbrec:UnknownObject``. Its distribution and ``class_name`` stay the CRF's.
     """
 
     gate: float = 0.25
@@ -80,6 +84,7 @@ class WorldParams:
     merge_overlap: float = 0.6
     min_context_observations: int = 2
     change_log: int = 10_000
+    reject: bool = True
 
     def __post_init__(self) -> None:
         for name in ("gate", "max_unseen"):
@@ -171,6 +176,7 @@ class _Arrays:
         self._fields: dict[str, tuple[tuple[int, ...], Any, Any]] = {
             "centroid": ((3,), float, 0.0), "axes": ((3, 3), float, 0.0), "extents": ((3,), float, 0.0),
             "confidence": ((k,), float, np.nan), "distribution": ((k,), float, 1.0 / k), "label": ((), np.int64, -1),
+            "atypicality": ((k,), float, np.nan),
             "first_seen": ((), float, 0.0), "last_seen": ((), float, 0.0), "n_obs": ((), np.int64, 0),
             "n_conf": ((), np.int64, 0), "misses": ((), np.int64, 0), "alive": ((), bool, False),
             "serial": ((), np.int64, -1), "track": ((), object, ""),
@@ -278,12 +284,16 @@ class World:
         dist = a.distribution[i]
         conf = None if a.n_conf[i] == 0 else {c: float(v) for c, v in zip(names, a.confidence[i])}
         label = int(a.label[i]) if a.label[i] >= 0 else int(np.argmax(dist))
+        atypical = a.atypicality[i]
+        known = np.isfinite(atypical)
         return Anchor(f"anchor-{a.serial[i]:06d}", names[label], float(dist[label]),
                       {c: float(v) for c, v in zip(names, dist)}, tuple(map(float, a.centroid[i])),
                       tuple(map(float, a.extents[i])), tuple(tuple(map(float, r)) for r in a.axes[i]), conf,
                       str(a.track[i]), float(a.first_seen[i]), float(a.last_seen[i]), int(a.n_obs[i]), int(a.misses[i]),
                       {n: float(a.measured(n)[i]) for n in a.names if np.isfinite(a.measured(n)[i])},
-                      self._class_iri[names[label]])
+                      self._class_iri[names[label]],
+                      unknown=bool(self.params.reject and known.any() and atypical[known].min() > 1.0),
+                      atypicality={c: float(v) for c, v, ok in zip(names, atypical, known) if ok} or None)
 
     def anchors(self) -> list[Anchor]:
         """Every anchor the world holds (not retired), oldest first."""
@@ -339,10 +349,11 @@ class World:
         context = self._expand(nodes) if self.params.use_context else np.zeros(0, np.intp)
         graph_nodes = np.concatenate([nodes, context])
         self._last_warnings = []
-        proba, labels, edges = self._recognise(graph_nodes)
+        proba, labels, edges, atypical = self._recognise(graph_nodes)
         notes.extend(self._last_warnings)
         a.distribution[graph_nodes] = proba
         a.label[graph_nodes] = labels
+        a.atypicality[graph_nodes] = atypical
         ids = self._ids(graph_nodes)
         objects = tuple(RecognisedObject(int(kept[i]), ids[i], self.class_names[labels[i]], float(proba[i, labels[i]]),
                                          tuple(map(float, proba[i])), bool(new[i])) for i in range(len(nodes)))
@@ -591,11 +602,12 @@ class World:
             frontier = new
         return np.concatenate(found) if found else np.zeros(0, np.intp)
 
-    def _recognise(self, nodes: NDArray[np.intp]) -> tuple[Array, NDArray[np.int64], NDArray[np.int64]]:
-        """(marginals, MAP labels, edges as local index pairs) of the scene graph over ``nodes``."""
+    def _recognise(self, nodes: NDArray[np.intp]) -> tuple[Array, NDArray[np.int64], NDArray[np.int64], Array]:
+        """(marginals, MAP labels, edges as local index pairs, per-class atypicality or NaN) of the scene graph over
+        ``nodes``."""
         a, k, m = self._a, len(self.class_names), len(nodes)
         if m == 0:
-            return np.zeros((0, k)), np.zeros(0, np.int64), np.zeros((0, 2), np.int64)
+            return np.zeros((0, k)), np.zeros(0, np.int64), np.zeros((0, 2), np.int64), np.zeros((0, k))
         conf = np.where(a.n_conf[nodes, None] > 0, a.confidence[nodes], np.nan)
         if self.model is None:
             proba = np.where(np.isfinite(conf), conf, 1.0 / k)
@@ -604,7 +616,7 @@ class World:
 
             edges = context_edges(np.array([0, m]), self._primitives().take(nodes), self.domain.context_range,
                                   max_neighbours=self.domain.context_neighbours)
-            return proba, np.argmax(proba, axis=1), edges
+            return proba, np.argmax(proba, axis=1), edges, np.full((m, k), np.nan)
         batch = SceneBatch(np.array(["frame"]), np.array([0, m], np.int64), np.array(self._ids(nodes), dtype=str),
                            np.full(m, -1, np.int64), self._primitives().take(nodes),
                            {name: a.measured(name)[nodes] for name in a.names},
@@ -617,7 +629,8 @@ class World:
         self._last_warnings = [str(w.message) for w in caught if issubclass(w.category, ConvergenceWarning)]
         # Labels are the marginals' argmax: one inference per frame (max-product BP rarely converges on these dense
         # table graphs, and the marginals are what the anchors keep).
-        return proba, np.argmax(proba, axis=1).astype(np.int64), graphs.edges
+        atypical = self.model.class_atypicality(graphs) if hasattr(self.model, "class_atypicality") else np.full((m, k), np.nan)
+        return proba, np.argmax(proba, axis=1).astype(np.int64), graphs.edges, atypical
 
     def with_params(self, **changes: Any) -> World:
         """A new, empty world with the same domain, model and matcher and changed parameters."""

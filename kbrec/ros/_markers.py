@@ -72,7 +72,7 @@ def anchor_markers(anchors: Sequence[Anchor], retired: Sequence[str] = (), *, cl
     out = []
     for a in anchors:
         ident = marker_id(a.id)
-        r, g, b = colour.get(a.class_name, _PALETTE[7])
+        r, g, b = _PALETTE[7] if a.unknown else colour.get(a.class_name, _PALETTE[7])
         extents = np.maximum(np.asarray(a.extents, dtype=np.float64), 1e-3)  # RViz draws nothing of a zero scale
         out.append(_marker(header, BOX_NAMESPACE, ident, m.ADD, kind=m.CUBE, pose=box_pose(a.centroid, np.asarray(a.axes)),
                            scale=tuple(extents), color=(r, g, b, 0.5)))
@@ -80,8 +80,15 @@ def anchor_markers(anchors: Sequence[Anchor], retired: Sequence[str] = (), *, cl
         height = float(np.clip(0.25 * extents.max(), 0.03, 0.2))
         label = box_pose(top + [0.0, 0.0, 0.6 * height], np.eye(3))
         out.append(_marker(header, LABEL_NAMESPACE, ident, m.ADD, kind=m.TEXT_VIEW_FACING, pose=label,
-                           scale=(0.0, 0.0, height), color=(1.0, 1.0, 1.0, 1.0), text=f"{a.class_name} {a.probability:.2f}"))
+                           scale=(0.0, 0.0, height), color=(1.0, 1.0, 1.0, 1.0), text=_label(a)))
     for anchor_id in retired:
         ident = marker_id(anchor_id)
         out.extend(_marker(header, ns, ident, m.DELETE) for ns in (BOX_NAMESPACE, LABEL_NAMESPACE))
     return t["visualization_msgs/msg/MarkerArray"](markers=out)
+
+
+def _label(anchor: Anchor) -> str:
+    """The text over an anchor's box: its class and probability, or ``unknown`` and the class it is nearest."""
+    if anchor.unknown:
+        return f"unknown (nearest {anchor.class_name})"
+    return f"{anchor.class_name} {anchor.probability:.2f}"

@@ -194,3 +194,17 @@ def test_observation_bank_samples_its_classes(tmp_path, tabletop) -> None:
     np.testing.assert_allclose(ext_seen[seen], 0.5 * ext_true[seen], rtol=1e-9)
     again = ObservationBank.load(bank.save(tmp_path / "bank.npz"))
     np.testing.assert_allclose(again.vectors, bank.vectors)
+
+
+def test_an_anchor_that_fits_no_class_is_unknown_with_its_nearest_classes(tabletop, matcher, crf) -> None:
+    det = boxes([[0.0, 0.0, 0.80], [0.3, 0.2, 1.05]], extents=(0.2, 0.03, 0.015))
+    det = Detections(det.centroid, det.axes, np.array([[0.2, 0.03, 0.015], [1.2, 0.9, 0.6]]), None, None,
+                     support_centre=det.support_centre, support_polygon=det.support_polygon)
+    world = World(tabletop, crf, matcher=matcher)
+    world.observe(det, looking_at(0.0, 0.0), timestamp=1.0)
+    knife, crate = sorted(world.anchors(), key=lambda a: a.extents[0])
+    assert crate.unknown and min(crate.atypicality.values()) > 1.0  # a 1.2 m crate on a restaurant table
+    assert not knife.unknown and min(knife.atypicality.values()) <= 1.0
+    lenient = World(tabletop, crf, matcher=matcher, params=WorldParams(reject=False))
+    lenient.observe(det, looking_at(0.0, 0.0), timestamp=1.0)
+    assert not any(a.unknown for a in lenient.anchors())

@@ -110,6 +110,15 @@ def test_markers_keep_their_ids_and_retired_anchors_are_deleted(tabletop, anchor
     assert all(x.header.frame_id == "map" for x in m)
 
 
+def test_an_unknown_anchor_is_labelled_unknown_in_grey(tabletop, anchors) -> None:
+    from dataclasses import replace
+
+    odd = replace(anchors[0], unknown=True, atypicality={"Fork": 3.2})
+    m = anchor_markers([odd, anchors[1]], class_names=tabletop.class_names, frame_id="map", stamp=1).markers
+    assert m[1].text == "unknown (nearest Fork)" and m[3].text.endswith(f"{anchors[1].probability:.2f}")
+    assert m[0].color.r == m[0].color.g == m[0].color.b
+
+
 def test_marker_ids_of_other_ids_are_stable_hashes() -> None:
     assert marker_id("anchor-000042") == 42
     assert marker_id("seg-x") == marker_id("seg-x") and 0 <= marker_id("seg-x") < 2**31

@@ -43,7 +43,10 @@ def test_anchors_become_typed_individuals_with_distribution_geometry_and_relatio
     assert report.shacl and report.anchors == len(world)
     rows = store.query(PREFIX + "SELECT ?a ?cls ?p WHERE { ?a a kbrec:Anchor , ?cls ; kbrec:recognitionProbability ?p . "
                        "FILTER(STRSTARTS(STR(?cls), 'https://w3id.org/kbrec/ontologies/tabletop#')) }")
-    assert len(rows) == len(world)
+    known = [a for a in world.anchors() if not a.unknown]
+    assert len(rows) == len(known) and len(known) >= 0.8 * len(world)  # the unknown ones carry no domain class
+    unknown = store.query(PREFIX + "SELECT ?a WHERE { ?a a kbrec:UnknownObject }")
+    assert {r["a"].rsplit("/", 1)[1] for r in unknown} == {a.id for a in world.anchors() if a.unknown}
     by_id = {a.id: a for a in world.anchors()}
     for row in rows:
         anchor = by_id[row["a"].rsplit("/", 1)[1]]
