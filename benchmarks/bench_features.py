@@ -30,8 +30,7 @@ def real_style_scene(n: int, rng: np.random.Generator, domain: str) -> SceneBatc
         supports = Supports.none(1)
     prims = Primitives.boxes(centroid, extents, rotation_z(rng.uniform(0, 2 * np.pi, n)))
     measured = {"planarity": rng.uniform(0, 1, n), "colorHueVariation": rng.uniform(0, 1, n)}
-    return SceneBatch(np.array(["frame"]), np.array([0, n]), np.char.add("o", np.arange(n).astype(str)), np.full(n, -1),
-                      prims, measured, None, np.full(n, ""), supports, None, ())
+    return SceneBatch.one_scene(scene_id="frame", primitives=prims, measured=measured, supports=supports)
 
 
 def main() -> None:

@@ -57,9 +57,9 @@ def _world(robot: str, n: int) -> list:
 
     names = load_domain("tabletop").class_names
     dist = {c: 1.0 / len(names) for c in names}
-    return [Anchor(f"{robot}-{i:05d}", names[i % len(names)], dist[names[i % len(names)]], dist,
-                   (0.4 * (i % 50), 0.4 * (i // 50), 0.76), (0.1, 0.05, 0.04),
-                   ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "", 0.0, 0.0, 1, 0) for i in range(n)]
+    return [Anchor(id=f"{robot}-{i:05d}", class_name=names[i % len(names)], probability=dist[names[i % len(names)]],
+                   distribution=dist, centroid=(0.4 * (i % 50), 0.4 * (i // 50), 0.76), extents=(0.1, 0.05, 0.04))
+            for i in range(n)]
 
 
 def _writer(url: str, robot: str, n: int, seconds: float, out: multiprocessing.Queue) -> None:

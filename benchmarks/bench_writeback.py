@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import dataclasses
 import statistics
 import tempfile
@@ -57,13 +58,12 @@ def anchors(domain, n: int, rng: np.random.Generator, tables: int, alpha: float 
         on_plate = i % 10 == 1
         centre = (3.0 * t + rng.uniform(-0.6, 0.6), rng.uniform(-0.4, 0.4), 0.76)
         ext = (0.26, 0.26, 0.025) if i % 10 == 0 else (0.1, 0.05, 0.04)
-        out.append(Anchor(f"anchor-{i:06d}", names[k], float(p[k]), dict(zip(names, map(float, p))), centre, ext,
-                          ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "", 0.0, 10.0, 3, 0))
+        out.append(Anchor(id=f"anchor-{i:06d}", class_name=names[k], probability=float(p[k]),
+                          distribution=dict(zip(names, map(float, p))), centroid=centre, extents=ext, last_seen=10.0,
+                          observations=3))
         if on_plate:
             prev = out[-2]
-            out[-1] = Anchor(out[-1].id, out[-1].class_name, out[-1].probability, out[-1].distribution,
-                             (prev.centroid[0], prev.centroid[1], 0.76 + 0.0125 + 0.02), ext, out[-1].axes, None, "",
-                             0.0, 10.0, 3, 0)
+            out[-1] = replace(out[-1], centroid=(prev.centroid[0], prev.centroid[1], 0.76 + 0.0125 + 0.02))
     return out
 
 

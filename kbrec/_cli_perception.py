@@ -197,7 +197,9 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
         try:
             written = store.write(recognition_anchors(result), domain,
                                   WriteContext(robot=args.robot, model=Path(args.model).name),
-                                  support=result.scene.supports, verify=args.verify)
+                                  # one support individual per write: several scenes' tables are not one table
+                                  support=result.scene.supports if result.scene.n_scenes == 1 else None,
+                                  verify=args.verify)
         except (KbrecError, ValueError) as exc:
             raise KbrecError(f"{exc}\n  (the recognition above is complete; nothing was written to "
                              f"{args.store})") from None

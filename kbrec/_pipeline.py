@@ -224,8 +224,9 @@ def recognition_anchors(recognition: Recognition, *, timestamp: float = 0.0) -> 
         axes = b.primitives.axes[i]
         atypical = None if recognition.atypicality is None else \
             {c: float(a) for c, a in zip(names, recognition.atypicality[i]) if np.isfinite(a)}
-        out.append(Anchor(ids[i], names[label], dist[names[label]], dist,
-                          tuple(map(float, b.primitives.centroid[i])), tuple(map(float, b.primitives.extents[i])),
-                          tuple(tuple(map(float, r)) for r in axes), None, str(b.track_ids[i]), timestamp, timestamp, 1, 0,
+        out.append(Anchor(id=ids[i], class_name=names[label], probability=dist[names[label]], distribution=dist,
+                          centroid=tuple(map(float, b.primitives.centroid[i])),
+                          extents=tuple(map(float, b.primitives.extents[i])), axes=tuple(tuple(map(float, r)) for r in axes),
+                          track=str(b.track_ids[i]), first_seen=timestamp, last_seen=timestamp,
                           unknown=bool(b.labels[i] < 0), atypicality=atypical))
     return out

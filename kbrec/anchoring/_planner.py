@@ -48,8 +48,8 @@ def anchor_batch(anchors: list[Anchor], class_names: tuple[str, ...], support: S
     prims = Primitives(np.array([a.centroid for a in anchors], float).reshape(n, 3),
                        np.array([a.axes for a in anchors], float).reshape(n, 3, 3),
                        np.array([a.extents for a in anchors], float).reshape(n, 3), np.zeros(n, bool), np.full(n, np.nan))
-    return SceneBatch(np.array(["world"]), np.array([0, n]), np.array([a.id for a in anchors]), np.full(n, -1), prims,
-                      {}, None, np.full(n, ""), support, None, tuple(class_names))
+    return SceneBatch.one_scene(scene_id="world", primitives=prims, object_ids=[a.id for a in anchors], supports=support,
+                                class_names=tuple(class_names))
 
 
 def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:

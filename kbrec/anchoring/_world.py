@@ -96,9 +96,18 @@ class WorldParams:
             raise ValueError("The 'fusion_window' and 'miss_limit' world parameters must be >= 1.")
 
 
-@dataclass(frozen=True)
+_UPRIGHT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True, kw_only=True)
 class Anchor:
-    """A persistent object of the world model (a snapshot; the world keeps updating its own copy)."""
+    """A persistent object of the world model (a snapshot; the world keeps updating its own copy).
+
+    ``class_name`` and ``probability`` are the most probable class of ``distribution`` (class -> probability) and
+    its probability; the box is ``centroid``, ``extents`` along the columns of ``axes`` (upright by default);
+    ``first_seen`` / ``last_seen`` are seconds, ``observations`` how often it was seen, ``misses`` how many frames
+    in a row it should have been and was not. :meth:`from_distribution` fills the class from the distribution.
+    """
 
     id: str
     class_name: str
@@ -106,17 +115,33 @@ class Anchor:
     distribution: dict[str, float]
     centroid: tuple[float, float, float]
     extents: tuple[float, float, float]
-    axes: tuple[tuple[float, float, float], ...]
-    confidence: dict[str, float] | None
-    track: str
-    first_seen: float
-    last_seen: float
-    observations: int
-    misses: int
+    axes: tuple[tuple[float, float, float], ...] = _UPRIGHT
+    confidence: dict[str, float] | None = None
+    track: str = ""
+    first_seen: float = 0.0
+    last_seen: float = 0.0
+    observations: int = 1
+    misses: int = 0
     features: dict[str, float] = field(default_factory=dict)
     class_iri: str = ""
     unknown: bool = False  # fits no class: ``class_name`` is then only the most probable of them
     atypicality: dict[str, float] | None = None  # class -> how far the object is from it, in the class's own scale
+
+    def __post_init__(self) -> None:
+        if len(self.centroid) != 3 or len(self.extents) != 3 or np.shape(self.axes) != (3, 3):
+            raise ValueError(f"anchor {self.id}: centroid and extents need 3 numbers and axes 3 rows of 3; got "
+                             f"{len(self.centroid)}, {len(self.extents)} and shape {np.shape(self.axes)}")
+        if self.class_name not in self.distribution:
+            raise ValueError(f"anchor {self.id}: its class {self.class_name!r} is not in its distribution")
+
+    @classmethod
+    def from_distribution(cls, *, id: str, distribution: dict[str, float], centroid: tuple[float, float, float],
+                          extents: tuple[float, float, float], **rest: Any) -> Anchor:
+        """An anchor whose class and probability are its distribution's most probable class (``rest``: the other
+        fields by name)."""
+        name = max(distribution, key=distribution.__getitem__)
+        return cls(id=id, class_name=name, probability=float(distribution[name]), distribution=dict(distribution),
+                   centroid=centroid, extents=extents, **rest)
 
     @property
     def existence(self) -> float:
@@ -286,12 +311,13 @@ class World:
         label = int(a.label[i]) if a.label[i] >= 0 else int(np.argmax(dist))
         atypical = a.atypicality[i]
         known = np.isfinite(atypical)
-        return Anchor(f"anchor-{a.serial[i]:06d}", names[label], float(dist[label]),
-                      {c: float(v) for c, v in zip(names, dist)}, tuple(map(float, a.centroid[i])),
-                      tuple(map(float, a.extents[i])), tuple(tuple(map(float, r)) for r in a.axes[i]), conf,
-                      str(a.track[i]), float(a.first_seen[i]), float(a.last_seen[i]), int(a.n_obs[i]), int(a.misses[i]),
-                      {n: float(a.measured(n)[i]) for n in a.names if np.isfinite(a.measured(n)[i])},
-                      self._class_iri[names[label]],
+        return Anchor(id=f"anchor-{a.serial[i]:06d}", class_name=names[label], probability=float(dist[label]),
+                      distribution={c: float(v) for c, v in zip(names, dist)}, centroid=tuple(map(float, a.centroid[i])),
+                      extents=tuple(map(float, a.extents[i])), axes=tuple(tuple(map(float, r)) for r in a.axes[i]),
+                      confidence=conf, track=str(a.track[i]), first_seen=float(a.first_seen[i]),
+                      last_seen=float(a.last_seen[i]), observations=int(a.n_obs[i]), misses=int(a.misses[i]),
+                      features={n: float(a.measured(n)[i]) for n in a.names if np.isfinite(a.measured(n)[i])},
+                      class_iri=self._class_iri[names[label]],
                       unknown=bool(self.params.reject and known.any() and atypical[known].min() > 1.0),
                       atypicality={c: float(v) for c, v, ok in zip(names, atypical, known) if ok} or None)
 
@@ -617,11 +643,11 @@ class World:
             edges = context_edges(np.array([0, m]), self._primitives().take(nodes), self.domain.context_range,
                                   max_neighbours=self.domain.context_neighbours)
             return proba, np.argmax(proba, axis=1), edges, np.full((m, k), np.nan)
-        batch = SceneBatch(np.array(["frame"]), np.array([0, m], np.int64), np.array(self._ids(nodes), dtype=str),
-                           np.full(m, -1, np.int64), self._primitives().take(nodes),
-                           {name: a.measured(name)[nodes] for name in a.names},
-                           conf if self.params.use_confidence and bool(np.isfinite(conf).any()) else None,
-                           np.asarray(a.track[nodes], dtype=str), self.support, None, self.class_names)
+        batch = SceneBatch.one_scene(
+            scene_id="frame", primitives=self._primitives().take(nodes), object_ids=self._ids(nodes),
+            measured={name: a.measured(name)[nodes] for name in a.names},
+            confidence=conf if self.params.use_confidence and bool(np.isfinite(conf).any()) else None,
+            track_ids=np.asarray(a.track[nodes], dtype=str), supports=self.support, class_names=self.class_names)
         graphs = self._extractor.transform(batch)
         with warnings.catch_warnings(record=True) as caught:  # reported in the frame's notes, not once per frame
             warnings.simplefilter("always", ConvergenceWarning)

@@ -307,10 +307,9 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
 def _labelled_frame(scene: SceneBatch, keep: NDArray[np.intp], labels: NDArray[np.int64], class_names: tuple[str, ...],
                     scene_id: str) -> SceneBatch:
     """The segments ``keep`` of a one-frame segmentation as a labelled scene of the domain's classes."""
-    return SceneBatch(np.array([scene_id]), np.array([0, len(keep)], np.int64), scene.object_ids[keep],
-                      np.asarray(labels, np.int64), scene.primitives.take(keep),
-                      {k: v[keep] for k, v in scene.measured.items()}, None, scene.track_ids[keep], scene.supports,
-                      None, tuple(class_names))
+    return SceneBatch.one_scene(scene_id=scene_id, primitives=scene.primitives.take(keep), object_ids=scene.object_ids[keep],
+                                labels=labels, measured={k: v[keep] for k, v in scene.measured.items()},
+                                track_ids=scene.track_ids[keep], supports=scene.supports, class_names=class_names)
 
 
 def train_point_recognizer(domain: DomainModel, *, n_scenes: int = 120, views: int = 2,

@@ -470,10 +470,9 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     for name, quantity in measured.items():
         fn = MEASUREMENTS.get(quantity)
         values[name] = np.array([fn(cloud, idx, params) for idx in parts.index]) if fn else np.full(n, np.nan)
-    scene = SceneBatch(
-        np.array([scene_id]), np.array([0, n], dtype=np.int64), np.array([f"seg-{i}" for i in range(n)], dtype=str),
-        np.full(n, -1, dtype=np.int64), prims, values, None, np.full(n, "", dtype=str), support, None,
-        tuple(class_names), ({"source": cloud.source, "segmentation": params.mode},))
+    scene = SceneBatch.one_scene(scene_id=scene_id, primitives=prims, object_ids=[f"seg-{i}" for i in range(n)],
+                                 measured=values, supports=support, class_names=tuple(class_names),
+                                 metadata={"source": cloud.source, "segmentation": params.mode})
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
                         tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params))
 

@@ -12,7 +12,7 @@ from kbrec.geometry import Primitives, Supports
 __all__ = ["SceneBatch"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SceneBatch:
     """``n_scenes`` scenes with ``n_nodes`` objects in total, stored as arrays.
 
@@ -54,6 +54,47 @@ class SceneBatch:
     class_names: tuple[str, ...]
     metadata: tuple[dict[str, object], ...] = field(default=())
 
+    def __post_init__(self) -> None:
+        """Every per-node array has one row per node and every per-scene one a row per scene: a batch built with
+        one array of the wrong length fails here, naming it, not later in a feature computation."""
+        ptr = np.asarray(self.node_ptr)
+        if ptr.ndim != 1 or len(ptr) < 1 or ptr[0] != 0 or (np.diff(ptr) < 0).any():
+            raise ValueError(f"SceneBatch: node_ptr must start at 0 and never decrease; got {ptr!r}")
+        n, k = int(ptr[-1]), len(ptr) - 1
+        per_node = {"object_ids": self.object_ids, "labels": self.labels, "track_ids": self.track_ids,
+                    **{f"measured[{name!r}]": v for name, v in self.measured.items()}}
+        for name, value in per_node.items():
+            if len(value) != n:
+                raise ValueError(f"SceneBatch: {name} has {len(value)} entries for {n} objects")
+        if len(self.primitives) != n:
+            raise ValueError(f"SceneBatch: primitives has {len(self.primitives)} entries for {n} objects")
+        if len(self.scene_ids) != k or len(self.supports.centre) != k:
+            raise ValueError(f"SceneBatch: {len(self.scene_ids)} scene ids and {len(self.supports.centre)} supports "
+                             f"for {k} scenes")
+        if self.metadata and len(self.metadata) != k:
+            raise ValueError(f"SceneBatch: {len(self.metadata)} metadata entries for {k} scenes")
+        if self.confidence is not None and np.shape(self.confidence)[0] != n:
+            raise ValueError(f"SceneBatch: confidence has {np.shape(self.confidence)[0]} rows for {n} objects")
+        if self.edges is not None and np.shape(self.edges)[1:] != (2,):
+            raise ValueError(f"SceneBatch: edges must have shape (n_edges, 2); got {np.shape(self.edges)}")
+
+    @classmethod
+    def one_scene(cls, *, scene_id: str, primitives: Primitives, class_names: tuple[str, ...] = (),
+                  object_ids: NDArray[np.str_] | list[str] | None = None, labels: NDArray[np.int64] | None = None,
+                  measured: dict[str, NDArray[np.float64]] | None = None, confidence: NDArray[np.float64] | None = None,
+                  track_ids: NDArray[np.str_] | None = None, supports: Supports | None = None,
+                  edges: NDArray[np.int64] | None = None, metadata: dict[str, object] | None = None) -> SceneBatch:
+        """A batch of one scene of ``len(primitives)`` objects: unlabelled, untracked, ids ``o0, o1, ...`` and no
+        support unless given (what a frame of detections or a segmentation is)."""
+        n = len(primitives)
+        return cls(scene_ids=np.array([scene_id]), node_ptr=np.array([0, n], dtype=np.int64),
+                   object_ids=np.array([f"o{i}" for i in range(n)] if object_ids is None else object_ids, dtype=str),
+                   labels=np.full(n, -1, dtype=np.int64) if labels is None else np.asarray(labels, dtype=np.int64),
+                   primitives=primitives, measured=dict(measured or {}), confidence=confidence,
+                   track_ids=np.full(n, "", dtype=str) if track_ids is None else np.asarray(track_ids, dtype=str),
+                   supports=Supports.none(1) if supports is None else supports, edges=edges,
+                   class_names=tuple(class_names), metadata=() if metadata is None else (metadata,))
+
     @property
     def n_scenes(self) -> int:
         return len(self.node_ptr) - 1
@@ -88,11 +129,12 @@ class SceneBatch:
                     keep = (b.edges[:, 0] >= lo) & (b.edges[:, 0] < hi)
                     edges = b.edges[keep] - lo
                 parts.append(SceneBatch(
-                    b.scene_ids[s:s + 1], np.array([0, hi - lo]), b.object_ids[lo:hi], b.labels[lo:hi],
-                    b.primitives.take(nodes), {k: v[lo:hi] for k, v in b.measured.items()},
-                    None if b.confidence is None else b.confidence[lo:hi], b.track_ids[lo:hi],
-                    Supports(b.supports.centre[s:s + 1], b.supports.polygon[s:s + 1]), edges, b.class_names,
-                    b.metadata[s:s + 1] if b.metadata else ()))
+                    scene_ids=b.scene_ids[s:s + 1], node_ptr=np.array([0, hi - lo]), object_ids=b.object_ids[lo:hi],
+                    labels=b.labels[lo:hi], primitives=b.primitives.take(nodes),
+                    measured={k: v[lo:hi] for k, v in b.measured.items()},
+                    confidence=None if b.confidence is None else b.confidence[lo:hi], track_ids=b.track_ids[lo:hi],
+                    supports=Supports(b.supports.centre[s:s + 1], b.supports.polygon[s:s + 1]), edges=edges,
+                    class_names=b.class_names, metadata=b.metadata[s:s + 1] if b.metadata else ()))
             batches = parts
         if not batches:
             raise ValueError("no scenes to concatenate")
@@ -124,9 +166,10 @@ class SceneBatch:
         if all(b.edges is not None for b in batches):
             edges = np.concatenate([b.edges + off for b, off in zip(batches, offsets[:-1])]).astype(np.int64).reshape(-1, 2)
         return SceneBatch(
-            np.concatenate([b.scene_ids for b in batches]), ptr.astype(np.int64),
-            np.concatenate([b.object_ids for b in batches]), np.concatenate([b.labels for b in batches]),
-            Primitives.concatenate([b.primitives for b in batches]), measured, confidence,
-            np.concatenate([b.track_ids for b in batches]),
-            Supports(np.concatenate([b.supports.centre for b in batches]), np.concatenate([pad(b.supports.polygon) for b in batches])),
-            edges, classes, tuple(m for b in batches for m in (b.metadata or ({},) * b.n_scenes)))
+            scene_ids=np.concatenate([b.scene_ids for b in batches]), node_ptr=ptr.astype(np.int64),
+            object_ids=np.concatenate([b.object_ids for b in batches]), labels=np.concatenate([b.labels for b in batches]),
+            primitives=Primitives.concatenate([b.primitives for b in batches]), measured=measured, confidence=confidence,
+            track_ids=np.concatenate([b.track_ids for b in batches]),
+            supports=Supports(np.concatenate([b.supports.centre for b in batches]),
+                              np.concatenate([pad(b.supports.polygon) for b in batches])),
+            edges=edges, class_names=classes, metadata=tuple(m for b in batches for m in (b.metadata or ({},) * b.n_scenes)))

@@ -260,11 +260,13 @@ class _ChunkBuilder:
                            np.array(self.extents, dtype=float).reshape(n, 3), np.array(self.kinds, dtype=bool),
                            np.array(self.area, dtype=float))
         batch = SceneBatch(
-            np.array(self.scene_ids, dtype=str), np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.int64),
-            np.array(self.object_ids, dtype=str), np.array(self.labels, dtype=np.int64), prims, measured, confidence,
-            np.array(self.tracks, dtype=str), Supports(np.array(self.support_centre, dtype=float).reshape(-1, 3), polygon),
-            None if self.any_edges_missing else np.array(self.edges, dtype=np.int64).reshape(-1, 2),
-            tuple(self.classes), tuple(self.metadata))
+            scene_ids=np.array(self.scene_ids, dtype=str),
+            node_ptr=np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.int64),
+            object_ids=np.array(self.object_ids, dtype=str), labels=np.array(self.labels, dtype=np.int64),
+            primitives=prims, measured=measured, confidence=confidence, track_ids=np.array(self.tracks, dtype=str),
+            supports=Supports(np.array(self.support_centre, dtype=float).reshape(-1, 3), polygon),
+            edges=None if self.any_edges_missing else np.array(self.edges, dtype=np.int64).reshape(-1, 2),
+            class_names=tuple(self.classes), metadata=tuple(self.metadata))
         self.reset()
         return batch
 

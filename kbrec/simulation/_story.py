@@ -70,9 +70,9 @@ class WaiterStory:
         for i in range(int(b.node_ptr[1])):
             name = names[int(b.labels[i])]
             dist = {n: float(n == name) for n in names}
-            out.append(Anchor(str(b.object_ids[i]), name, 1.0, dist, tuple(map(float, p.centroid[i])),
-                              tuple(map(float, p.extents[i])), tuple(tuple(map(float, r)) for r in p.axes[i]), None,
-                              "", 0.0, 0.0, 1, 0))
+            out.append(Anchor(id=str(b.object_ids[i]), class_name=name, probability=1.0, distribution=dist,
+                              centroid=tuple(map(float, p.centroid[i])), extents=tuple(map(float, p.extents[i])),
+                              axes=tuple(tuple(map(float, r)) for r in p.axes[i])))
         return out
 
 

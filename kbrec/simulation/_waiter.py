@@ -178,10 +178,8 @@ def _recognise_frame(model: Any, extractor: Any, det: Detections, names: tuple[s
         return np.zeros(0, np.int64)
     support = Supports.none(1) if det.support_polygon is None else Supports(
         np.array([det.support_centre]), np.array([det.support_polygon]))
-    scene = SceneBatch(np.array(["frame"]), np.array([0, len(det)], np.int64),
-                       np.array([f"d{i}" for i in range(len(det))]), np.full(len(det), -1, np.int64),
-                       det.primitives(), dict(det.measured), det.confidence, np.full(len(det), "", dtype=str),
-                       support, None, names)
+    scene = SceneBatch.one_scene(scene_id="frame", primitives=det.primitives(), object_ids=[f"d{i}" for i in range(len(det))],
+                                 measured=dict(det.measured), confidence=det.confidence, supports=support, class_names=names)
     return model.predict(extractor.transform(scene))
 
 

@@ -445,9 +445,10 @@ class SceneGenerator:
 
 
 def _empty(plan: GenerationPlan) -> SceneBatch:
-    return SceneBatch(np.zeros(0, dtype=str), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=str), np.zeros(0, dtype=np.int64),
-                      Primitives.boxes(np.zeros((0, 3)), np.zeros((0, 3))), {}, None, np.zeros(0, dtype=str),
-                      Supports.none(0), np.zeros((0, 2), dtype=np.int64), plan.class_names)
+    return SceneBatch(scene_ids=np.zeros(0, dtype=str), node_ptr=np.zeros(1, dtype=np.int64), object_ids=np.zeros(0, dtype=str),
+                      labels=np.zeros(0, dtype=np.int64), primitives=Primitives.boxes(np.zeros((0, 3)), np.zeros((0, 3))),
+                      measured={}, confidence=None, track_ids=np.zeros(0, dtype=str), supports=Supports.none(0),
+                      edges=np.zeros((0, 2), dtype=np.int64), class_names=plan.class_names)
 
 
 def _generate_block(plan: GenerationPlan, n: int, start: int, rng: np.random.Generator) -> tuple[SceneBatch, SampledRelations]:
@@ -473,8 +474,10 @@ def _generate_block(plan: GenerationPlan, n: int, start: int, rng: np.random.Gen
     object_ids = np.char.add("o", within.astype(str))
     scene_ids = np.char.add("synthetic-", (start + np.arange(n)).astype(str))
     measured = {name: values[rows, cols] for name, values in block.measured.items()}
-    batch = SceneBatch(scene_ids, node_ptr, object_ids, plan.slot_class[cols].astype(np.int64), prims, measured, None,
-                       np.full(len(rows), "", dtype=str), supports, None, plan.class_names)
+    batch = SceneBatch(scene_ids=scene_ids, node_ptr=node_ptr, object_ids=object_ids,
+                       labels=plan.slot_class[cols].astype(np.int64), primitives=prims, measured=measured, confidence=None,
+                       track_ids=np.full(len(rows), "", dtype=str), supports=supports, edges=None,
+                       class_names=plan.class_names)
     batch = batch.with_edges(context_edges(node_ptr, prims, plan.context_range, max_neighbours=plan.context_neighbours))
     rel_scene, rel_subject, rel_target, rel_kind, rel_name, rel_placed = [], [], [], [], [], []
     for scenes, subj, partner, kind, name, flags in relations:

@@ -112,9 +112,9 @@ def test_a_journal_record_cut_short_is_dropped_and_the_world_before_it_kept(tmp_
 
     domain = load_domain("tabletop")
     names = domain.class_names
-    a = [Anchor(f"anchor-{i}", "Plate", 0.9, {n: (0.9 if n == "Plate" else 0.1 / (len(names) - 1)) for n in names},
-                (0.3 * i, 0.0, 0.76), (0.26, 0.26, 0.025), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "",
-                0.0, 1.0, 2, 0) for i in range(5)]
+    a = [Anchor.from_distribution(id=f"anchor-{i}", distribution={n: (0.9 if n == "Plate" else 0.1 / (len(names) - 1)) for n in names},
+                                  centroid=(0.3 * i, 0.0, 0.76), extents=(0.26, 0.26, 0.025), last_seen=1.0, observations=2)
+         for i in range(5)]
     ctx = WriteContext(robot="r1")
     store = WorldStore(tmp_path / "kb")
     store.write(a, domain, ctx)

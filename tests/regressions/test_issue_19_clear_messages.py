@@ -86,8 +86,8 @@ def test_11_implausible_magnitudes_are_refused_by_the_reader(tabletop, tmp_path,
 
 def test_11_write_back_refuses_implausible_magnitudes(tabletop) -> None:
     names = tabletop.class_names
-    far = Anchor("a0", names[0], 1.0, {n: float(n == names[0]) for n in names}, (1e308, 0.0, 0.7), (0.1, 0.1, 0.1),
-                 ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "", 0.0, 1.0, 1, 0)
+    far = Anchor(id="a0", class_name=names[0], probability=1.0, distribution={n: float(n == names[0]) for n in names},
+                 centroid=(1e308, 0.0, 0.7), extents=(0.1, 0.1, 0.1), last_seen=1.0)
     assert check_anchors([far]) == ["anchor a0: centroid is more than 1e+06 m from the origin (not metres?)"]
 
 
@@ -116,9 +116,9 @@ def test_14_confidences_that_say_nothing_are_refused(tabletop, tmp_path, confide
 @pytest.fixture(scope="module")
 def store_dir(tmp_path_factory, tabletop):
     names = tabletop.class_names
-    anchors = [Anchor(f"a{i}", names[i], 0.9, {n: (0.9 if n == names[i] else 0.1 / 8) for n in names},
-                      (0.2 * i, 0.0, 0.76), (0.1, 0.1, 0.02), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
-                      None, "", 0.0, 1.0, 1, 0) for i in range(3)]
+    anchors = [Anchor.from_distribution(id=f"a{i}", distribution={n: (0.9 if n == names[i] else 0.1 / 8) for n in names},
+                                        centroid=(0.2 * i, 0.0, 0.76), extents=(0.1, 0.1, 0.02), last_seen=1.0)
+               for i in range(3)]
     path = tmp_path_factory.mktemp("kb") / "world"
     store = WorldStore(path)
     store.write(anchors, tabletop)

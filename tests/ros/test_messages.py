@@ -28,8 +28,9 @@ def through_cdr(msg, msgtype):
 
 def anchor(i: int, name: str, dist: dict[str, float], yaw: float = 0.0) -> Anchor:
     axes = rotation_z(np.array([yaw]))[0]
-    return Anchor(f"anchor-{i:06d}", name, dist[name], dist, (0.1 * i, 0.2, 0.78), (0.2, 0.03, 0.015),
-                  tuple(tuple(map(float, r)) for r in axes), None, "", 0.0, 1.0, 2, 0)
+    return Anchor(id=f"anchor-{i:06d}", class_name=name, probability=dist[name], distribution=dist,
+                  centroid=(0.1 * i, 0.2, 0.78), extents=(0.2, 0.03, 0.015), axes=tuple(tuple(map(float, r)) for r in axes),
+                  last_seen=1.0, observations=2)
 
 
 @pytest.fixture

@@ -18,9 +18,9 @@ Q = "PREFIX kbrec: <https://w3id.org/kbrec/ontologies/core#> SELECT ?a ?p WHERE 
 def store_dir(tmp_path_factory):
     domain = load_domain("tabletop")
     names = domain.class_names
-    anchors = [Anchor(f"anchor-{i:06d}", names[i % 9], 0.9, {n: (0.9 if n == names[i % 9] else 0.1 / 8) for n in names},
-                      (0.1 * i, 0.0, 0.76), (0.2, 0.05, 0.02), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "",
-                      0.0, 1.0, 2, 0) for i in range(12)]
+    anchors = [Anchor.from_distribution(id=f"anchor-{i:06d}", distribution={n: (0.9 if n == names[i % 9] else 0.1 / 8) for n in names},
+                                        centroid=(0.1 * i, 0.0, 0.76), extents=(0.2, 0.05, 0.02), last_seen=1.0, observations=2)
+               for i in range(12)]
     path = tmp_path_factory.mktemp("kb") / "world"
     WorldStore(path).write(anchors, domain)
     return path

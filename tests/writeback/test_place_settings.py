@@ -22,8 +22,8 @@ TABLE = Supports(np.array([[0.0, 0.0, 0.75]]), np.array([[[0.7, 0.45], [-0.7, 0.
 
 def thing(i: int, cls: str, x: float, y: float, ext: tuple[float, float, float], names) -> Anchor:
     dist = {n: (0.96 if n == cls else 0.005) for n in names}
-    return Anchor(f"anchor-{i:06d}", cls, 0.96, dist, (x, y, 0.75 + ext[2] / 2), ext,
-                  ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "", 0.0, 4.0, 3, 0)
+    return Anchor(id=f"anchor-{i:06d}", class_name=cls, probability=0.96, distribution=dist,
+                  centroid=(x, y, 0.75 + ext[2] / 2), extents=ext, last_seen=4.0, observations=3)
 
 
 @pytest.fixture(scope="module")

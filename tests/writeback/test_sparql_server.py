@@ -60,9 +60,9 @@ def tabletop():
 
 def make_anchors(domain, robot: str, n: int) -> list[Anchor]:
     names = domain.class_names
-    return [Anchor(f"anchor-{i:06d}", names[i % 9], 0.8, {c: (0.8 if c == names[i % 9] else 0.025) for c in names},
-                   (0.3 * i, 1.0 if robot == "r1" else -1.0, 0.76), (0.1, 0.05, 0.03),
-                   ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), None, "", 0.0, 2.0, 2, 0) for i in range(n)]
+    return [Anchor.from_distribution(id=f"anchor-{i:06d}", distribution={c: (0.8 if c == names[i % 9] else 0.025) for c in names},
+                                     centroid=(0.3 * i, 1.0 if robot == "r1" else -1.0, 0.76), extents=(0.1, 0.05, 0.03),
+                                     last_seen=2.0, observations=2) for i in range(n)]
 
 
 @pytest.fixture(params=["embedded", "server"])
