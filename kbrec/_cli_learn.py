@@ -98,12 +98,12 @@ def _print_report(args: argparse.Namespace, report, command: str) -> None:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from kbrec.evaluation import evaluate_model, load_label_map
     from kbrec.recognizers import load_model, train
-    from kbrec.recognizers._model_io import load_model_file  # the metadata names the ontology to load
+    from kbrec.recognizers.model_file import read_model_metadata  # it names the ontology to load
 
     label_map = load_label_map(args.label_map) if args.label_map else None
     feature_map = _feature_map(args)
     if args.target.endswith(".npz"):
-        meta, _ = load_model_file(args.target)
+        meta = read_model_metadata(args.target)
         domain = domain_for(args, meta.get("ontology_iri"))
         model = load_model(args.target, domain=domain)
         context = {"evaluated": args.target, "protocol": "trained model"}

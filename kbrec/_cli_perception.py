@@ -142,11 +142,11 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     from kbrec._pipeline import recognize_cloud, recognize_scenes, write_recognition
     from kbrec.perception import PointCloudRecognizer
     from kbrec.recognizers import load_model
-    from kbrec.recognizers._model_io import load_model_file
+    from kbrec.recognizers.model_file import read_model_metadata  # it names the ontology to load
     from kbrec.scenes import read_scenes
 
 
-    meta, _ = load_model_file(args.model)
+    meta = read_model_metadata(args.model)
     domain = domain_for(args, meta.get("ontology_iri"))
     model = load_model(args.model, domain=domain)
     local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None

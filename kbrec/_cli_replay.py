@@ -21,10 +21,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
     from kbrec.perception import PointCloudRecognizer
     from kbrec.recognizers import load_model
-    from kbrec.recognizers._model_io import load_model_file  # the metadata names the ontology to load
+    from kbrec.recognizers.model_file import read_model_metadata  # it names the ontology to load
     from kbrec.ros import replay_bag
 
-    meta, _ = load_model_file(args.model)
+    meta = read_model_metadata(args.model)
     domain = domain_for(args, meta.get("ontology_iri"))
     model = load_model(args.model, domain=domain)
     local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None

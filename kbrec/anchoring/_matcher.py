@@ -20,7 +20,7 @@ from sklearn.svm import SVC
 from kbrec._errors import ModelFileError, NotFittedError
 from kbrec._random import RandomState, check_random_state
 from kbrec.anchoring._observations import ObservationBank
-from kbrec.recognizers._model_io import load_model_file, save_model_file
+from kbrec.recognizers.model_file import load_model_file, save_model_file
 
 __all__ = ["AnchorMatcher", "pair_features", "simulated_pairs", "PAIR_FEATURES"]
 

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from kbrec._errors import ModelFileError
 from kbrec._random import RandomState, check_random_state
 from kbrec.geometry import Primitives
-from kbrec.recognizers._model_io import load_model_file, save_model_file
+from kbrec.recognizers.model_file import load_model_file, save_model_file
 
 __all__ = ["ObservationBank"]
 

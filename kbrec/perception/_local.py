@@ -33,10 +33,8 @@ from kbrec.perception._segment import segment
 from kbrec.scenes import SceneBatch
 from kbrec.perception._cloud import CloudError
 from kbrec.perception._truth import match_truth
-from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
-from kbrec.recognizers._preprocess import Standardizer
-from kbrec.recognizers._train import TrainingReport
-from kbrec.recognizers._validation import check_graphs, check_params
+from kbrec.recognizers.model_file import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
+from kbrec.recognizers import Standardizer, TrainingReport, check_graphs, check_params
 
 __all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects", "train_point_recognizer", "upright_frame"]
 

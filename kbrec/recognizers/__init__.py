@@ -1,10 +1,14 @@
-"""Recognisers: the contract and registry, the CRF (default) and the local no-context baseline, and inference."""
+"""Recognisers: the contract and registry, the CRF (default) and the local no-context baseline, and inference;
+what a recogniser written elsewhere (kbrec's point recogniser, a plugin) builds on: input checks, standardisation,
+the training report, and the model files (:mod:`kbrec.recognizers.model_file`)."""
 
 from kbrec.recognizers._crf import CRFRecognizer
 from kbrec.recognizers._inference import BPResult, exact_map, exact_marginals, graph_coloring, icm, loopy_bp, scores
 from kbrec.recognizers._local import LocalRecognizer
 from kbrec.recognizers._registry import ENTRY_POINT_GROUP, Recognizer, available_recognizers, get_recognizer, load_model
+from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._train import TrainingReport, train
+from kbrec.recognizers._validation import check_graphs, check_params
 
 __all__ = [
     "BPResult",
@@ -12,7 +16,10 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "LocalRecognizer",
     "Recognizer",
+    "Standardizer",
     "available_recognizers",
+    "check_graphs",
+    "check_params",
     "exact_map",
     "exact_marginals",
     "get_recognizer",

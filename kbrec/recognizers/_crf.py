@@ -28,7 +28,7 @@ from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selecti
                                         validation_folds, warn_lbfgs)
 from kbrec.recognizers._crf_objectives import Design, Layout, pseudo_likelihood, unary_scores
 from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_bp
-from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
+from kbrec.recognizers.model_file import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 

@@ -12,7 +12,7 @@ from sklearn.linear_model import LogisticRegression
 
 from kbrec._errors import ModelFileError, NotFittedError
 from kbrec.features import GraphFeatures
-from kbrec.recognizers._model_io import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
+from kbrec.recognizers.model_file import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 

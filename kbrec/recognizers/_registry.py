@@ -13,7 +13,7 @@ from kbrec._errors import KbrecError, ModelFileError
 from kbrec.features import GraphFeatures
 from kbrec.recognizers._crf import CRFRecognizer
 from kbrec.recognizers._local import LocalRecognizer
-from kbrec.recognizers._model_io import load_model_file
+from kbrec.recognizers.model_file import load_model_file
 
 __all__ = ["Recognizer", "ENTRY_POINT_GROUP", "available_recognizers", "get_recognizer", "load_model"]
 

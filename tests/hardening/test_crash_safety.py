@@ -159,7 +159,7 @@ def test_atomic_files_get_the_usual_permissions(tmp_path: Path) -> None:
 def test_every_model_and_scene_writer_goes_through_atomic_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each writer the kill test covers calls atomic_write (so the kill test's guarantee holds for every one of them)."""
     import kbrec._atomic
-    import kbrec.recognizers._model_io as model_io
+    import kbrec.recognizers.model_file as model_io
     import kbrec.scenes._io as scene_io
 
     calls: list[Path] = []

@@ -1,5 +1,9 @@
 """Model files without pickle: one ``.npz`` with the arrays and a JSON metadata string (format, version, ontology,
-classes, features, parameters), written atomically and read with ``allow_pickle=False``."""
+classes, features, parameters), written atomically and read with ``allow_pickle=False``.
+
+This is the public model-file layer every estimator that saves itself uses (the CRF, the local recogniser, the
+point recogniser, the anchor matcher, the observation bank), and what a command reads to learn which ontology a
+model was trained for (:func:`read_model_metadata`)."""
 
 from __future__ import annotations
 
@@ -14,13 +18,14 @@ import numpy as np
 from kbrec._atomic import atomic_write
 from kbrec._errors import ModelFileError
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "MALFORMED", "save_model_file", "load_model_file", "check_domain", "float_array",
-           "names"]
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "MALFORMED", "save_model_file", "load_model_file", "read_model_metadata",
+           "check_domain", "float_array", "names"]
 
 MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 1
 
 
 def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` and ``meta`` (JSON-able) atomically to ``path`` (``.npz`` added when missing)."""
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
@@ -34,7 +39,13 @@ def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np
 MALFORMED = (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError)
 
 
+def read_model_metadata(path: str | Path) -> dict[str, Any]:
+    """A model file's metadata: the recogniser, its ontology's IRI and version, its classes and parameters."""
+    return load_model_file(path)[0]
+
+
 def load_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metadata, arrays) of a model file; a ModelFileError naming the file for anything that is not one."""
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: no such model file")
