@@ -15,7 +15,7 @@ from kbrec.scenes import SceneBatch
 if TYPE_CHECKING:
     from kbrec.anchoring._world import Anchor, World
 
-__all__ = ["Change", "anchor_batch", "class_probability", "objects_of", "related", "nearest", "changed_since"]
+__all__ = ["Change", "anchors_to_batch", "class_probability", "objects_of", "related", "nearest"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ def objects_of(world: World, class_name_or_iri: str, min_probability: float = 0.
     return sorted(out, key=lambda ap: -ap[1])
 
 
-def anchor_batch(anchors: list[Anchor], class_names: tuple[str, ...], support: Supports) -> SceneBatch:
+def anchors_to_batch(anchors: list[Anchor], class_names: tuple[str, ...], support: Supports) -> SceneBatch:
     """The anchors as one unlabelled scene on ``support``: the input of the pair geometry (relations, context edges)."""
     n = len(anchors)
     prims = Primitives(np.array([a.centroid for a in anchors], float).reshape(n, 3),
@@ -67,7 +67,7 @@ def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
     others = np.array([i for i in range(len(anchors)) if i != j], dtype=np.int64)
     if not len(others):
         return []
-    batch = anchor_batch(anchors, world.class_names, world.support)
+    batch = anchors_to_batch(anchors, world.class_names, world.support)
     close = box_gap(batch.primitives, others, np.full(len(others), j)) <= world.domain.context_range
     others = others[close]
     holds = relation_holds(batch, others, np.full(len(others), j), np.full(len(others), relation),
@@ -85,8 +85,3 @@ def nearest(world: World, class_name_or_iri: str, point: tuple[float, float, flo
             best = (a, d)
     return best
 
-
-def changed_since(world: World, t: float) -> list[Change]:
-    """New, updated and retired anchors since time ``t`` (inclusive), in time order."""
-    changes = [c for c in world._changes if c.timestamp >= t]
-    return sorted(changes, key=lambda c: c.timestamp)

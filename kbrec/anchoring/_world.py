@@ -24,7 +24,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from kbrec._errors import ConvergenceWarning
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import AnchorMatcher, pair_features
-from kbrec.anchoring._planner import Change, changed_since, nearest, objects_of, related
+from kbrec.anchoring._planner import Change, nearest, objects_of, related
 from kbrec.domain import DomainModel
 from kbrec.evaluation import extractor_for
 from kbrec.geometry import Camera, Primitives, Supports, box_gap, pair_radius_cutoff
@@ -441,8 +441,9 @@ class World:
         return nearest(self, class_name_or_iri, point, min_probability=min_probability)
 
     def changed_since(self, t: float) -> list[Change]:
-        """Changes (new, updated, retired) from time ``t`` on; the log keeps the last ``params.change_log``."""
-        return changed_since(self, t)
+        """Changes (new, updated, retired) from time ``t`` on (inclusive), in time order; the log keeps the last
+        ``params.change_log``."""
+        return sorted((c for c in self._changes if c.timestamp >= t), key=lambda c: c.timestamp)
 
     def _fuse_support(self, det: Detections) -> None:
         if det.support_polygon is None:

@@ -13,7 +13,7 @@ import numpy as np
 from pyoxigraph import Literal, NamedNode
 
 from kbrec.anchoring import Anchor
-from kbrec.anchoring._planner import anchor_batch
+from kbrec.anchoring import anchors_to_batch
 from kbrec.domain import DomainModel
 from kbrec.features import context_edges
 from kbrec.geometry import Supports, border_distance, bottom
@@ -175,7 +175,7 @@ def anchor_ntriples(anchors: Sequence[Anchor], domain: DomainModel, context: Wri
                           f'{node} {k}probability> "{float(p)!r}"{dbl} .']
                 if a.atypicality and name in a.atypicality:
                     lines.append(f'{node} {k}atypicality> "{float(a.atypicality[name])!r}"{dbl} .')
-    batch = anchor_batch(list(anchors), domain.class_names, support if support is not None else Supports.none(1))
+    batch = anchors_to_batch(list(anchors), domain.class_names, support if support is not None else Supports.none(1))
     i, j, kinds = _relations(batch, domain)
     prop = {kind: f"{k}{name}>" for kind, name in RELATION_PROPERTIES.items()}
     lines += [f"{nodes[a]} {prop[kind]} {nodes[b]} ." for a, b, kind in zip(i.tolist(), j.tolist(), kinds.tolist())]
