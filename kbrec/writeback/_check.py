@@ -9,13 +9,14 @@ from pathlib import Path
 from pyoxigraph import Store
 
 from kbrec._errors import KbrecError
+from kbrec.kb import KBREC
 from kbrec.writeback._journal import (JournalScan, StoreDamagedError, apply_record, load_snapshot, newest_generation,
                                       scan_journal, write_fresh)
 from kbrec.writeback._store import lock_folder
 
 __all__ = ["RecoveryReport", "StoreCheck", "check_store", "recover_store"]
 
-_ANCHOR = "https://w3id.org/kbrec/ontologies/core#Anchor"
+_ANCHOR = str(KBREC.Anchor)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -11,7 +11,7 @@ from rdflib import RDF
 
 from kbrec._errors import KbrecError
 from kbrec.domain import DomainModel
-from kbrec.kb import ReasonerResult, check_consistency, load_ontology
+from kbrec.kb import KBREC, ReasonerResult, check_consistency, load_ontology
 from kbrec.writeback._store import StoreBackend
 from kbrec.writeback._triples import WORLD_BASE, WriteContext, _iri
 
@@ -60,7 +60,7 @@ def write_inferences(store: StoreBackend, domain: DomainModel, context: WriteCon
     version = store._graph_version(context.graph.value)
     world = store.graph(context.graph.value)
     if not len(world):
-        rows = store.query("SELECT DISTINCT ?g WHERE { GRAPH ?g { ?s a <https://w3id.org/kbrec/ontologies/core#Robot> } }")
+        rows = store.query(f"SELECT DISTINCT ?g WHERE {{ GRAPH ?g {{ ?s a <{KBREC.Robot}> }} }}")
         worlds = sorted(r["g"].removeprefix(WORLD_BASE).partition("/graph/")[::2] for r in rows)
         there = ", ".join(f"{robot} (world {name})" for name, robot in worlds[:10]) or "none"
         raise KbrecError(f"the store holds no world of robot {context.robot!r} in world {context.world!r} (graph "

@@ -22,6 +22,7 @@ from kbrec._errors import KbrecError
 from kbrec._resources import shapes_dir
 from kbrec.anchoring import Anchor
 from kbrec.domain import DomainModel
+from kbrec.kb import KBREC
 from kbrec.scenes import COORDINATE_LIMIT
 from kbrec.writeback._journal import Journal
 from kbrec.writeback._triples import WORLD_BASE, WriteContext, anchor_ntriples
@@ -30,8 +31,8 @@ __all__ = ["StoreBackend", "WorldStore", "WriteBackError", "WriteReport", "check
            "where_group_start"]
 
 _SAFE_ID = re.compile(r"[A-Za-z0-9._-]+")
-_SOURCE_DIGEST = "https://w3id.org/kbrec/ontologies/core#sourceDigest"
-_ANCHOR = "https://w3id.org/kbrec/ontologies/core#Anchor"
+_SOURCE_DIGEST = f"{KBREC}sourceDigest"  # the store's own bookkeeping, not a term of core
+_ANCHOR = str(KBREC.Anchor)
 SHACL_LIMIT = 500
 """Writes of up to this many anchors are also validated with pySHACL against ``shapes/writeback.ttl``; larger
 ones by the vectorised checks alone, which test the same constraints (pySHACL needs seconds per 1,000 anchors)."""

@@ -12,9 +12,9 @@ from functools import lru_cache
 import numpy as np
 from pyoxigraph import Literal, NamedNode
 
-from kbrec.anchoring import Anchor
-from kbrec.anchoring import anchors_to_batch
+from kbrec.anchoring import Anchor, anchors_to_batch
 from kbrec.domain import DomainModel
+from kbrec.kb import KBREC
 from kbrec.features import context_edges
 from kbrec.geometry import Supports, border_distance, bottom
 from kbrec.scenes import SceneBatch
@@ -23,7 +23,7 @@ from kbrec.synth import directed_relations
 __all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES", "support_iri"]
 
 WORLD_BASE = "https://w3id.org/kbrec/world/"
-_K = "https://w3id.org/kbrec/ontologies/core#"
+_K = str(KBREC)
 _XSD = "http://www.w3.org/2001/XMLSchema#"
 _PROV = "http://www.w3.org/ns/prov#"
 RELATION_PROPERTIES = {"near": "isNearTo", "on": "isOn", "under": "isUnder", "left": "isLeftOf", "right": "isRightOf",
