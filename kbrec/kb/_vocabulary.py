@@ -8,6 +8,8 @@ from __future__ import annotations
 from rdflib import Graph, Namespace, URIRef
 from rdflib.namespace import DCTERMS, OWL, PROV, RDF, RDFS, SKOS, SOSA, XSD, DefinedNamespace
 
+from kbrec._resources import SHIPPED_DOMAINS
+
 __all__ = ["KBREC", "ONTOLOGY_BASE", "bind_prefixes", "PREFIX_POLICIES"]
 
 ONTOLOGY_BASE = "https://w3id.org/kbrec/ontologies/"
@@ -171,7 +173,7 @@ PREFIX_POLICIES: dict[str, dict[str, Namespace]] = {
     "domains": {
         **_CORE_PREFIXES,
         "sosa": SOSA._NS, "prov": PROV._NS,
-        **{name: Namespace(f"{ONTOLOGY_BASE}{name}#") for name in ("office", "home", "tabletop")},
+        **{name: Namespace(f"{ONTOLOGY_BASE}{name}#") for name in SHIPPED_DOMAINS},
     },
 }
 
