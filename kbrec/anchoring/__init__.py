@@ -6,7 +6,8 @@ from kbrec.anchoring._planner import Change, anchors_to_batch
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import PAIR_FEATURES, AnchorMatcher, pair_features, simulated_pairs
 from kbrec.anchoring._train import train_crf, train_matcher
-from kbrec.anchoring._world import Anchor, FrameResult, RecognisedObject, World, WorldParams
+from kbrec.anchoring._records import Anchor, FrameResult, RecognisedObject, WorldParams
+from kbrec.anchoring._world import World
 
 __all__ = [
     "Anchor",

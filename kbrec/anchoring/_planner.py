@@ -13,7 +13,8 @@ from kbrec.geometry import Primitives, Supports, box_gap
 from kbrec.scenes import SceneBatch
 
 if TYPE_CHECKING:
-    from kbrec.anchoring._world import Anchor, World
+    from kbrec.anchoring._records import Anchor
+    from kbrec.anchoring._world import World
 
 __all__ = ["Change", "anchors_to_batch", "class_probability", "objects_of", "related", "nearest"]
 

@@ -13,7 +13,7 @@ import time
 import warnings
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -25,227 +25,16 @@ from kbrec._errors import ConvergenceWarning
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
 from kbrec.anchoring._matcher import AnchorMatcher, pair_features
 from kbrec.anchoring._planner import Change, nearest, objects_of, related
+from kbrec.anchoring._records import Anchor, FrameResult, RecognisedObject, WorldParams
+from kbrec.anchoring._table import AnchorTable, inside_share
 from kbrec.domain import DomainModel
 from kbrec.evaluation import extractor_for
 from kbrec.geometry import Camera, Primitives, Supports, box_gap, pair_radius_cutoff
 from kbrec.scenes import SceneBatch
 
-__all__ = ["World", "WorldParams", "Anchor", "RecognisedObject", "FrameResult"]
+__all__ = ["World"]
 
 Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class WorldParams:
-    """Anchoring thresholds (documented defaults; see the README's anchoring section).
-
-    Parameters
-    ----------
-    gate : float, default=0.25
-        Metres: a detection is compared only with anchors whose centroid is this close.
-    min_similarity : float, default=0.5
-        A detection assigned to an anchor with a lower matcher probability starts a new anchor instead.
-    fusion_window : int, default=10
-        Geometry and local confidences are running means over about this many observations (older ones fade).
-    miss_limit : int, default=5
-        Frames in a row an anchor may be in view (centroid inside the image, within range) without a matching
-        detection before it is retired; each miss halves its ``existence``.
-    max_unseen : float, default=600.0
-        Seconds since an anchor was last seen after which it is retired.
-    view_margin : float, default=25.0
-        Pixels: an anchor this close to the image border is not expected to be seen (it may be cut off).
-    use_context : bool, default=True
-        Put out-of-view anchors within the context range into the scene graph (the published "A").
-    use_confidence : bool, default=True
-        Give the CRF the anchors' local confidences (the published "Loc").
-    merge_overlap : float, default=0.6
-        An anchor whose box lies this much (share of its volume) inside a just-observed anchor's box, or the other
-        way round, is the same object seen twice: the two are folded into the older one.
-    min_context_observations : int, default=2
-        Out-of-view anchors join the scene graph only once seen this often (a one-off detection may be a fragment
-        or noise).
-    change_log : int, default=10000
-        How many changes ``changed_since`` can look back over (each holds an anchor snapshot, about 3 KB; a
-        robot seeing 15 objects per frame logs 15 changes per frame).
-    reject : bool, default=True
-        An anchor whose fused features fit no class (the CRF's ``class_atypicality`` above 1 for every class) is
-        ``unknown``: ``Anchor.unknown``, with its per-class ``atypicality``; the store types it
-        ``kbrec:UnknownObject``. Its distribution and ``class_name`` stay the CRF's.
-    """
-
-    gate: float = 0.25
-    min_similarity: float = 0.5
-    fusion_window: int = 10
-    miss_limit: int = 5
-    max_unseen: float = 600.0
-    view_margin: float = 25.0
-    use_context: bool = True
-    use_confidence: bool = True
-    merge_overlap: float = 0.6
-    min_context_observations: int = 2
-    change_log: int = 10_000
-    reject: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("gate", "max_unseen"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"The {name!r} world parameter must be > 0. Got {getattr(self, name)!r}.")
-        if not 0.0 <= self.min_similarity <= 1.0:
-            raise ValueError(f"The 'min_similarity' world parameter must be in [0, 1]. Got {self.min_similarity!r}.")
-        if self.fusion_window < 1 or self.miss_limit < 1:
-            raise ValueError("The 'fusion_window' and 'miss_limit' world parameters must be >= 1.")
-
-
-_UPRIGHT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-
-
-@dataclass(frozen=True, kw_only=True)
-class Anchor:
-    """A persistent object of the world model (a snapshot; the world keeps updating its own copy).
-
-    ``class_name`` and ``probability`` are the most probable class of ``distribution`` (class -> probability) and
-    its probability; the box is ``centroid``, ``extents`` along the columns of ``axes`` (upright by default);
-    ``first_seen`` / ``last_seen`` are seconds, ``observations`` how often it was seen, ``misses`` how many frames
-    in a row it should have been and was not. :meth:`from_distribution` fills the class from the distribution.
-    """
-
-    id: str
-    class_name: str
-    probability: float
-    distribution: dict[str, float]
-    centroid: tuple[float, float, float]
-    extents: tuple[float, float, float]
-    axes: tuple[tuple[float, float, float], ...] = _UPRIGHT
-    confidence: dict[str, float] | None = None
-    track: str = ""
-    first_seen: float = 0.0
-    last_seen: float = 0.0
-    observations: int = 1
-    misses: int = 0
-    features: dict[str, float] = field(default_factory=dict)
-    class_iri: str = ""
-    unknown: bool = False  # fits no class: ``class_name`` is then only the most probable of them
-    atypicality: dict[str, float] | None = None  # class -> how far the object is from it, in the class's own scale
-
-    def __post_init__(self) -> None:
-        if len(self.centroid) != 3 or len(self.extents) != 3 or np.shape(self.axes) != (3, 3):
-            raise ValueError(f"anchor {self.id}: centroid and extents need 3 numbers and axes 3 rows of 3; got "
-                             f"{len(self.centroid)}, {len(self.extents)} and shape {np.shape(self.axes)}")
-        if self.class_name not in self.distribution:
-            raise ValueError(f"anchor {self.id}: its class {self.class_name!r} is not in its distribution")
-
-    @classmethod
-    def from_distribution(cls, *, id: str, distribution: dict[str, float], centroid: tuple[float, float, float],
-                          extents: tuple[float, float, float], **rest: Any) -> Anchor:
-        """An anchor whose class and probability are its distribution's most probable class (``rest``: the other
-        fields by name)."""
-        name = max(distribution, key=distribution.__getitem__)
-        return cls(id=id, class_name=name, probability=float(distribution[name]), distribution=dict(distribution),
-                   centroid=centroid, extents=extents, **rest)
-
-    @property
-    def existence(self) -> float:
-        """Belief that the object is still there: halves with every frame it should have been seen and was not."""
-        return 0.5 ** self.misses
-
-
-@dataclass(frozen=True)
-class RecognisedObject:
-    """One detection of a frame, anchored and recognised."""
-
-    detection: int
-    anchor_id: str
-    class_name: str
-    probability: float
-    distribution: tuple[float, ...]
-    new: bool
-
-
-@dataclass(frozen=True)
-class FrameResult:
-    """What one call of :meth:`World.observe` did.
-
-    ``objects`` are the frame's detections in input order (after dropping unusable ones, see ``kept``);
-    ``context`` the ids of anchors out of view that the scene graph used; ``edges`` its edges as anchor-id pairs.
-    """
-
-    timestamp: float
-    objects: tuple[RecognisedObject, ...]
-    context: tuple[str, ...]
-    edges: tuple[tuple[str, str], ...]
-    created: tuple[str, ...]
-    retired: tuple[str, ...]
-    kept: NDArray[np.intp]
-    notes: tuple[str, ...]
-    seconds: float
-    class_names: tuple[str, ...] = field(repr=False, default=())
-
-    @property
-    def graph(self) -> Any:
-        """The frame's scene graph as a networkx Graph (nodes are anchor ids, attribute ``in_view``)."""
-        import networkx as nx
-
-        g = nx.Graph()
-        g.add_nodes_from((o.anchor_id for o in self.objects), in_view=True)
-        g.add_nodes_from(self.context, in_view=False)
-        g.add_edges_from(self.edges)
-        return g
-
-
-class _Arrays:
-    """The anchors as growable arrays (struct of arrays), compacted when many are retired."""
-
-    def __init__(self, k: int, measured: tuple[str, ...]) -> None:
-        self.k, self.size, self.capacity = k, 0, 0
-        self.names = measured
-        self._fields: dict[str, tuple[tuple[int, ...], Any, Any]] = {
-            "centroid": ((3,), float, 0.0), "axes": ((3, 3), float, 0.0), "extents": ((3,), float, 0.0),
-            "confidence": ((k,), float, np.nan), "distribution": ((k,), float, 1.0 / k), "label": ((), np.int64, -1),
-            "atypicality": ((k,), float, np.nan),
-            "first_seen": ((), float, 0.0), "last_seen": ((), float, 0.0), "n_obs": ((), np.int64, 0),
-            "n_conf": ((), np.int64, 0), "misses": ((), np.int64, 0), "alive": ((), bool, False),
-            "serial": ((), np.int64, -1), "track": ((), object, ""),
-            **{f"m:{n}": ((), float, np.nan) for n in measured}}
-        for name, (shape, dtype, fill) in self._fields.items():
-            setattr(self, name.replace("m:", "measured_"), np.full((0, *shape), fill, dtype=dtype))
-        self.grow(64)
-
-    def _attr(self, name: str) -> str:
-        return name.replace("m:", "measured_")
-
-    def grow(self, need: int) -> None:
-        if need <= self.capacity:
-            return
-        cap = max(need, 2 * self.capacity, 64)
-        for name, (shape, dtype, fill) in self._fields.items():
-            old = getattr(self, self._attr(name))
-            new = np.full((cap, *shape), fill, dtype=dtype)
-            new[: self.size] = old[: self.size]
-            setattr(self, self._attr(name), new)
-        self.capacity = cap
-
-    def compact(self) -> None:
-        keep = np.flatnonzero(self.alive[: self.size])
-        for name in self._fields:
-            arr = getattr(self, self._attr(name))
-            arr[: len(keep)] = arr[keep]
-            arr[len(keep): self.size] = self._fields[name][2]
-        self.size = len(keep)
-
-    def measured(self, name: str) -> NDArray[np.float64]:
-        return getattr(self, f"measured_{name}")
-
-
-_GRID = np.stack(np.meshgrid(*(np.linspace(-0.4, 0.4, 5),) * 2, np.linspace(-0.4, 0.4, 3), indexing="ij"), -1).reshape(-1, 3)
-
-
-def _inside_share(a: _Arrays, boxes: NDArray[np.intp], other: NDArray[np.intp] | int) -> NDArray[np.float64]:
-    """Share of a grid of points spread through each box ``boxes[i]`` that lies inside box ``other`` (or ``other[i]``)."""
-    pts = a.centroid[boxes, None, :] + np.einsum("nij,ngj->ngi", a.axes[boxes], _GRID * a.extents[boxes, None, :])
-    other = np.broadcast_to(other, boxes.shape)
-    local = np.einsum("nij,ngi->ngj", a.axes[other], pts - a.centroid[other, None, :])
-    inside = (np.abs(local) <= 0.5 * a.extents[other, None, :] + 1e-9).all(axis=2)
-    return inside.mean(axis=1)
 
 
 class World:
@@ -285,7 +74,7 @@ class World:
         self.matcher = matcher
         self._extractor = extractor_for(model, domain) if model is not None else None
         measured = tuple(f.name for f in domain.features if f.measured)
-        self._a = _Arrays(len(self.class_names), measured)
+        self._a = AnchorTable(len(self.class_names), measured)
         self._serial = 0
         self._time: float | None = None
         self._support_points = np.zeros((0, 2))
@@ -549,7 +338,7 @@ class World:
             cand = cand[a.alive[cand] & ~blocked[cand]]
             if not len(cand):
                 continue
-            overlap = np.maximum(_inside_share(a, cand, int(m)), _inside_share(a, np.full(len(cand), m), cand))
+            overlap = np.maximum(inside_share(a, cand, int(m)), inside_share(a, np.full(len(cand), m), cand))
             hit = np.flatnonzero(overlap >= self.params.merge_overlap)
             if not len(hit):
                 continue
