@@ -56,10 +56,10 @@ def anchors_to_batch(anchors: list[Anchor], class_names: tuple[str, ...], suppor
 def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
     """Anchors standing in ``relation`` to the given one: "on" (what is on it), "under" (what is under it), "near",
     "left" / "right" / "behind" / "front" (of it), with the geometry the synthetic scenes use."""
-    from kbrec.synth import relation_holds
+    from kbrec.synth import RELATION_KINDS, relation_holds
 
-    if relation not in ("on", "under", "near", "left", "right", "behind", "front"):
-        raise ValueError(f"relation not supported: {relation!r}; use on, under, near, left, right, behind or front")
+    if relation not in RELATION_KINDS.values():
+        raise ValueError(f"relation not supported: {relation!r}; use {', '.join(RELATION_KINDS.values())}")
     anchors = world.anchors()
     ids = [a.id for a in anchors]
     if anchor_id not in ids:

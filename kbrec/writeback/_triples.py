@@ -18,7 +18,7 @@ from kbrec.kb import KBREC
 from kbrec.features import context_edges
 from kbrec.geometry import Supports, border_distance, bottom
 from kbrec.scenes import SceneBatch
-from kbrec.synth import directed_relations
+from kbrec.synth import RELATION_KINDS, directed_relations
 
 __all__ = ["WORLD_BASE", "WriteContext", "anchor_iri", "anchor_ntriples", "RELATION_PROPERTIES", "support_iri"]
 
@@ -26,9 +26,8 @@ WORLD_BASE = "https://w3id.org/kbrec/world/"
 _K = str(KBREC)
 _XSD = "http://www.w3.org/2001/XMLSchema#"
 _PROV = "http://www.w3.org/ns/prov#"
-RELATION_PROPERTIES = {"near": "isNearTo", "on": "isOn", "under": "isUnder", "left": "isLeftOf", "right": "isRightOf",
-                       "behind": "isBehind", "front": "isInFrontOf"}
-"""Spatial relations written between anchors, as core object properties."""
+RELATION_PROPERTIES = {kind: prop for prop, kind in RELATION_KINDS.items()}
+"""Spatial relations written between anchors (kind -> core object property), the synthesis's own list inverted."""
 
 
 @dataclass(frozen=True)
