@@ -64,9 +64,8 @@ def main() -> None:
             except ValueError as exc:
                 print(f"  {name:<31} {dom:<9} {str(exc).split(': ', 1)[1][:60]}")
                 continue
-            ref = next((n for n in seg.notes if n.startswith("levelled")), "")
-            kind = "floor" if "floor (z = 0)" in ref else "support" if "support" in ref else "?"
-            tilt = ref.split("normal ")[1].split(" degrees")[0] if "normal " in ref else "?"
+            ref = seg.reference
+            kind, tilt = (ref.kind, f"{ref.tilt:.0f}") if ref is not None else ("?", "?")
             seconds = median_seconds(lambda: segment(cloud, params), args.repeats)
             peer = median_seconds(lambda: open3d_pipeline(cloud, params.voxel_size, params.ransac_distance,
                                                           params.cluster_eps, params.min_points), args.repeats)

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from kbrec._cli_common import EXIT_OK, domain_for
-from kbrec._cli_store import add_store_options, open_cli_store
+from kbrec._cli_common import EXIT_OK, recognition_inputs
+from kbrec._cli_store import add_store_options
 from kbrec._errors import KbrecError
 
 __all__ = ["add_perception_commands", "train_points"]
@@ -140,18 +140,10 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- recognize
 def _cmd_recognize(args: argparse.Namespace) -> int:
     from kbrec._pipeline import recognize_cloud, recognize_scenes, write_recognition
-    from kbrec.perception import PointCloudRecognizer
-    from kbrec.recognizers import load_model
-    from kbrec.recognizers.model_file import read_model_metadata  # it names the ontology to load
     from kbrec.scenes import read_scenes
 
 
-    meta = read_model_metadata(args.model)
-    domain = domain_for(args, meta.get("ontology_iri"))
-    model = load_model(args.model, domain=domain)
-    local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
-    # the store first: a held lock or a server that is down is found before the work, not after it
-    store = open_cli_store("recognize", args.store, timeout=args.timeout) if args.store else None
+    domain, model, local, store = recognition_inputs(args, "recognize")
     if args.cloud:
         params = _params(args, domain)
         cloud = _load_cloud(args)

@@ -7,8 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from kbrec._cli_common import EXIT_OK, domain_for
-from kbrec._cli_store import add_store_options, open_cli_store
+from kbrec._cli_common import EXIT_OK, recognition_inputs
+from kbrec._cli_store import add_store_options
 from kbrec._errors import KbrecError
 
 __all__ = ["add_replay_command"]
@@ -19,17 +19,9 @@ _NOTES_SHOWN = 10
 def _cmd_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from kbrec.perception import PointCloudRecognizer
-    from kbrec.recognizers import load_model
-    from kbrec.recognizers.model_file import read_model_metadata  # it names the ontology to load
     from kbrec.ros import replay_bag
 
-    meta = read_model_metadata(args.model)
-    domain = domain_for(args, meta.get("ontology_iri"))
-    model = load_model(args.model, domain=domain)
-    local = PointCloudRecognizer.load(args.local, domain=domain) if args.local else None
-    # the store first: a held lock or a server that is down is found before the work, not after it
-    store = open_cli_store("replay", args.store, timeout=args.timeout) if args.store else None
+    domain, model, local, store = recognition_inputs(args, "replay")
     with tqdm(desc="replaying", unit="frame", disable=True if args.quiet else None, file=sys.stderr) as bar:
         def total(n: int) -> None:
             bar.total = n

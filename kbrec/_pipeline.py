@@ -131,16 +131,18 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
     if not batch.n_nodes:
         return Recognition(batch, np.zeros((0, k)), notes=tuple(notes))
     graphs = extractor.transform(batch_for_model)
+    atypicality = None
     if hasattr(model, "infer"):
-        result = model.infer(graphs)
-        proba, labels = result.probabilities, result.labels
+        result = model.infer(graphs)  # the per-class atypicality comes with it: it softens the marginals
+        proba, labels, atypicality = result.probabilities, result.labels, result.class_atypicality
         if result.unconverged_scenes:
             notes.append(f"belief propagation did not converge on {result.unconverged_scenes} of the "
                          f"{result.scenes_with_edges} scenes with context edges (their marginals are approximate)")
     else:
         proba = model.predict_proba(graphs)
         labels = np.argmax(proba, axis=1).astype(np.int64)
-    atypicality = model.class_atypicality(graphs) if hasattr(model, "class_atypicality") else None
+        if hasattr(model, "class_atypicality"):
+            atypicality = model.class_atypicality(graphs)
     if atypicality is not None and not np.isfinite(atypicality).any():
         atypicality = None  # a model without class features cannot tell
     if reject and atypicality is not None:

@@ -32,10 +32,11 @@ def pixel_segments(cloud: Cloud, segmentation: Segmentation, *, scale: float = 1
     if not len(seg_points) or not finite.any():
         return out
     world = apply_transform(cloud.points[finite] * scale, segmentation.transform)
+    tree = cKDTree(seg_points)
     if reach is None:
-        spacing, _ = cKDTree(seg_points).query(seg_points[:: max(1, len(seg_points) // 2000)], k=2)
+        spacing, _ = tree.query(seg_points[:: max(1, len(seg_points) // 2000)], k=2)
         reach = 2.0 * float(np.median(spacing[:, 1]))
-    distance, nearest = cKDTree(seg_points).query(world, distance_upper_bound=reach, workers=-1)
+    distance, nearest = tree.query(world, distance_upper_bound=reach, workers=-1)
     hit = np.isfinite(distance)
     labels = np.full(len(world), -1, dtype=np.int64)
     labels[hit] = segmentation.segment_of[nearest[hit]]

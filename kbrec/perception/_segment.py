@@ -28,7 +28,7 @@ from kbrec.perception._cloud import Cloud, CloudError
 from kbrec.perception._measure import MEASUREMENTS, hue
 from kbrec.perception._noise import depth_sigma
 from kbrec.perception._params import SegmentationParams
-from kbrec.perception._prepare import PreparedCloud, fit_plane, prepare, ransac_plane, voxel_down_sample
+from kbrec.perception._prepare import PreparedCloud, ReferencePlane, fit_plane, prepare, ransac_plane, voxel_down_sample
 from kbrec.scenes import SceneBatch, scene_dicts
 
 __all__ = ["Segmentation", "segment", "segment_prepared", "min_area_rectangle"]
@@ -60,6 +60,8 @@ class Segmentation:
     truncated : ndarray of bool, shape (n_segments,)
         Segments that touch the border of an organised cloud's image: cut by the field of view, so their extents
         are lower bounds (all False for an unorganised cloud, where the border is unknown).
+    reference : ReferencePlane or None
+        The plane the cloud was levelled on (None with a given transform or no levelling).
     """
 
     scene: SceneBatch
@@ -70,6 +72,7 @@ class Segmentation:
     seconds: float
     polygons: tuple[Array | None, ...] = ()
     truncated: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    reference: ReferencePlane | None = None
 
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
         """The scene in the file format, with each patch's polygon added to its geometry and ``"truncated": true``
@@ -474,7 +477,8 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
                                  measured=values, supports=support, class_names=tuple(class_names),
                                  metadata={"source": cloud.source, "segmentation": params.mode})
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
-                        tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params))
+                        tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params),
+                        prepared.reference)
 
 
 def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array | None,

@@ -42,14 +42,19 @@ _PUBLISHED_L2 = 1e-3  # the fixed strengths of the published joint training
 @dataclass(frozen=True)
 class Inference:
     """A batch's recognition: MAP labels (-1 where rejected as unknown), calibrated marginals, how far each node is
-    from the class it is closest to (summed squared deviations; NaN without class features), and how many scenes'
-    belief propagation did not converge (of those with context edges)."""
+    from each class (``CRFRecognizer.class_atypicality``; NaN without class features), and how many scenes' belief
+    propagation did not converge (of those with context edges)."""
 
     labels: NDArray[np.int64]
     probabilities: NDArray[np.float64]
-    atypicality: NDArray[np.float64]
+    class_atypicality: NDArray[np.float64]
     unconverged_scenes: int
     scenes_with_edges: int
+
+    @property
+    def atypicality(self) -> NDArray[np.float64]:
+        """How far each node is from the class it fits best (``CRFRecognizer.atypicality``)."""
+        return self.class_atypicality.min(axis=1)
 
 
 class CRFRecognizer(BaseEstimator):
@@ -490,15 +495,15 @@ class CRFRecognizer(BaseEstimator):
         """Labels, calibrated marginals, atypicality and BP's convergence for a batch, in one pass."""
         unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
         labels = self._map(unary, pairwise, graphs.edges, graphs.node_ptr)
-        probabilities, atypical, unconverged = self._marginals(graphs, unary, pairwise)
+        probabilities, per_class, unconverged = self._marginals(graphs, unary, pairwise)
         if self.reject and self.class_feature_names_:
-            labels = np.where(atypical > 1.0, -1, labels)
+            labels = np.where(per_class.min(axis=1) > 1.0, -1, labels)
         with_edges = int(np.count_nonzero(np.bincount(np.searchsorted(graphs.node_ptr, graphs.edges[:, 0], side="right") - 1,
                                                       minlength=graphs.n_scenes))) if len(graphs.edges) else 0
-        return Inference(labels.astype(np.int64), probabilities, atypical, unconverged, with_edges)
+        return Inference(labels.astype(np.int64), probabilities, per_class, unconverged, with_edges)
 
     def _marginals(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
-        """Calibrated marginals, atypicality and the scenes BP did not converge on."""
+        """Calibrated marginals, the per-class atypicality and the scenes BP did not converge on."""
         unconverged = 0
         if self.inference == "exact":
             log_beliefs = np.log(np.maximum(exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr), 1e-300))
@@ -507,12 +512,12 @@ class CRFRecognizer(BaseEstimator):
                               max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr, warn=False)
             log_beliefs = np.log(np.maximum(result.beliefs.astype(np.float64), 1e-300))
             unconverged = result.unconverged_scenes
-        atypical = self.atypicality(graphs)
-        z = log_beliefs / (self.temperature_ * self._distance_temperature(atypical))[:, None]
+        per_class = self.class_atypicality(graphs)
+        z = log_beliefs / (self.temperature_ * self._distance_temperature(per_class.min(axis=1)))[:, None]
         z -= z.max(axis=1, keepdims=True)
         probabilities = np.exp(z)
         probabilities /= probabilities.sum(axis=1, keepdims=True)
-        return probabilities, atypical, unconverged
+        return probabilities, per_class, unconverged
 
     def predict(self, graphs: GraphFeatures, *, inference: str | None = None) -> NDArray[np.int64]:
         """MAP class index per node (into ``classes_``; -1 for unknown when ``reject``), by ``inference``."""
