@@ -1,16 +1,17 @@
 """The world model: persistent anchors for the objects a robot has seen, and online recognition over them.
 
 Each frame (published method, Sec. IV-B): (1) match detections to nearby anchors with the SVM similarity and the
-Hungarian method, or by track id, creating anchors for the unmatched; (2) build the scene graph: the frame's
-anchors, then recursively every anchor within the context range of one already in the graph, in view or not;
-(3) recognise the graph jointly with the CRF (local confidences in the unary) and store the result in the anchors.
-Anchors that should be visible but are not detected, or that are not seen for long, are retired.
+Hungarian method, or by track id, creating anchors for the unmatched (:mod:`._association`); (2) build the scene
+graph: the frame's anchors, then recursively every anchor within the context range of one already in the graph,
+in view or not; (3) recognise the graph jointly with the CRF (local confidences in the unary) and store the result
+in the anchors (:mod:`._graph`). Anchors that should be visible but are not detected, or that are not seen for
+long, are retired. :class:`World` holds the state, runs these steps in order, keeps the change log and answers
+the planner's questions (:mod:`._planner`).
 """
 
 from __future__ import annotations
 
 import time
-import warnings
 from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
@@ -18,23 +19,27 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from kbrec._errors import ConvergenceWarning
+from kbrec._random import RandomState
+from kbrec.anchoring import _association as assoc
 from kbrec.anchoring._detections import DetectionError, Detections, check_detections
-from kbrec.anchoring._matcher import AnchorMatcher, pair_features
+from kbrec.anchoring._graph import expand, recognise
+from kbrec.anchoring._matcher import AnchorMatcher
 from kbrec.anchoring._planner import Change, nearest, objects_of, related
 from kbrec.anchoring._records import Anchor, FrameResult, RecognisedObject, WorldParams
-from kbrec.anchoring._table import AnchorTable, inside_share
+from kbrec.anchoring._table import AnchorTable
+from kbrec.anchoring._train import train_matcher
 from kbrec.domain import DomainModel
 from kbrec.evaluation import extractor_for
-from kbrec.geometry import Camera, Primitives, Supports, box_gap, pair_radius_cutoff
-from kbrec.scenes import SceneBatch
+from kbrec.geometry import Camera, Supports
 
 __all__ = ["World"]
 
-Array = NDArray[np.float64]
+
+def _check_model(domain: DomainModel, model: Any) -> None:
+    if model is not None and tuple(model.classes_) != domain.class_names:
+        raise DetectionError(f"the model knows the classes {list(model.classes_)}, but the domain {domain.name} has "
+                             f"{list(domain.class_names)}")
 
 
 class World:
@@ -46,55 +51,63 @@ class World:
     model : recogniser, optional
         A fitted CRF (or other recogniser on the domain's features) for joint recognition; None uses the local
         confidences alone (the published "Loc" baseline).
-    matcher : AnchorMatcher, optional
-        The similarity of detections and anchors; by default one trained on simulated pairs of the domain's
-        synthetic scenes (about a second).
+    matcher : AnchorMatcher
+        The fitted similarity of detections and anchors (:func:`train_matcher`); :meth:`for_domain` trains one.
     params : WorldParams, optional
+
+    Raises
+    ------
+    DetectionError
+        The model knows other classes than the domain.
+    TypeError
+        No matcher.
 
     Examples
     --------
     >>> world = World(domain, crf, matcher=matcher)              # doctest: +SKIP
+    >>> world = World.for_domain(domain, crf)                    # doctest: +SKIP
     >>> result = world.observe(detections, camera, timestamp=3.0)  # doctest: +SKIP
     >>> [(o.anchor_id, o.class_name) for o in result.objects]    # doctest: +SKIP
     """
 
-    def __init__(self, domain: DomainModel, model: Any = None, *, matcher: AnchorMatcher | None = None,
+    def __init__(self, domain: DomainModel, model: Any = None, *, matcher: AnchorMatcher,
                  params: WorldParams | None = None) -> None:
+        _check_model(domain, model)
+        if matcher is None:
+            raise TypeError("World needs a fitted AnchorMatcher (matcher=train_matcher(domain)); "
+                            "World.for_domain(domain, model) trains one")
         self.domain = domain
         self.model = model
+        self.matcher = matcher
         self.params = params or WorldParams()
         self.class_names = domain.class_names
-        if model is not None and tuple(model.classes_) != self.class_names:
-            raise DetectionError(f"the model knows the classes {list(model.classes_)}, but the domain {domain.name} has "
-                                 f"{list(self.class_names)}")
-        if matcher is None:
-            from kbrec.anchoring._train import train_matcher
-
-            matcher = train_matcher(domain, random_state=0)
-        self.matcher = matcher
         self._extractor = extractor_for(model, domain) if model is not None else None
-        measured = tuple(f.name for f in domain.features if f.measured)
-        self._a = AnchorTable(len(self.class_names), measured)
-        self._serial = 0
+        self._table = AnchorTable(len(self.class_names), tuple(f.name for f in domain.features if f.measured))
+        self._identities = assoc.Identities()
+        self._support = assoc.FusedSupport()
         self._time: float | None = None
-        self._support_points = np.zeros((0, 2))
-        self._support_height = np.nan
-        self._support_polygon: Array | None = None
-        self._tracks: dict[str, int] = {}
-        self._last_warnings: list[str] = []
         self._class_iri = {c.name: c.iri for c in domain.classes}
         self._changes: deque[Change] = deque(maxlen=self.params.change_log)
         self._subscribers: list[Callable[[Change], None]] = []
 
+    @classmethod
+    def for_domain(cls, domain: DomainModel, model: Any = None, *, params: WorldParams | None = None,
+                   random_state: RandomState = 0) -> World:
+        """An empty world with a matcher trained on simulated pairs of the domain's synthetic scenes (about a
+        second; :func:`train_matcher` with ``random_state``)."""
+        _check_model(domain, model)  # before the training, not after it
+        return cls(domain, model, matcher=train_matcher(domain, random_state=random_state), params=params)
+
+    def with_params(self, **changes: Any) -> World:
+        """A new, empty world with the same domain, model and matcher and changed parameters."""
+        return World(self.domain, self.model, matcher=self.matcher, params=replace(self.params, **changes))
+
     # ------------------------------------------------------------------ queries
     def __len__(self) -> int:
-        return int(self._a.alive[: self._a.size].sum())
-
-    def _ids(self, index: NDArray[np.intp]) -> list[str]:
-        return [f"anchor-{s:06d}" for s in self._a.serial[index]]
+        return int(self._table.alive[: self._table.size].sum())
 
     def _snapshot(self, i: int) -> Anchor:
-        a, names = self._a, self.class_names
+        a, names = self._table, self.class_names
         dist = a.distribution[i]
         conf = None if a.n_conf[i] == 0 else {c: float(v) for c, v in zip(names, a.confidence[i])}
         label = int(a.label[i]) if a.label[i] >= 0 else int(np.argmax(dist))
@@ -112,14 +125,16 @@ class World:
 
     def anchors(self) -> list[Anchor]:
         """Every anchor the world holds (not retired), oldest first."""
-        return [self._snapshot(int(i)) for i in np.flatnonzero(self._a.alive[: self._a.size])]
+        return [self._snapshot(int(i)) for i in np.flatnonzero(self._table.alive[: self._table.size])]
 
     def anchor(self, anchor_id: str) -> Anchor:
+        """The anchor with this id; KeyError if it was never created or is retired."""
         try:
             serial = int(anchor_id.rsplit("-", 1)[1])
         except (IndexError, ValueError):
             raise KeyError(f"no anchor {anchor_id!r}") from None
-        hit = np.flatnonzero((self._a.serial[: self._a.size] == serial) & self._a.alive[: self._a.size])
+        a = self._table
+        hit = np.flatnonzero((a.serial[: a.size] == serial) & a.alive[: a.size])
         if not len(hit):
             raise KeyError(f"no anchor {anchor_id!r} (never created, or retired)")
         return self._snapshot(int(hit[0]))
@@ -127,10 +142,7 @@ class World:
     @property
     def support(self) -> Supports:
         """The support surface fused over all frames (convex hull of every polygon seen), or none."""
-        if self._support_polygon is None:
-            return Supports.none(1)
-        poly = self._support_polygon
-        return Supports(np.array([[*poly.mean(axis=0), self._support_height]]), poly[None])
+        return self._support.supports()
 
     # ------------------------------------------------------------------ one frame
     def observe(self, detections: Detections, camera: Camera, timestamp: float | None = None) -> FrameResult:
@@ -154,36 +166,35 @@ class World:
             raise DetectionError(f"timestamp {t} is before the previous frame's {self._time}; frames must come in time order "
                                  "(the world is unchanged)")
         self._time = t
-        self._fuse_support(det)
-        a = self._a
-        match, new = self._match(det)
-        self._update(det, match, t)
-        merged = self._merge_duplicates(match, new)
-        retired = merged + self._forget(camera, match, t)
-        nodes = match.copy()
-        context = self._expand(nodes) if self.params.use_context else np.zeros(0, np.intp)
+        a, ident, p = self._table, self._identities, self.params
+        self._support = assoc.fuse_support(self._support, det)
+        nodes = assoc.match(a, det, ident.tracks, self.matcher, p)
+        new = nodes < 0
+        nodes[new] = assoc.create(a, ident, int(new.sum()), t)
+        assoc.fuse(a, det, nodes, t, ident.tracks, p)
+        nodes, new, merged = assoc.merge_duplicates(a, nodes, new, p)
+        retired = assoc.anchor_ids(a, merged) + assoc.anchor_ids(a, assoc.retire(a, camera, nodes, t, ident.tracks, p))
+        context = expand(a, nodes, self.domain, p) if p.use_context else np.zeros(0, np.intp)
         graph_nodes = np.concatenate([nodes, context])
-        self._last_warnings = []
-        proba, labels, edges, atypical = self._recognise(graph_nodes)
-        notes.extend(self._last_warnings)
+        ids = assoc.anchor_ids(a, graph_nodes)
+        rec = recognise(a, graph_nodes, ids, domain=self.domain, model=self.model, extractor=self._extractor,
+                        support=self.support, params=p)
+        proba, labels, n = rec.proba, rec.labels, len(nodes)
         a.distribution[graph_nodes] = proba
         a.label[graph_nodes] = labels
-        a.atypicality[graph_nodes] = atypical
-        ids = self._ids(graph_nodes)
+        a.atypicality[graph_nodes] = rec.atypicality
         objects = tuple(RecognisedObject(int(kept[i]), ids[i], self.class_names[labels[i]], float(proba[i, labels[i]]),
-                                         tuple(map(float, proba[i])), bool(new[i])) for i in range(len(nodes)))
-        result = FrameResult(t, objects, tuple(ids[len(nodes):]), tuple((ids[i], ids[j]) for i, j in edges),
-                             tuple(ids[i] for i in range(len(nodes)) if new[i]), tuple(retired), kept, tuple(notes),
-                             time.perf_counter() - start, self.class_names)
-        self._record(result, graph_nodes[: len(nodes)], new)
-        if a.size > 1024 and (~a.alive[: a.size]).sum() > a.size // 2:
-            a.compact()
-            self._tracks = {str(a.track[i]): int(i) for i in np.flatnonzero(a.alive[: a.size]) if a.track[i]}
+                                         tuple(map(float, proba[i])), bool(new[i])) for i in range(n))
+        result = FrameResult(t, objects, tuple(ids[n:]), tuple((ids[i], ids[j]) for i, j in rec.edges),
+                             tuple(ids[i] for i in range(n) if new[i]), tuple(retired), kept,
+                             tuple([*notes, *rec.notes]), time.perf_counter() - start, self.class_names)
+        self._record(result, nodes, new)
+        assoc.compact(a, ident)
         return result
 
     def _record(self, result: FrameResult, observed: NDArray[np.intp], new: NDArray[np.bool_]) -> None:
         """Log the frame's changes and tell the subscribers: new and updated anchors, then retired ones."""
-        a = self._a
+        a = self._table
         events = [Change("new" if is_new else "updated", self._snapshot(int(i)), result.timestamp)
                   for i, is_new in zip(observed, new)]
         if result.retired:
@@ -201,6 +212,11 @@ class World:
         function."""
         self._subscribers.append(callback)
         return lambda: self._subscribers.remove(callback) if callback in self._subscribers else None
+
+    def changed_since(self, t: float) -> list[Change]:
+        """Changes (new, updated, retired) from time ``t`` on (inclusive), in time order; the log keeps the last
+        ``params.change_log``."""
+        return sorted((c for c in self._changes if c.timestamp >= t), key=lambda c: c.timestamp)
 
     def objects(self, class_name_or_iri: str, min_probability: float = 0.0) -> list[tuple[Anchor, float]]:
         """Anchors of the class or its subclasses with at least ``min_probability`` (summed over the subclasses),
@@ -228,226 +244,3 @@ class World:
                 min_probability: float = 0.5) -> tuple[Anchor, float] | None:
         """The nearest anchor of the class to ``point`` and its distance, or None."""
         return nearest(self, class_name_or_iri, point, min_probability=min_probability)
-
-    def changed_since(self, t: float) -> list[Change]:
-        """Changes (new, updated, retired) from time ``t`` on (inclusive), in time order; the log keeps the last
-        ``params.change_log``."""
-        return sorted((c for c in self._changes if c.timestamp >= t), key=lambda c: c.timestamp)
-
-    def _fuse_support(self, det: Detections) -> None:
-        if det.support_polygon is None:
-            return
-        pts = np.concatenate([self._support_points, det.support_polygon])
-        try:
-            hull = ConvexHull(pts)
-        except (QhullError, ValueError):
-            return
-        self._support_points = pts[hull.vertices]
-        self._support_polygon = self._support_points  # ConvexHull gives 2-D vertices counter-clockwise
-        h = float(det.support_centre[2])
-        self._support_height = h if not np.isfinite(self._support_height) else 0.8 * self._support_height + 0.2 * h
-
-    def _match(self, det: Detections) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
-        """Anchor index for every detection (existing or newly created) and which are new."""
-        a, n = self._a, len(det)
-        match = np.full(n, -1, dtype=np.intp)
-        if det.track_ids is not None:
-            for i, tr in enumerate(det.track_ids):
-                j = self._tracks.get(str(tr)) if tr else None
-                if j is not None and a.alive[j] and j not in match:
-                    match[i] = j
-        pending = np.flatnonzero(match < 0)
-        alive = np.flatnonzero(a.alive[: a.size])
-        alive = alive[~np.isin(alive, match)]
-        if len(pending) and len(alive):
-            tree = cKDTree(a.centroid[alive])
-            lists = tree.query_ball_point(det.centroid[pending], r=self.params.gate)
-            rows = np.repeat(np.arange(len(pending)), [len(x) for x in lists])
-            if len(rows):
-                cand = alive[np.concatenate([np.asarray(x, dtype=np.intp) for x in lists])]
-                conf_a = np.where(a.n_conf[cand, None] > 0, a.confidence[cand], np.nan)
-                conf_d = None if det.confidence is None else det.confidence[pending[rows]]
-                feats = pair_features(det.centroid[pending[rows]], det.extents[pending[rows]], conf_d,
-                                      a.centroid[cand], a.extents[cand], conf_a)
-                similarity = self.matcher.predict_proba(feats)
-                cols, col_of = np.unique(cand, return_inverse=True)
-                cost = np.full((len(pending), len(cols)), 2.0)
-                # 1 - similarity, with the distance as a tie-breaker where the SVM is equally sure of several anchors.
-                cost[rows, col_of] = 1.0 - similarity + 1e-3 * feats[:, 0] / self.params.gate
-                r, c = linear_sum_assignment(cost)
-                good = cost[r, c] <= 1.0 - self.params.min_similarity
-                match[pending[r[good]]] = cols[c[good]]
-        new = match < 0
-        n_new = int(new.sum())
-        if n_new:
-            a.grow(a.size + n_new)
-            idx = np.arange(a.size, a.size + n_new)
-            a.size += n_new
-            a.serial[idx] = np.arange(self._serial, self._serial + n_new)
-            self._serial += n_new
-            a.alive[idx] = True
-            a.first_seen[idx] = self._time
-            a.n_obs[idx] = 0
-            match[new] = idx
-        return match, new
-
-    def _update(self, det: Detections, match: NDArray[np.intp], t: float) -> None:
-        """Fuse each detection into its anchor: running means over ``fusion_window`` observations."""
-        a = self._a
-        a.n_obs[match] += 1
-        w = 1.0 / np.minimum(a.n_obs[match], self.params.fusion_window)
-        a.centroid[match] += w[:, None] * (det.centroid - a.centroid[match])
-        a.extents[match] += w[:, None] * (det.extents - a.extents[match])
-        a.axes[match] = det.axes
-        if det.confidence is not None:
-            has = np.isfinite(det.confidence).all(axis=1)
-            j = match[has]
-            a.n_conf[j] += 1
-            wc = 1.0 / np.minimum(a.n_conf[j], self.params.fusion_window)
-            old = np.where(a.n_conf[j, None] > 1, a.confidence[j], 0.0)
-            a.confidence[j] = old + wc[:, None] * (det.confidence[has] - old)
-        for name, values in det.measured.items():
-            if name in a.names:
-                col = a.measured(name)
-                ok = np.isfinite(values)
-                j = match[ok]
-                old = np.where(np.isfinite(col[j]), col[j], values[ok])
-                col[j] = old + w[ok] * (values[ok] - old)
-        a.last_seen[match] = t
-        a.misses[match] = 0
-        if det.track_ids is not None:
-            for i, tr in zip(match, det.track_ids):
-                if tr:
-                    a.track[i] = str(tr)
-                    self._tracks[str(tr)] = int(i)
-
-    def _merge_duplicates(self, match: NDArray[np.intp], new: NDArray[np.bool_]) -> list[str]:
-        """Fold anchors that turn out to be the same object as one observed now into the older of the two: a box
-        mostly inside the other (``merge_overlap`` of its volume, e.g. an early partial view of a plate inside the
-        plate's later, fuller box)."""
-        a = self._a
-        alive = np.flatnonzero(a.alive[: a.size])
-        others = alive[~np.isin(alive, match)]
-        if not len(others) or not len(match):
-            return []
-        lists = cKDTree(a.centroid[others]).query_ball_point(a.centroid[match], r=self.params.gate)
-        gone: list[int] = []
-        blocked = np.zeros(a.size, bool)  # anchors that now stand for a detection of this frame
-        for slot, (m, near) in enumerate(zip(match, lists)):
-            cand = others[np.asarray(near, dtype=np.intp)] if near else np.zeros(0, np.intp)
-            cand = cand[a.alive[cand] & ~blocked[cand]]
-            if not len(cand):
-                continue
-            overlap = np.maximum(inside_share(a, cand, int(m)), inside_share(a, np.full(len(cand), m), cand))
-            hit = np.flatnonzero(overlap >= self.params.merge_overlap)
-            if not len(hit):
-                continue
-            c = int(cand[hit[np.argmax(overlap[hit])]])
-            keep, drop = (c, int(m)) if a.first_seen[c] <= a.first_seen[m] else (int(m), c)
-            # The survivor takes the fresh geometry and pools the observations and confidences of both.
-            a.centroid[keep], a.extents[keep], a.axes[keep] = a.centroid[m], a.extents[m], a.axes[m]
-            total = a.n_conf[keep] + a.n_conf[drop]
-            if total:
-                ck = np.where(a.n_conf[keep] > 0, a.confidence[keep], 0.0)
-                cd = np.where(a.n_conf[drop] > 0, a.confidence[drop], 0.0)
-                a.confidence[keep] = (a.n_conf[keep] * ck + a.n_conf[drop] * cd) / total
-            a.n_conf[keep] = total
-            a.n_obs[keep] += a.n_obs[drop]
-            a.first_seen[keep] = min(a.first_seen[keep], a.first_seen[drop])
-            a.last_seen[keep] = max(a.last_seen[keep], a.last_seen[drop])
-            a.misses[keep] = 0
-            if not a.track[keep] and a.track[drop]:
-                a.track[keep] = a.track[drop]
-            a.alive[drop] = False
-            blocked[keep] = True
-            match[slot] = keep
-            new[slot] = bool(new[slot]) and keep == m
-            gone.append(drop)
-        return self._ids(np.array(gone, dtype=np.intp)) if gone else []
-
-    def _forget(self, camera: Camera, match: NDArray[np.intp], t: float) -> list[str]:
-        """Count misses of anchors that should have been seen; retire the missed and the long unseen."""
-        a = self._a
-        alive = np.flatnonzero(a.alive[: a.size])
-        unseen = alive[~np.isin(alive, match)]
-        if len(unseen):
-            expected = camera.in_view(a.centroid[unseen], margin=self.params.view_margin)
-            a.misses[unseen[expected]] += 1
-        gone = alive[(a.misses[alive] >= self.params.miss_limit) | (t - a.last_seen[alive] > self.params.max_unseen)]
-        if not len(gone):
-            return []
-        a.alive[gone] = False
-        for i in gone:
-            if a.track[i] and self._tracks.get(str(a.track[i])) == int(i):
-                del self._tracks[str(a.track[i])]
-        return self._ids(gone)
-
-    def _primitives(self) -> Primitives:
-        a, n = self._a, self._a.size
-        return Primitives(a.centroid[:n], a.axes[:n], a.extents[:n], np.zeros(n, bool), np.full(n, np.nan))
-
-    def _expand(self, nodes: NDArray[np.intp]) -> NDArray[np.intp]:
-        """Anchors reachable from ``nodes`` through steps of at most the context range (box gap), in or out of view."""
-        a = self._a
-        alive = np.flatnonzero(a.alive[: a.size])
-        if not len(nodes) or len(alive) <= len(nodes):
-            return np.zeros(0, np.intp)
-        confirmed = alive[a.n_obs[alive] >= self.params.min_context_observations]
-        alive = np.union1d(confirmed, nodes)
-        prims = self._primitives()
-        reach = pair_radius_cutoff(prims.take(alive))
-        radius = self.domain.context_range + 2.0 * float(reach.max())
-        tree = cKDTree(a.centroid[alive])
-        in_graph = np.zeros(a.size, bool)
-        in_graph[nodes] = True
-        frontier, found = nodes, []
-        while len(frontier):
-            lists = tree.query_ball_point(a.centroid[frontier], r=radius)
-            rows = np.repeat(frontier, [len(x) for x in lists])
-            if not len(rows):
-                break
-            cand = alive[np.concatenate([np.asarray(x, dtype=np.intp) for x in lists])]
-            fresh = ~in_graph[cand]
-            rows, cand = rows[fresh], cand[fresh]
-            if not len(cand):
-                break
-            close = box_gap(prims, rows, cand) <= self.domain.context_range
-            new = np.unique(cand[close])
-            in_graph[new] = True
-            found.append(new)
-            frontier = new
-        return np.concatenate(found) if found else np.zeros(0, np.intp)
-
-    def _recognise(self, nodes: NDArray[np.intp]) -> tuple[Array, NDArray[np.int64], NDArray[np.int64], Array]:
-        """(marginals, MAP labels, edges as local index pairs, per-class atypicality or NaN) of the scene graph over
-        ``nodes``."""
-        a, k, m = self._a, len(self.class_names), len(nodes)
-        if m == 0:
-            return np.zeros((0, k)), np.zeros(0, np.int64), np.zeros((0, 2), np.int64), np.zeros((0, k))
-        conf = np.where(a.n_conf[nodes, None] > 0, a.confidence[nodes], np.nan)
-        if self.model is None:
-            proba = np.where(np.isfinite(conf), conf, 1.0 / k)
-            proba /= proba.sum(axis=1, keepdims=True)
-            from kbrec.features import context_edges
-
-            edges = context_edges(np.array([0, m]), self._primitives().take(nodes), self.domain.context_range,
-                                  max_neighbours=self.domain.context_neighbours)
-            return proba, np.argmax(proba, axis=1), edges, np.full((m, k), np.nan)
-        batch = SceneBatch.one_scene(
-            scene_id="frame", primitives=self._primitives().take(nodes), object_ids=self._ids(nodes),
-            measured={name: a.measured(name)[nodes] for name in a.names},
-            confidence=conf if self.params.use_confidence and bool(np.isfinite(conf).any()) else None,
-            track_ids=np.asarray(a.track[nodes], dtype=str), supports=self.support, class_names=self.class_names)
-        graphs = self._extractor.transform(batch)
-        with warnings.catch_warnings(record=True) as caught:  # reported in the frame's notes, not once per frame
-            warnings.simplefilter("always", ConvergenceWarning)
-            proba = self.model.predict_proba(graphs)
-        self._last_warnings = [str(w.message) for w in caught if issubclass(w.category, ConvergenceWarning)]
-        # Labels are the marginals' argmax: one inference per frame (max-product BP rarely converges on these dense
-        # table graphs, and the marginals are what the anchors keep).
-        atypical = self.model.class_atypicality(graphs) if hasattr(self.model, "class_atypicality") else np.full((m, k), np.nan)
-        return proba, np.argmax(proba, axis=1).astype(np.int64), graphs.edges, atypical
-
-    def with_params(self, **changes: Any) -> World:
-        """A new, empty world with the same domain, model and matcher and changed parameters."""
-        return World(self.domain, self.model, matcher=self.matcher, params=replace(self.params, **changes))

@@ -241,7 +241,8 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         total = src.count(topic)
         if total == 0:
             raise BagError(f"{bag}: topic {topic} holds no messages; nothing to replay")
-        world = World(domain, model, matcher=matcher, params=world_params)  # after the bag's checks: it may train
+        world = (World.for_domain(domain, model, params=world_params) if matcher is None  # after the bag's checks
+                 else World(domain, model, matcher=matcher, params=world_params))
         if on_total is not None:
             on_total(total)
         state = _Frames(bag, topic, tf=tf, world_frame=world_frame)
