@@ -7,20 +7,18 @@ so the model file holds arrays only, never a pickle.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import StratifiedKFold, cross_val_predict
 from sklearn.svm import SVC
 
-from kbrec._errors import ModelFileError, NotFittedError
+from kbrec._errors import ModelFileError
 from kbrec._random import RandomState, check_random_state
 from kbrec.anchoring._observations import ObservationBank
-from kbrec.recognizers.model_file import load_model_file, save_model_file
+from kbrec.recognizers import ModelFileEstimator
 
 __all__ = ["AnchorMatcher", "pair_features", "simulated_pairs", "PAIR_FEATURES"]
 
@@ -82,7 +80,7 @@ def simulated_pairs(centroid: NDArray, extents: NDArray, labels: NDArray[np.int6
     return x, y
 
 
-class AnchorMatcher(BaseEstimator):
+class AnchorMatcher(ModelFileEstimator):
     """Probability that a detection and an anchor are the same object.
 
     Parameters
@@ -106,7 +104,13 @@ class AnchorMatcher(BaseEstimator):
     platt_coef_, platt_intercept_ : float
         The sigmoid that turns decision values into probabilities.
     mean_, scale_ : ndarray of shape (3,)
+
+    Model files: ``save(path)`` and ``AnchorMatcher.load(path)`` (:class:`~kbrec.recognizers.ModelFileEstimator`).
     """
+
+    _kind, _what, _fit_alternatives = "anchor-matcher", "an anchor matcher", ("train_matcher",)
+    _fitted = ("mean_", "scale_", "gamma_", "platt_coef_", "platt_intercept_", "support_vectors_", "dual_coef_",
+               "intercept_")
 
     def __init__(self, *, kernel: str = "linear", C: float = 1.0, gamma: float | str = "scale",  # noqa: N803
                  max_pairs: int = 4000, random_state: RandomState = None) -> None:
@@ -149,10 +153,6 @@ class AnchorMatcher(BaseEstimator):
         self.n_support_ = len(self.dual_coef_)
         return self
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "support_vectors_"):
-            raise NotFittedError("This AnchorMatcher is not fitted yet; call 'fit' (or 'train_matcher', 'AnchorMatcher.load') first")
-
     def decision_function(self, x: NDArray) -> NDArray:
         self._check_fitted()
         z = (np.asarray(x, float) - self.mean_) / self.scale_
@@ -166,36 +166,26 @@ class AnchorMatcher(BaseEstimator):
         f = self.decision_function(x)
         return 1.0 / (1.0 + np.exp(-np.clip(self.platt_coef_ * f + self.platt_intercept_, -500, 500)))
 
-    def save(self, path: str | Path) -> Path:
-        self._check_fitted()
-        meta: dict[str, Any] = {"recognizer": "anchor-matcher", "params": {"kernel": self.kernel, "C": self.C,
-                                "max_pairs": self.max_pairs, "gamma": self.gamma}, "features": list(PAIR_FEATURES), "intercept": self.intercept_,
-                                "gamma_value": self.gamma_, "platt": [self.platt_coef_, self.platt_intercept_]}
-        return save_model_file(path, meta, {"support_vectors": self.support_vectors_, "dual_coef": self.dual_coef_,
-                                            "mean": self.mean_, "scale": self.scale_})
+    # save(path) and load(path): ModelFileEstimator
+    def _state(self) -> tuple[dict[str, Any], dict[str, NDArray]]:
+        meta = {"features": list(PAIR_FEATURES), "intercept": self.intercept_, "gamma_value": self.gamma_,
+                "platt": [self.platt_coef_, self.platt_intercept_]}
+        return meta, {"support_vectors": self.support_vectors_, "dual_coef": self.dual_coef_, "mean": self.mean_,
+                      "scale": self.scale_}
 
-    @classmethod
-    def load(cls, path: str | Path) -> AnchorMatcher:
-        meta, arrays = load_model_file(path)
-        if meta.get("recognizer") != "anchor-matcher":
-            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not an anchor matcher")
-        try:
-            m = cls(**meta["params"])
-            m.support_vectors_ = np.asarray(arrays["support_vectors"], float)
-            m.dual_coef_ = np.asarray(arrays["dual_coef"], float)
-            m.mean_, m.scale_ = np.asarray(arrays["mean"], float), np.asarray(arrays["scale"], float)
-            m.intercept_, m.gamma_ = float(meta["intercept"]), float(meta["gamma_value"])
-            m.platt_coef_, m.platt_intercept_ = (float(v) for v in meta["platt"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{path}: incomplete anchor-matcher file ({exc}); train it again") from None
+    def _restore(self, meta: dict[str, Any], arrays: dict[str, NDArray]) -> None:
+        self.support_vectors_ = np.asarray(arrays["support_vectors"], float)
+        self.dual_coef_ = np.asarray(arrays["dual_coef"], float)
+        self.mean_, self.scale_ = np.asarray(arrays["mean"], float), np.asarray(arrays["scale"], float)
+        self.intercept_, self.gamma_ = float(meta["intercept"]), float(meta["gamma_value"])
+        self.platt_coef_, self.platt_intercept_ = (float(v) for v in meta["platt"])
         k = len(PAIR_FEATURES)
-        if m.support_vectors_.ndim != 2 or m.support_vectors_.shape[1] != k or m.dual_coef_.ndim != 1 \
-                or len(m.dual_coef_) != len(m.support_vectors_) or m.mean_.shape != (k,) or m.scale_.shape != (k,):
-            raise ModelFileError(f"{path}: anchor-matcher arrays have inconsistent shapes; the file is corrupt: train it again")
-        numbers = [m.support_vectors_, m.dual_coef_, m.mean_, m.scale_,
-                   np.array([m.intercept_, m.gamma_, m.platt_coef_, m.platt_intercept_])]
-        if not all(np.isfinite(a).all() for a in numbers) or (m.scale_ <= 0).any():
-            raise ModelFileError(f"{path}: the anchor matcher holds NaN, infinite or non-positive scale values; the "
-                                 "file is corrupt: train it again")
-        m.n_support_ = len(m.dual_coef_)
-        return m
+        if self.support_vectors_.ndim != 2 or self.support_vectors_.shape[1] != k or self.dual_coef_.ndim != 1 \
+                or len(self.dual_coef_) != len(self.support_vectors_) or self.mean_.shape != (k,) or self.scale_.shape != (k,):
+            raise ModelFileError("anchor-matcher arrays have inconsistent shapes; the file is corrupt: train it again")
+        numbers = [self.support_vectors_, self.dual_coef_, self.mean_, self.scale_,
+                   np.array([self.intercept_, self.gamma_, self.platt_coef_, self.platt_intercept_])]
+        if not all(np.isfinite(a).all() for a in numbers) or (self.scale_ <= 0).any():
+            raise ModelFileError("the anchor matcher holds NaN, infinite or non-positive scale values; the file is "
+                                 "corrupt: train it again")
+        self.n_support_ = len(self.dual_coef_)

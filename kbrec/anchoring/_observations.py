@@ -12,12 +12,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kbrec._errors import ModelFileError
 from kbrec._random import RandomState, check_random_state
 from kbrec.geometry import Primitives
-from kbrec.recognizers.model_file import load_model_file, save_model_file
+from kbrec.recognizers.model_file import float_array, load_model_file, malformed_file, names, save_model_file
 
 __all__ = ["ObservationBank"]
+
+_KIND = "observation-bank"
 
 
 @dataclass(frozen=True)
@@ -102,7 +103,8 @@ class ObservationBank:
         return replace(out, primitives=prims)
 
     def save(self, path: str | Path) -> Path:
-        meta = {"recognizer": "observation-bank", "classes": list(self.class_names)}
+        """Write the bank as a kbrec model file (``.npz`` arrays + JSON metadata, no pickle)."""
+        meta = {"recognizer": _KIND, "classes": list(self.class_names)}
         arrays = {"vectors": self.vectors, "labels": self.labels}
         if self.extent_ratio is not None and self.offset is not None:
             arrays.update(extent_ratio=self.extent_ratio, offset=self.offset)
@@ -110,24 +112,16 @@ class ObservationBank:
 
     @classmethod
     def load(cls, path: str | Path) -> ObservationBank:
-        meta, arrays = load_model_file(path)
-        if meta.get("recognizer") != "observation-bank":
-            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not an observation bank")
-        try:
-            bank = cls(tuple(meta["classes"]), np.asarray(arrays["vectors"], float), np.asarray(arrays["labels"], np.int64),
-                       np.asarray(arrays["extent_ratio"], float) if "extent_ratio" in arrays else None,
-                       np.asarray(arrays["offset"], float) if "offset" in arrays else None)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFileError(f"{path}: incomplete observation bank ({exc}); collect it again") from None
-        if bank.labels.ndim != 1 or not all(isinstance(c, str) for c in bank.class_names):
-            raise ModelFileError(f"{path}: the observation bank's labels or class names are malformed; the file is corrupt")
-        m = len(bank.labels)
-        if bank.vectors.shape != (m, len(bank.class_names)) or (bank.extent_ratio is not None and bank.extent_ratio.shape != (m, 3)) \
-                or (bank.offset is not None and bank.offset.shape[0] != m):
-            raise ModelFileError(f"{path}: observation-bank arrays have inconsistent shapes; the file is corrupt")
-        arrays_ok = [a for a in (bank.vectors, bank.extent_ratio, bank.offset) if a is not None]
-        if m and ((bank.labels < 0).any() or (bank.labels >= len(bank.class_names)).any()
-                  or not all(np.isfinite(a).all() for a in arrays_ok)):
-            raise ModelFileError(f"{path}: the observation bank holds labels outside its classes or NaN values; the "
-                                 "file is corrupt: collect it again")
+        """Read a bank written by ``save``; a ModelFileError naming the file for a missing, foreign or corrupt one."""
+        meta, arrays = load_model_file(path, kind=_KIND, what="an observation bank")
+        with malformed_file(path, _KIND, remedy="collect it again"):
+            classes = names(meta["classes"], "classes")
+            vectors, labels = float_array(arrays, "vectors", 2), np.asarray(arrays["labels"], np.int64)
+            m, geometry = len(labels), "extent_ratio" in arrays and "offset" in arrays
+            ratio, offset = (float_array(arrays, "extent_ratio", 2), float_array(arrays, "offset", 2)) if geometry else (None, None)
+            if labels.ndim != 1 or vectors.shape != (m, len(classes)) or (geometry and not ratio.shape == offset.shape == (m, 3)):
+                raise ValueError("the observation bank's arrays have inconsistent shapes")
+            if ((labels < 0) | (labels >= len(classes))).any():
+                raise ValueError("the observation bank holds labels outside its classes")
+            bank = cls(classes, vectors, labels, ratio, offset)
         return bank

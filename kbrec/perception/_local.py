@@ -11,17 +11,15 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator
 from scipy.optimize import minimize_scalar
 from sklearn.exceptions import ConvergenceWarning as SklearnConvergenceWarning
 from sklearn.neural_network import MLPClassifier
 
-from kbrec._errors import ConvergenceWarning, ModelFileError, NotFittedError
+from kbrec._errors import ConvergenceWarning, ModelFileError
 from kbrec._random import RandomState, check_random_state
 from kbrec.domain import DomainModel
 from kbrec.features import GraphFeatures
@@ -33,8 +31,8 @@ from kbrec.perception._segment import segment
 from kbrec.scenes import SceneBatch
 from kbrec.perception._cloud import CloudError
 from kbrec.perception._truth import match_truth
-from kbrec.recognizers.model_file import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
-from kbrec.recognizers import Standardizer, TrainingReport, check_graphs, check_params
+from kbrec.recognizers import ModelFileEstimator, Standardizer, TrainingReport, check_graphs, check_params
+from kbrec.recognizers.model_file import float_array
 
 __all__ = ["PointCloudRecognizer", "RenderedObjects", "rendered_objects", "train_point_recognizer", "upright_frame"]
 
@@ -45,7 +43,7 @@ def _softmax(z: NDArray[np.float64]) -> NDArray[np.float64]:
     return p / p.sum(axis=1, keepdims=True)
 
 
-class PointCloudRecognizer(BaseEstimator):
+class PointCloudRecognizer(ModelFileEstimator):
     """Classifies each segment from its point descriptors alone and gives calibrated class probabilities.
 
     A multi-layer perceptron (scikit-learn) on standardised descriptors; a share of the training objects is held
@@ -68,9 +66,14 @@ class PointCloudRecognizer(BaseEstimator):
     classes_, unary_names_ : tuple of str
     temperature_ : float
     n_iter_ : int
+
+    Model files: ``save(path, *, domain=None, segmentation=None)`` and ``PointCloudRecognizer.load(path, *,
+    domain=None)`` (:class:`~kbrec.recognizers.ModelFileEstimator`).
     """
 
     _constraints = {"alpha": (0.0, None), "max_iter": (1, None), "calibration_fraction": (0.0, 0.5)}
+    _kind, _what, _domain_check = "points", "a point recogniser", "classes"
+    _fitted = ("classes_", "unary_names_", "scaler_", "weights_", "biases_", "temperature_")
 
     def __init__(self, *, hidden: tuple[int, ...] = (64,), alpha: float = 1.0, max_iter: int = 1000,
                  calibration_fraction: float = 0.2, random_state: RandomState = None) -> None:
@@ -79,11 +82,6 @@ class PointCloudRecognizer(BaseEstimator):
         self.max_iter = max_iter
         self.calibration_fraction = calibration_fraction
         self.random_state = random_state
-
-    def _saved_params(self) -> dict[str, Any]:
-        """The parameters a model file keeps (not the random state, which may be a Generator)."""
-        return {"hidden": list(self.hidden), "alpha": self.alpha, "max_iter": self.max_iter,
-                "calibration_fraction": self.calibration_fraction}
 
     # ------------------------------------------------------------- fitting
     def fit(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> PointCloudRecognizer:
@@ -141,10 +139,6 @@ class PointCloudRecognizer(BaseEstimator):
             z = np.maximum(z @ w + b, 0.0)
         return z @ self.weights_[-1] + self.biases_[-1]
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "weights_"):
-            raise NotFittedError("This PointCloudRecognizer is not fitted yet; call 'fit' (or 'PointCloudRecognizer.load') first")
-
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         self._check_fitted()
         check_graphs(self, graphs)
@@ -155,50 +149,31 @@ class PointCloudRecognizer(BaseEstimator):
     def predict(self, graphs: GraphFeatures) -> NDArray[np.int64]:
         return np.argmax(self.predict_proba(graphs), axis=1)
 
-    # ------------------------------------------------------------- model files
-    def save(self, path: str | Path, *, domain: Any = None, segmentation: SegmentationParams | None = None) -> Path:
-        """Save as a kbrec model file (.npz arrays + JSON header, no pickle), with the segmentation it was trained on."""
-        self._check_fitted()
-        meta = {"recognizer": "points", "params": self._saved_params(), "classes": list(self.classes_),
-                "unary_names": list(self.unary_names_), "pairwise_names": [], "n_layers": len(self.weights_),
-                "temperature": self.temperature_,
-                "segmentation": None if segmentation is None else {"mode": segmentation.mode, "voxel_size": segmentation.voxel_size},
-                "ontology_iri": getattr(domain, "ontology_iri", None), "version_iri": getattr(domain, "version_iri", None)}
+    # ------------------------------------------------------------- model files (save and load: ModelFileEstimator)
+    def _state(self, *, segmentation: SegmentationParams | None = None) -> tuple[dict[str, Any], dict[str, NDArray]]:
+        """``save(path, *, domain=None, segmentation=None)``: ``segmentation`` records the segmentation it was
+        trained on."""
+        meta = {"n_layers": len(self.weights_), "temperature": self.temperature_,
+                "segmentation": None if segmentation is None else {"mode": segmentation.mode, "voxel_size": segmentation.voxel_size}}
         arrays = {**{f"w{i}": w for i, w in enumerate(self.weights_)}, **{f"b{i}": b for i, b in enumerate(self.biases_)},
                   **self.scaler_.to_arrays("unary")}
-        return save_model_file(path, meta, arrays)
+        return meta, arrays
 
-    @classmethod
-    def load(cls, path: str | Path, *, domain: Any = None) -> PointCloudRecognizer:
-        meta, arrays = load_model_file(path)
-        if meta.get("recognizer") != "points":
-            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not a point recogniser; load it with kbrec.load_model")
-        if domain is not None:
-            check_domain(meta, domain, str(path), ontology_features=False)
-        try:
-            params = dict(meta["params"])
-            params["hidden"] = tuple(params["hidden"])
-            model = cls(**params)
-            check_params(model)
-            model.classes_, model.unary_names_ = names(meta["classes"], "classes"), names(meta["unary_names"], "unary_names")
-            model.temperature_ = float(meta["temperature"])
-            n = int(meta["n_layers"])
-            if n < 1:
-                raise ValueError(f"n_layers is {n}")
-            model.weights_ = [float_array(arrays, f"w{i}", 2) for i in range(n)]
-            model.biases_ = [float_array(arrays, f"b{i}", 1) for i in range(n)]
-            model.scaler_ = Standardizer.from_arrays(arrays, "unary")
-        except MALFORMED as exc:
-            raise ModelFileError(f"{path}: corrupt or incomplete point-recogniser model file ({type(exc).__name__}: {exc}); "
-                                 "train it again") from None
-        shapes_ok = model.weights_[0].shape[0] == model.scaler_.n_out and model.weights_[-1].shape[1] == len(model.classes_) \
-            and all(a.shape[1] == b.shape[0] for a, b in zip(model.weights_[:-1], model.weights_[1:])) \
-            and all(w.shape[1] == len(b) for w, b in zip(model.weights_, model.biases_))
-        if not shapes_ok or not (np.isfinite(model.temperature_) and model.temperature_ > 0):
-            raise ModelFileError(f"{path}: point-recogniser arrays have inconsistent shapes; the file is corrupt: train it again")
-        model.segmentation_ = meta.get("segmentation")
-        model.n_iter_ = 0
-        return model
+    def _restore(self, meta: dict[str, Any], arrays: dict[str, NDArray]) -> None:
+        self.temperature_ = float(meta["temperature"])
+        n = int(meta["n_layers"])
+        if n < 1:
+            raise ValueError(f"n_layers is {n}")
+        self.weights_ = [float_array(arrays, f"w{i}", 2) for i in range(n)]
+        self.biases_ = [float_array(arrays, f"b{i}", 1) for i in range(n)]
+        self.scaler_ = Standardizer.from_arrays(arrays, "unary")
+        shapes_ok = self.weights_[0].shape[0] == self.scaler_.n_out and self.weights_[-1].shape[1] == len(self.classes_) \
+            and all(a.shape[1] == b.shape[0] for a, b in zip(self.weights_[:-1], self.weights_[1:])) \
+            and all(w.shape[1] == len(b) for w, b in zip(self.weights_, self.biases_))
+        if not shapes_ok or not (np.isfinite(self.temperature_) and self.temperature_ > 0):
+            raise ModelFileError("point-recogniser arrays have inconsistent shapes; the file is corrupt: train it again")
+        self.segmentation_ = meta.get("segmentation")
+        self.n_iter_ = 0
 
 
 # ---------------------------------------------------------------- rendered training data

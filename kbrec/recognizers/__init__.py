@@ -1,8 +1,10 @@
 """Recognisers: the contract and registry, the CRF (default) and the local no-context baseline, and inference;
-what a recogniser written elsewhere (kbrec's point recogniser, a plugin) builds on: input checks, standardisation,
-the training report, and the model files (:mod:`kbrec.recognizers.model_file`)."""
+what an estimator written elsewhere (kbrec's point recogniser and anchor matcher, a plugin) builds on: the estimator
+base with its fitted check and model files (:class:`ModelFileEstimator`, on :mod:`kbrec.recognizers.model_file`),
+input checks, standardisation and the training report."""
 
 from kbrec.recognizers._crf import CRFRecognizer
+from kbrec.recognizers._estimator import ModelFileEstimator
 from kbrec.recognizers._inference import BPResult, exact_map, exact_marginals, graph_coloring, icm, loopy_bp, scores
 from kbrec.recognizers._local import LocalRecognizer
 from kbrec.recognizers._registry import ENTRY_POINT_GROUP, Recognizer, available_recognizers, get_recognizer, load_model
@@ -15,6 +17,7 @@ __all__ = [
     "CRFRecognizer",
     "ENTRY_POINT_GROUP",
     "LocalRecognizer",
+    "ModelFileEstimator",
     "Recognizer",
     "Standardizer",
     "available_recognizers",

@@ -13,22 +13,21 @@ With local-recogniser confidences ``c_i``, ``confidence="multiply"`` is the publ
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator
 from threadpoolctl import threadpool_limits
 
-from kbrec._errors import ModelFileError, NotFittedError
+from kbrec._errors import ModelFileError
 from kbrec._random import RandomState, check_random_state
 from kbrec.features import GraphFeatures
 from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selection, fit_temperature, lbfgs,
                                         validation_folds, warn_lbfgs)
 from kbrec.recognizers._crf_objectives import Design, Layout, pseudo_likelihood, unary_scores
 from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_bp
-from kbrec.recognizers.model_file import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
+from kbrec.recognizers._estimator import ModelFileEstimator
+from kbrec.recognizers.model_file import float_array, names
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 
@@ -57,7 +56,7 @@ class Inference:
         return self.class_atypicality.min(axis=1)
 
 
-class CRFRecognizer(BaseEstimator):
+class CRFRecognizer(ModelFileEstimator):
     """Conditional random field over scene graphs, trained in stages or, as published, jointly by pseudo-likelihood.
 
     Parameters
@@ -114,6 +113,9 @@ class CRFRecognizer(BaseEstimator):
     selection_ : Selection
         What validation chose and saw (``selection_.summary()``).
     n_iter_ : int
+
+    Model files: ``save(path, *, domain=None, feature_set=None)`` and ``CRFRecognizer.load(path, *, domain=None)``
+    (:class:`~kbrec.recognizers.ModelFileEstimator`).
     """
 
     _constraints = {
@@ -126,6 +128,10 @@ class CRFRecognizer(BaseEstimator):
         "calibrate": {True, False}, "reject": {True, False}, "reject_quantile": (0.5, 1.0),
         "icm_restarts": (0, None), "bp_damping": (0.0, 0.999), "bp_tol": (0.0, None), "bp_max_iter": (1, None),
     }
+    _kind, _what, _domain_check = "crf", "a CRF", "features"
+    _fitted = ("classes_", "unary_names_", "pairwise_names_", "class_feature_names_", "representation_",
+               "unary_scaler_", "pairwise_scaler_", "unary_weights_", "class_weights_", "unary_bias_",
+               "pairwise_weights_", "pairwise_bias_", "temperature_", "atypicality_scale_")
 
     def __init__(self, inference: str = "bp", *, training: str = "staged", context: str = "auto", tying: str = "full",
                  confidence: str = "multiply", l2_unary: float | str = "auto", l2_pairwise: float | str = "auto",
@@ -452,10 +458,6 @@ class CRFRecognizer(BaseEstimator):
             return np.sqrt(np.expm1(graphs.class_features[:, :, distance_columns]))
 
     # ------------------------------------------------------------------ prediction
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "unary_weights_"):
-            raise NotFittedError("This CRFRecognizer is not fitted yet; call 'fit' (or 'CRFRecognizer.load') first")
-
     def _map(self, unary: NDArray, pairwise: NDArray, edges: NDArray, node_ptr: NDArray,
              method: str | None = None) -> NDArray[np.int64]:
         method = method or self.inference
@@ -536,73 +538,44 @@ class CRFRecognizer(BaseEstimator):
         unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
         return self._marginals(graphs, unary, pairwise)[0]
 
-    # ------------------------------------------------------------------ persistence
-    def save(self, path: str | Path, *, domain: Any = None, feature_set: str | None = None) -> Path:
-        """Write the model (``.npz`` + JSON metadata, no pickle); ``domain`` records the ontology it was trained for."""
-        self._check_fitted()
-        params = {k: v for k, v in self.get_params().items() if k in self._constraints}
-        # a seed is kept; a Generator is state, not a parameter a file can hold
-        params["random_state"] = self.random_state if isinstance(self.random_state, int) else None
-        meta = {"recognizer": "crf", "params": params, "classes": list(self.classes_),
-                "unary_names": list(self.unary_names_), "pairwise_names": list(self.pairwise_names_),
-                "class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
-                "n_iter": self.n_iter_, "feature_set": feature_set, "selection": self.selection_.to_json(),
-                "training_source": getattr(self, "training_source_", None),
-                "ontology_iri": getattr(domain, "ontology_iri", None), "version_iri": getattr(domain, "version_iri", None)}
+    # ------------------------------------------------------------------ persistence (save and load: ModelFileEstimator)
+    def _state(self, *, feature_set: str | None = None) -> tuple[dict[str, Any], dict[str, NDArray]]:
+        """``save(path, *, domain=None, feature_set=None)``: ``feature_set`` records the feature set's notation."""
+        meta = {"class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
+                "n_iter": self.n_iter_, "feature_set": feature_set, "selection": self.selection_.to_json()}
         arrays = {"unary_weights": self.unary_weights_, "class_weights": self.class_weights_,
                   "unary_bias": self.unary_bias_, "pairwise_weights": self.pairwise_weights_,
                   "pairwise_bias": self.pairwise_bias_,
                   "calibration": np.array([self.temperature_]), "atypicality_scale": self.atypicality_scale_,
                   **self.unary_scaler_.to_arrays("unary"), **self.pairwise_scaler_.to_arrays("pairwise")}
-        return save_model_file(path, meta, arrays)
+        return meta, arrays
 
-    @classmethod
-    def load(cls, path: str | Path, *, domain: Any = None) -> CRFRecognizer:
-        """Read a model file; with ``domain``, refuse one trained for another ontology, class list or feature set."""
-        meta, arrays = load_model_file(path)
-        if meta.get("recognizer") != "crf":
-            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not a CRF; load it with kbrec.load_model")
+    def _restore(self, meta: dict[str, Any], arrays: dict[str, NDArray]) -> None:
         if "representation" not in meta:
-            raise ModelFileError(f"{path}: a CRF from an earlier kbrec (raw features, joint training); train it again "
-                                 "with 'kbrec train'")
-        if domain is not None:
-            check_domain(meta, domain, str(path))
-        try:
-            model = cls(**{k: v for k, v in meta["params"].items() if k in cls._constraints or k == "random_state"})
-            if model.random_state is not None and (type(model.random_state) is not int):
-                raise ModelFileError(f"{path}: params.random_state must be an integer seed or null, got "
-                                     f"{model.random_state!r}")
-            check_params(model)
-            model.classes_ = names(meta["classes"], "classes")
-            model.unary_names_ = names(meta["unary_names"], "unary_names")
-            model.pairwise_names_ = names(meta["pairwise_names"], "pairwise_names")
-            model.class_feature_names_ = names(meta["class_feature_names"], "class_feature_names")
-            model.representation_ = str(meta["representation"])
-            model.n_iter_ = int(meta["n_iter"])
-            if isinstance(meta.get("training_source"), str):
-                model.training_source_ = meta["training_source"]
-            model.unary_scaler_ = Standardizer.from_arrays(arrays, "unary")
-            model.pairwise_scaler_ = Standardizer.from_arrays(arrays, "pairwise")
-            k = len(model.classes_)
-            w, v, b = (float_array(arrays, "unary_weights", 2), float_array(arrays, "class_weights", 2),
-                       float_array(arrays, "unary_bias", 1))
-            t, bb = float_array(arrays, "pairwise_weights", 3), float_array(arrays, "pairwise_bias", 2)
-            calibration = np.asarray(arrays["calibration"], dtype=np.float64)
-            scale = np.asarray(arrays["atypicality_scale"], dtype=np.float64)
-            chosen = meta.get("selection") or {}
-            model.selection_ = Selection(
-                float(chosen.get("l2_unary", _PUBLISHED_L2)), chosen.get("l2_pairwise"), float(chosen.get("temperature", 1.0)),
-                int(chosen.get("folds", 0)), {float(k): float(v) for k, v in chosen.get("unary_accuracy", {}).items()},
-                {float(k): float(v) for k, v in chosen.get("context_accuracy", {}).items()})
-        except MALFORMED as exc:
-            raise ModelFileError(f"{path}: corrupt or incomplete CRF model file ({type(exc).__name__}: {exc}); train it again") from None
-        layout = model._layout()
+            raise ModelFileError("a CRF from an earlier kbrec (raw features, joint training); train it again with "
+                                 "'kbrec train'")
+        self.class_feature_names_ = names(meta["class_feature_names"], "class_feature_names")
+        self.representation_ = str(meta["representation"])
+        self.n_iter_ = int(meta["n_iter"])
+        self.unary_scaler_ = Standardizer.from_arrays(arrays, "unary")
+        self.pairwise_scaler_ = Standardizer.from_arrays(arrays, "pairwise")
+        k = len(self.classes_)
+        w, v, b = (float_array(arrays, "unary_weights", 2), float_array(arrays, "class_weights", 2),
+                   float_array(arrays, "unary_bias", 1))
+        t, bb = float_array(arrays, "pairwise_weights", 3), float_array(arrays, "pairwise_bias", 2)
+        calibration = np.asarray(arrays["calibration"], dtype=np.float64)
+        scale = np.asarray(arrays["atypicality_scale"], dtype=np.float64)
+        chosen = meta.get("selection") or {}
+        self.selection_ = Selection(
+            float(chosen.get("l2_unary", _PUBLISHED_L2)), chosen.get("l2_pairwise"), float(chosen.get("temperature", 1.0)),
+            int(chosen.get("folds", 0)), {float(k): float(v) for k, v in chosen.get("unary_accuracy", {}).items()},
+            {float(k): float(v) for k, v in chosen.get("context_accuracy", {}).items()})
+        layout = self._layout()
         if (w.shape != (k, layout.fu) or v.shape != (k, layout.fc)
-                or b.shape != (k,) or t.shape != (k, k, model.pairwise_scaler_.n_out) or bb.shape != (k, k)
+                or b.shape != (k,) or t.shape != (k, k, self.pairwise_scaler_.n_out) or bb.shape != (k, k)
                 or calibration.shape != (1,) or not (np.isfinite(calibration[0]) and calibration[0] > 0)
-                or scale.shape != (k, len(model.class_feature_names_) // 2) or np.isnan(scale).any()):
-            raise ModelFileError(f"{path}: CRF arrays have inconsistent shapes or values; the file is corrupt: train it again")
-        model.unary_weights_, model.class_weights_, model.unary_bias_ = w, v, b
-        model.pairwise_weights_, model.pairwise_bias_ = t, bb
-        model.temperature_, model.atypicality_scale_ = float(calibration[0]), scale
-        return model
+                or scale.shape != (k, len(self.class_feature_names_) // 2) or np.isnan(scale).any()):
+            raise ModelFileError("CRF arrays have inconsistent shapes or values; the file is corrupt: train it again")
+        self.unary_weights_, self.class_weights_, self.unary_bias_ = w, v, b
+        self.pairwise_weights_, self.pairwise_bias_ = t, bb
+        self.temperature_, self.atypicality_scale_ = float(calibration[0]), scale

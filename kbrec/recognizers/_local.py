@@ -2,24 +2,23 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator
 from sklearn.linear_model import LogisticRegression
 
-from kbrec._errors import ModelFileError, NotFittedError
+from kbrec._errors import ModelFileError
 from kbrec.features import GraphFeatures
-from kbrec.recognizers.model_file import MALFORMED, check_domain, float_array, load_model_file, names, save_model_file
+from kbrec.recognizers._estimator import ModelFileEstimator
+from kbrec.recognizers.model_file import float_array, names
 from kbrec.recognizers._preprocess import Standardizer
 from kbrec.recognizers._validation import check_graphs, check_params
 
 __all__ = ["LocalRecognizer"]
 
 
-class LocalRecognizer(BaseEstimator):
+class LocalRecognizer(ModelFileEstimator):
     """Classifies every object on its own from its unary features (no context): the baseline the CRF must beat.
 
     Parameters
@@ -36,6 +35,8 @@ class LocalRecognizer(BaseEstimator):
     """
 
     _constraints = {"C": (0.0, None), "max_iter": (1, None)}
+    _kind, _what, _domain_check = "local", "a local one", "features"
+    _fitted = ("classes_", "unary_names_", "class_feature_names_", "representation_", "scaler_", "coef_", "intercept_")
 
     def __init__(self, *, C: float = 1.0, max_iter: int = 500) -> None:  # noqa: N803 - scikit-learn's name
         self.C = C
@@ -61,10 +62,6 @@ class LocalRecognizer(BaseEstimator):
         self.n_iter_ = int(np.max(model.n_iter_))
         return self
 
-    def _check_fitted(self) -> None:
-        if not hasattr(self, "coef_"):
-            raise NotFittedError("This LocalRecognizer is not fitted yet; call 'fit' (or 'LocalRecognizer.load') first")
-
     def predict_proba(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         self._check_fitted()
         check_graphs(self, graphs)
@@ -76,35 +73,17 @@ class LocalRecognizer(BaseEstimator):
     def predict(self, graphs: GraphFeatures) -> NDArray[np.int64]:
         return np.argmax(self.predict_proba(graphs), axis=1)
 
-    def save(self, path: str | Path, *, domain: Any = None, feature_set: str | None = None) -> Path:
-        self._check_fitted()
-        meta = {"recognizer": "local", "params": self.get_params(), "classes": list(self.classes_),
-                "unary_names": list(self.unary_names_), "pairwise_names": [], "feature_set": feature_set,
-                "class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
-                "training_source": getattr(self, "training_source_", None),
-                "ontology_iri": getattr(domain, "ontology_iri", None), "version_iri": getattr(domain, "version_iri", None)}
-        return save_model_file(path, meta, {"coef": self.coef_, "intercept": self.intercept_, **self.scaler_.to_arrays("unary")})
+    # save(path, *, domain=None, feature_set=None) and load(path, *, domain=None): ModelFileEstimator
+    def _state(self, *, feature_set: str | None = None) -> tuple[dict[str, Any], dict[str, NDArray]]:
+        meta = {"feature_set": feature_set, "class_feature_names": list(self.class_feature_names_),
+                "representation": self.representation_}
+        return meta, {"coef": self.coef_, "intercept": self.intercept_, **self.scaler_.to_arrays("unary")}
 
-    @classmethod
-    def load(cls, path: str | Path, *, domain: Any = None) -> LocalRecognizer:
-        meta, arrays = load_model_file(path)
-        if meta.get("recognizer") != "local":
-            raise ModelFileError(f"{path}: holds a {meta.get('recognizer')!r} model, not a local one; load it with kbrec.load_model")
-        if domain is not None:
-            check_domain(meta, domain, str(path))
-        try:
-            model = cls(**meta["params"])
-            check_params(model)
-            model.classes_, model.unary_names_ = names(meta["classes"], "classes"), names(meta["unary_names"], "unary_names")
-            model.class_feature_names_ = names(meta.get("class_feature_names", []), "class_feature_names")
-            model.representation_ = str(meta.get("representation", "raw"))
-            if isinstance(meta.get("training_source"), str):
-                model.training_source_ = meta["training_source"]
-            model.scaler_ = Standardizer.from_arrays(arrays, "unary")
-            model.coef_, model.intercept_ = float_array(arrays, "coef", 2), float_array(arrays, "intercept", 1)
-        except MALFORMED as exc:
-            raise ModelFileError(f"{path}: corrupt or incomplete local model file ({type(exc).__name__}: {exc}); train it again") from None
-        if model.coef_.shape != (len(model.classes_), model.scaler_.n_out) or model.intercept_.shape != (len(model.classes_),):
-            raise ModelFileError(f"{path}: local model arrays have inconsistent shapes; the file is corrupt: train it again")
-        model.n_iter_ = 0
-        return model
+    def _restore(self, meta: dict[str, Any], arrays: dict[str, NDArray]) -> None:
+        self.class_feature_names_ = names(meta.get("class_feature_names", []), "class_feature_names")
+        self.representation_ = str(meta.get("representation", "raw"))
+        self.scaler_ = Standardizer.from_arrays(arrays, "unary")
+        self.coef_, self.intercept_ = float_array(arrays, "coef", 2), float_array(arrays, "intercept", 1)
+        if self.coef_.shape != (len(self.classes_), self.scaler_.n_out) or self.intercept_.shape != (len(self.classes_),):
+            raise ModelFileError("local model arrays have inconsistent shapes; the file is corrupt: train it again")
+        self.n_iter_ = 0

@@ -1,15 +1,18 @@
 """Model files without pickle: one ``.npz`` with the arrays and a JSON metadata string (format, version, ontology,
 classes, features, parameters), written atomically and read with ``allow_pickle=False``.
 
-This is the public model-file layer every estimator that saves itself uses (the CRF, the local recogniser, the
-point recogniser, the anchor matcher, the observation bank), and what a command reads to learn which ontology a
-model was trained for (:func:`read_model_metadata`)."""
+This is the public model-file layer every estimator that saves itself uses (through
+:class:`kbrec.recognizers.ModelFileEstimator`: the CRF, the local recogniser, the point recogniser, the anchor
+matcher; and the observation bank), and what a command reads to learn which ontology a model was trained for
+(:func:`read_model_metadata`)."""
 
 from __future__ import annotations
 
 import json
 import zipfile
 import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +22,7 @@ from kbrec._atomic import atomic_write
 from kbrec._errors import ModelFileError
 
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "MALFORMED", "save_model_file", "load_model_file", "read_model_metadata",
-           "check_domain", "float_array", "names"]
+           "check_domain", "float_array", "names", "malformed_file"]
 
 MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 1
 
@@ -44,8 +47,10 @@ def read_model_metadata(path: str | Path) -> dict[str, Any]:
     return load_model_file(path)[0]
 
 
-def load_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(metadata, arrays) of a model file; a ModelFileError naming the file for anything that is not one."""
+def load_model_file(path: str | Path, *, kind: str | None = None,
+                    what: str | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metadata, arrays) of a model file; a ModelFileError naming the file for anything that is not one, or (with
+    ``kind``) for a file of another kind than ``kind`` (its ``recognizer`` entry; ``what`` says what that is)."""
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: no such model file")
@@ -66,7 +71,26 @@ def load_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
         raise ModelFileError(f"{path}: not a kbrec model file (format {meta.get('format')!r})")
     if meta.get("version") != MODEL_VERSION:
         raise ModelFileError(f"{path}: model file version {meta.get('version')!r}; this kbrec reads version {MODEL_VERSION}")
+    found = meta.get("recognizer")
+    if kind is not None and found != kind:
+        from kbrec.recognizers._registry import available_recognizers  # the registry builds on this module
+
+        hint = "; load it with kbrec.load_model" if isinstance(found, str) and found in available_recognizers() else ""
+        raise ModelFileError(f"{path}: holds a {found!r} model, not {what or repr(kind) + ' model'}{hint}")
     return meta, arrays
+
+
+@contextmanager
+def malformed_file(path: str | Path, kind: str, *, remedy: str = "train it again") -> Iterator[None]:
+    """Turn what converting a file's content raises (MALFORMED) into a ModelFileError naming the file and its
+    ``kind``; a ModelFileError raised inside (a well-formed but unusable file) gets the file's name in front."""
+    try:
+        yield
+    except ModelFileError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+    except MALFORMED as exc:
+        raise ModelFileError(f"{path}: corrupt or incomplete {kind!r} model file ({type(exc).__name__}: {exc}); "
+                             f"{remedy}") from None
 
 
 def float_array(arrays: dict[str, np.ndarray], name: str, ndim: int) -> np.ndarray:
