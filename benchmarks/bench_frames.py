@@ -2,7 +2,8 @@
 
 For each of the three organised 640x480 frames (307,200 points, NaN holes) and each shipped domain's segmentation
 (levelled with the camera frame's rough up, ``--up 0 -1 0``): the reference plane found and its tilt from the given
-up, the segments (and how many are cut by the image border), the time to segment (median of ``--repeats``), and the
+up, the segments (how many are cut by the image border, how many are smaller than the domain's smallest object:
+kept, as ``kbrec segment`` and ``recognize`` keep them, to be reported unknown), the time to segment (median of ``--repeats``), and the
 peer in the same run: open3d's own pipeline on the same frame (voxel grid, RANSAC ``segment_plane`` for the
 dominant plane, ``cluster_dbscan`` for the rest, with kbrec's voxel size, plane band and cluster distance). With
 ``--models``, what every shipped domain's CRF (trained here on its ontology's synthetic scenes) says about the
@@ -52,7 +53,7 @@ def main() -> None:
 
         models = {d: train_crf(load_domain(d), n_scenes=800, confidences=False, random_state=0) for d in DOMAINS}
     print(f"real Kinect frames, segmented with --up 0 -1 0; median of {args.repeats}")
-    print(f"  {'frame':<31} {'domain':<9} {'reference':<22} {'segments':>8} {'cut':>4} {'unknown':>8} {'kbrec':>8} "
+    print(f"  {'frame':<31} {'domain':<9} {'reference':<22} {'segments':>8} {'cut':>4} {'small':>5} {'unknown':>8} {'kbrec':>8} "
           f"{'open3d':>8} {'ratio':>6}")
     for name in NAMES:
         cloud = read_cloud(FRAMES / f"{name}.pcd")
@@ -60,13 +61,13 @@ def main() -> None:
             domain = load_domain(dom)
             params = default_params(domain, up=(0.0, -1.0, 0.0))
             try:
-                seg = segment(cloud, params)
+                seg = segment(cloud, params, keep_small=True)  # what kbrec segment and recognize do
             except ValueError as exc:
                 print(f"  {name:<31} {dom:<9} {str(exc).split(': ', 1)[1][:60]}")
                 continue
             ref = seg.reference
             kind, tilt = (ref.kind, f"{ref.tilt:.0f}") if ref is not None else ("?", "?")
-            seconds = median_seconds(lambda: segment(cloud, params), args.repeats)
+            seconds = median_seconds(lambda: segment(cloud, params, keep_small=True), args.repeats)
             peer = median_seconds(lambda: open3d_pipeline(cloud, params.voxel_size, params.ransac_distance,
                                                           params.cluster_eps, params.min_points), args.repeats)
             unknown = "-"
@@ -76,7 +77,7 @@ def main() -> None:
                 result = recognize_cloud(cloud, domain, models[dom], params=params)
                 unknown = f"{int(result.unknown.sum())}/{len(result.unknown)}"
             print(f"  {name:<31} {dom:<9} {kind + ', ' + tilt + ' deg':<22} {seg.n_segments:>8} "
-                  f"{int(seg.truncated.sum()):>4} {unknown:>8} {seconds:>7.3f}s {peer:>7.3f}s {seconds / peer:>6.2f}")
+                  f"{int(seg.truncated.sum()):>4} {int(seg.undersized.sum()):>5} {unknown:>8} {seconds:>7.3f}s {peer:>7.3f}s {seconds / peer:>6.2f}")
             if args.plots is not None:
                 args.plots.mkdir(parents=True, exist_ok=True)
                 plot_segmentation(args.plots / f"{name}-{dom}.png", cloud, seg, title=f"{name}.pcd, {dom} ({params.mode})")

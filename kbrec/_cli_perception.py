@@ -112,7 +112,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         seg = segment(cloud, params, transform=_transform(args.transform), measured=measured_quantities(domain),
-                      scene_id=Path(args.cloud).stem, class_names=domain.class_names)
+                      scene_id=Path(args.cloud).stem, class_names=domain.class_names, keep_small=True)
     for w in caught:
         print(f"kbrec segment: warning: {w.message}", file=sys.stderr)
     write_scene_dicts(args.output, seg.scene_dicts(), make_header(domain.ontology_iri or domain.name, domain.class_names,
@@ -121,6 +121,8 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         print(f"kbrec segment: {note}", file=sys.stderr)
     support = " and a support surface" if seg.scene.supports.present[0] else ""
     cut = f", {int(seg.truncated.sum())} of them cut by the image border" if seg.truncated.any() else ""
+    if seg.undersized.any():
+        cut += f", {int(seg.undersized.sum())} smaller than the domain's smallest object"
     print(f"{args.output}: {seg.n_segments} primitives ({params.mode}{cut}){support} from {len(cloud)} points "
           f"({len(seg.cloud)} after {params.voxel_size} m down-sampling) in {seg.seconds:.3f} s")
     if args.plot:
@@ -172,6 +174,9 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
             print(f"scene {scene['id']}: {len(scene['objects'])} objects" + (f", {unknown} unknown" if unknown else ""))
             for obj in scene["objects"]:
                 cut = "  (cut by the image border)" if obj.get("truncated") else ""
+                if "unknown" in obj and obj.get("undersized"):
+                    print(f"  {obj['id']:<10} {'unknown':<16} smaller than any object of the domain{cut}")
+                    continue
                 if "unknown" in obj:
                     near = ", ".join(f"{c['class']} {c['atypicality']:.1f}x" for c in obj["unknown"]["closest"])
                     print(f"  {obj['id']:<10} {'unknown':<16} fits no class; closest {near} its training objects' "

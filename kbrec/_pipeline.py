@@ -83,6 +83,7 @@ class Recognition:
         offset = 0
         polygons = self.segmentation.polygons if self.segmentation is not None else ()
         truncated = self.segmentation.truncated if self.segmentation is not None else ()
+        undersized = self.segmentation.undersized if self.segmentation is not None else ()
         for scene in scene_dicts(self.scene):
             for obj in scene["objects"]:
                 obj["probabilities"] = {c: round(float(p), 6) for c, p in zip(self.class_names, self.probabilities[offset])}
@@ -90,6 +91,8 @@ class Recognition:
                     obj["unknown"] = {"closest": [{"class": c, "atypicality": round(a, 3)} for c, a in self.closest(offset)]}
                 if offset < len(truncated) and truncated[offset]:
                     obj["truncated"] = True
+                if offset < len(undersized) and undersized[offset]:
+                    obj["undersized"] = True
                 if offset < len(polygons) and polygons[offset] is not None and obj["geometry"]["type"] == "patch":
                     obj["geometry"]["polygon"] = np.round(polygons[offset], 6).tolist()
                 offset += 1
@@ -175,11 +178,13 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
     viewpoint : tuple of 3 floats, optional
         Sensor position in the world frame, to orient normals for the point descriptors.
     reject : bool, default=True
-        Objects that fit no class are ``unknown`` (see :func:`recognize_scenes`).
+        Objects that fit no class are ``unknown`` (see :func:`recognize_scenes`); so are the segments smaller than
+        the domain's smallest object that the sensor still resolves (``Segmentation.undersized``), which without
+        ``reject`` get their best class like the others.
     """
     params = default_params(domain) if params is None else params
     seg = segment(cloud, params, transform=transform, measured=measured_quantities(domain), scene_id=scene_id,
-                  class_names=domain.class_names, random_state=random_state)
+                  class_names=domain.class_names, random_state=random_state, keep_small=True)
     scene = seg.scene
     points_model = model if isinstance(model, PointCloudRecognizer) else local
     confidence = None
@@ -195,7 +200,13 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
         labelled = replace(scene, labels=np.argmax(confidence, axis=1).astype(np.int64) if len(confidence) else scene.labels)
         return Recognition(labelled, confidence, seg)
     result = recognize_scenes(scene, domain, model, screen=False, reject=reject)  # kbrec measures the cloud its own way
-    return replace(result, segmentation=seg, notes=seg.notes + result.notes)
+    notes = seg.notes + result.notes
+    small = seg.undersized & (result.scene.labels >= 0)
+    if reject and small.any():
+        result = replace(result, scene=replace(result.scene, labels=np.where(small, -1, result.scene.labels)))
+        notes += (f"{int(small.sum())} more objects are unknown: smaller than the domain's smallest object "
+                  f"({100 * params.min_size:.1f} cm), which no class of the domain can be",)
+    return replace(result, segmentation=seg, notes=notes)
 
 
 def write_recognition(path: str | Path, recognition: Recognition, domain: DomainModel, **header: object) -> Path:

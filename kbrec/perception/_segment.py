@@ -62,6 +62,9 @@ class Segmentation:
         are lower bounds (all False for an unorganised cloud, where the border is unknown).
     reference : ReferencePlane or None
         The plane the cloud was levelled on (None with a given transform or no levelling).
+    undersized : ndarray of bool, shape (n_segments,)
+        Segments smaller than the domain's smallest object but resolved by the sensor (kept only with
+        ``segment(..., keep_small=True)``): no class of the domain can be this small, so they are unknown.
     """
 
     scene: SceneBatch
@@ -73,16 +76,20 @@ class Segmentation:
     polygons: tuple[Array | None, ...] = ()
     truncated: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
     reference: ReferencePlane | None = None
+    undersized: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
 
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
-        """The scene in the file format, with each patch's polygon added to its geometry and ``"truncated": true``
-        on segments cut by the image border."""
+        """The scene in the file format, with each patch's polygon added to its geometry, ``"truncated": true`` on
+        segments cut by the image border and ``"undersized": true`` on those smaller than the domain's smallest
+        object."""
         for scene in scene_dicts(self.scene):
             for i, (obj, poly) in enumerate(zip(scene["objects"], self.polygons)):
                 if poly is not None and obj["geometry"]["type"] == "patch":
                     obj["geometry"]["polygon"] = np.round(poly, 6).tolist()
                 if i < len(self.truncated) and self.truncated[i]:
                     obj["truncated"] = True
+                if i < len(self.undersized) and self.undersized[i]:
+                    obj["undersized"] = True
             yield scene
 
     @property
@@ -413,13 +420,18 @@ def _plane_band(points: Array, params: SegmentationParams, sensor: Array | None)
     return np.maximum(params.ransac_distance, 3.0 * depth_sigma(np.linalg.norm(points - sensor, axis=1), params.depth_noise))
 
 
-def _resolvable(parts: _Parts, params: SegmentationParams, sensor: Array | None) -> tuple[_Parts, int]:
-    """The parts a person would call objects or surfaces, and how many fragments were dropped: a part is kept when
-    its size (a box's largest extent, the square root of a patch's area) reaches both the domain's smallest object
-    (``params.min_size``) and three standard deviations of the sensor's depth noise at its distance (what the
-    sensor cannot resolve there is noise: texture and edge artefacts, mixed pixels at depth jumps)."""
+def _resolvable(parts: _Parts, params: SegmentationParams, sensor: Array | None, *,
+                keep_small: bool) -> tuple[_Parts, NDArray[np.bool_], int, int]:
+    """The parts a person would call objects or surfaces: (kept parts, which of them are smaller than the domain's
+    smallest object, fragments dropped, small parts dropped).
+
+    A part's size is a box's largest extent or the square root of a patch's area. Below three standard deviations
+    of the sensor's depth noise at its distance it is noise (texture and edge artefacts, mixed pixels at depth
+    jumps) and always dropped. Between that and the domain's smallest object (``params.min_size``) it is something
+    the sensor resolves but the domain has no class for: kept and flagged with ``keep_small`` (so that recognition
+    reports it as unknown rather than drop it silently), dropped otherwise (training data, the world model)."""
     if not parts.index:
-        return parts, 0
+        return parts, np.zeros(0, bool), 0, 0
     size = np.array([np.sqrt(a) if patch else float(np.max(e))
                      for e, a, patch in zip(parts.extents, parts.area, parts.is_patch)])
     if sensor is not None:
@@ -427,20 +439,23 @@ def _resolvable(parts: _Parts, params: SegmentationParams, sensor: Array | None)
         noise = 3.0 * depth_sigma(distance, params.depth_noise)
     else:
         noise = np.full(len(size), 3.0 * params.depth_noise[0])
-    keep = size >= np.maximum(params.min_size, noise)
+    resolved = size >= noise
+    small = resolved & (size < params.min_size)
+    keep = resolved & (keep_small | ~small)
+    dropped_small = int((small & ~keep).sum())
     if keep.all():
-        return parts, 0
+        return parts, small, 0, 0
     kept = _Parts.empty()
     for i in np.flatnonzero(keep):
         kept.add(parts.centre[i], parts.axes[i], parts.extents[i], parts.index[i], patch=parts.is_patch[i],
                  area=parts.area[i], polygon=parts.polygon[i])
-    return kept, int((~keep).sum())
+    return kept, small[keep], int((~resolved).sum()), dropped_small
 
 
 # ---------------------------------------------------------------- public entry points
 def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, measured: dict[str, str] | None = None,
                      scene_id: str = "scene-0", class_names: tuple[str, ...] = (), random_state: RandomState = 0,
-                     started: float | None = None) -> Segmentation:
+                     started: float | None = None, keep_small: bool = False) -> Segmentation:
     """Segment a cloud that :func:`prepare` has cleaned and levelled (see :func:`segment`)."""
     started = time.perf_counter() if started is None else started
     measured = measured or {}
@@ -455,11 +470,15 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     else:
         cloud, parts, support = _segment_tabletop(prepared, params, rng)
         points = cloud.points
-    parts, dropped = _resolvable(parts, params, prepared.sensor)
+    parts, small, noise, dropped_small = _resolvable(parts, params, prepared.sensor, keep_small=keep_small)
     notes = prepared.notes
-    if dropped:
-        notes += (f"dropped {dropped} fragments smaller than the domain's smallest object ({100 * params.min_size:.1f} cm) "
-                  "or than three times the sensor's depth noise at their distance",)
+    if noise:
+        notes += (f"dropped {noise} fragments smaller than three times the sensor's depth noise at their distance",)
+    if dropped_small:
+        notes += (f"dropped {dropped_small} parts smaller than the domain's smallest object ({100 * params.min_size:.1f} cm)",)
+    if small.any():
+        notes += (f"{int(small.sum())} parts are smaller than the domain's smallest object ({100 * params.min_size:.1f} cm): "
+                  "kept, flagged as undersized",)
     n = len(parts.index)
     segment_of = np.full(len(points), -1, dtype=np.int64)
     for i, idx in enumerate(parts.index):
@@ -478,7 +497,7 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
                                  metadata={"source": cloud.source, "segmentation": params.mode})
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
                         tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params),
-                        prepared.reference)
+                        prepared.reference, small)
 
 
 def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array | None,
@@ -495,7 +514,7 @@ def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array
 
 def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None = None,
             measured: dict[str, str] | None = None, scene_id: str = "scene-0", class_names: tuple[str, ...] = (),
-            random_state: RandomState = 0) -> Segmentation:
+            random_state: RandomState = 0, keep_small: bool = False) -> Segmentation:
     """Segment a point cloud into the primitives of ``params.mode``.
 
     Parameters
@@ -510,6 +529,10 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         ``hasPlanarity`` or ``hasColorVariation``, see :data:`MEASUREMENTS`); unknown quantities give NaN.
     random_state : int, Generator or None, default=0
         RANSAC's sampling.
+    keep_small : bool, default=False
+        Keep parts that the sensor resolves but that are smaller than the domain's smallest object
+        (``params.min_size``), flagged in ``Segmentation.undersized``, instead of dropping them: what recognition
+        reports as unknown. Fragments below the sensor's noise are dropped either way.
 
     Raises
     ------
@@ -521,4 +544,4 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     coarse = params.support_voxel_size if params.mode == "tabletop" else None
     prepared = prepare(cloud, params, transform=transform, random_state=rng, voxel_size=coarse)
     return segment_prepared(prepared, params, measured=measured, scene_id=scene_id, class_names=class_names,
-                            random_state=rng, started=started)
+                            random_state=rng, started=started, keep_small=keep_small)

@@ -36,7 +36,7 @@ def test_segment_reports_quality_against_ground_truth(rendered, workdir, capsys)
     capsys.readouterr()
     assert main(["segment", str(rendered), "--domain", "tabletop", "-o", str(workdir / "s.jsonl")]) == 0
     out = capsys.readouterr().out
-    assert "primitives (tabletop) and a support surface" in out and "recovered as one primitive" in out
+    assert "primitives (tabletop" in out and ") and a support surface" in out and "recovered as one primitive" in out
     scene = read_scenes(workdir / "s.jsonl")
     assert scene.n_nodes >= 5 and scene.supports.present[0]
 

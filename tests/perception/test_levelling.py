@@ -96,9 +96,21 @@ def test_fragments_smaller_than_the_domain_and_the_sensor_allow_are_dropped(tabl
     points = np.vstack([table, floor, mug, *crumbs])
     seg = segment(Cloud(points, source="crumbs.ply"), params)
     assert seg.n_segments == 1 and np.max(seg.scene.primitives.extents[0]) > 0.08
-    assert any("dropped 3 fragments smaller than the domain's smallest object (6.5 cm)" in n for n in seg.notes)
+    assert any("dropped 3 parts smaller than the domain's smallest object (6.5 cm)" in n for n in seg.notes)
+    assert not seg.undersized.any()
     kept = segment(Cloud(points, source="crumbs.ply"), params.with_overrides(min_size=0.005))
-    assert kept.n_segments == 4
+    assert kept.n_segments == 4 and not kept.undersized.any()
+    # Resolved by the sensor but smaller than anything the domain knows: kept and flagged, for recognition to call
+    # unknown (never dropped silently), and written so in the scene file.
+    flagged = segment(Cloud(points, source="crumbs.ply"), params, keep_small=True)
+    assert flagged.n_segments == 4 and flagged.undersized.sum() == 3
+    assert np.max(flagged.scene.primitives.extents[~flagged.undersized][0]) > 0.08  # the mug is not flagged
+    objects = next(flagged.scene_dicts())["objects"]
+    assert sum(bool(o.get("undersized")) for o in objects) == 3
+    assert any("3 parts are smaller than the domain's smallest object (6.5 cm): kept" in n for n in flagged.notes)
+    # What the sensor cannot resolve is noise, dropped either way.
+    noisy = segment(Cloud(points, source="crumbs.ply"), params.with_overrides(depth_noise=(0.01, 0.0)), keep_small=True)
+    assert noisy.n_segments == 1 and any("dropped 3 fragments smaller than three times" in n for n in noisy.notes)
 
 
 def test_an_organised_cloud_keeps_its_grid_and_marks_segments_cut_by_the_border(tmp_path, home) -> None:
@@ -166,3 +178,27 @@ def test_real_floor_frames_give_the_floor_and_their_objects(name, objects, home)
     assert floor.sum() == 1
     in_view = ~floor & ~seg.truncated
     assert abs(int(in_view.sum()) - objects) <= 1
+
+
+@pytest.mark.slow
+def test_real_objects_smaller_than_every_class_of_the_domain_are_unknown(office) -> None:
+    """The three household objects on the carpet are smaller than anything an office holds (its smallest object is
+    about 28 cm across): recognition keeps them and calls them unknown, instead of dropping them as fragments."""
+    from kbrec._pipeline import recognize_cloud
+    from kbrec.features import FeatureExtractor
+    from kbrec.recognizers import CRFRecognizer
+    from kbrec.synth import generate_scenes
+
+    crf = CRFRecognizer(random_state=0).fit(FeatureExtractor(office).transform(generate_scenes(office, 300, random_state=0)))
+    cloud = read_cloud(_frame("milk_cartoon_all_small_clorox.pcd"))
+    params = default_params(office, up=(0.0, -1.0, 0.0))
+    assert segment(cloud, params).n_segments == 1  # for training data and the world model: only the floor
+    result = recognize_cloud(cloud, office, crf, params=params)
+    seg = result.segmentation
+    in_view = seg.undersized & ~seg.truncated
+    assert abs(int(in_view.sum()) - 3) <= 1
+    assert (result.scene.labels[seg.undersized] == -1).all()
+    assert result.scene.labels[~seg.undersized].tolist() == [office.class_names.index("Floor")]
+    assert any("smaller than the domain's smallest object" in n for n in result.notes)
+    kept = recognize_cloud(cloud, office, crf, params=params, reject=False)
+    assert (kept.scene.labels >= 0).all()  # without the reject option every segment gets its best class
