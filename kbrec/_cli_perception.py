@@ -197,6 +197,7 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
                                   # one support individual per write: several scenes' tables are not one table
                                   support=result.scene.supports if result.scene.n_scenes == 1 else None,
                                   verify=args.verify)
+            store.add_ontology(domain)  # the shipped questions read their rules (defined classes) from it
         except (KbrecError, ValueError) as exc:
             raise KbrecError(f"{exc}\n  (the recognition above is complete; nothing was written to "
                              f"{args.store})") from None

@@ -44,6 +44,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             written = store.write(list(report.anchors), domain,
                                   WriteContext(robot=args.robot, model=Path(args.model).name, epoch=report.epoch),
                                   support=report.support, verify=args.verify)
+            store.add_ontology(domain)  # the shipped questions read their rules (defined classes) from it
         except (KbrecError, ValueError) as exc:
             where = f" and {report.output} is written" if report.output else ""
             raise KbrecError(f"{exc}\n  (the replay above is complete{where}; nothing was written to "

@@ -39,6 +39,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         written = store.write(report.plot_frame["anchors"], domain, WriteContext(robot="waiter"),
                               support=report.plot_frame["support"], verify=args.verify)
+        store.add_ontology(domain)  # the shipped questions read their rules (defined classes) from it
         print(f"kbrec simulate: wrote {written.anchors} anchors of the pictured table into {args.store} "
               f"(graph {written.graph})", file=sys.stderr)
     if args.plot and report.plot_frame is not None:

@@ -29,7 +29,11 @@ __all__ = ["run_demo", "REPORT_SCHEMA", "incomplete_place_settings"]
 REPORT_SCHEMA = Path(__file__).with_name("demo-report.schema.json")
 """JSON Schema of the report's ``report.json``."""
 
-T = "https://w3id.org/kbrec/ontologies/tabletop#"
+QUESTION = "incomplete-place-settings.rq"
+"""The waiter's question among the shipped queries (``ontologies/queries``); it reads its rule from the ontology."""
+
+_MEMBERS = "SELECT ?a WHERE { GRAPH ?inferred { ?a a ?cls } } ORDER BY ?a"
+"""The members of a class that the reasoner's entailments (``?inferred``) give."""
 
 
 def run_demo(domain: str = "tabletop", *, report: str | Path = "demo-report", reasoner: str = "auto", stops: int = 8,
@@ -57,7 +61,8 @@ def run_demo(domain: str = "tabletop", *, report: str | Path = "demo-report", re
         return 1
     model = validation.domain
     out(_indent(describe(model)))
-    story = _tabletop if model.support_class is not None and "Plate" in model.class_names else _rooms
+    # the waiter's story needs a support to walk around and a rule over its objects (a defined class) to ask about
+    story = _tabletop if model.support_class is not None and model.defined_classes else _rooms
     data = story(model, folder, reasoner=reasoner, stops=stops, quick=quick, out=out)
     data.update(format="kbrec-demo-report", domain=domain, total_seconds=round(time.perf_counter() - started, 2))
     _write_json(folder / "report.json", data)
@@ -98,11 +103,11 @@ def _tabletop(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, q
     out(f"  wrote {written.anchors} anchors ({written.quads} statements, SHACL-checked) into {folder / 'store'} "
         f"in {written.seconds:.2f} s")
     reasoning = _reason(domain, store, ctx, reasoner, out)
-    query = (ontologies_dir() / "queries" / "incomplete-place-settings.rq").read_text()
+    query = (ontologies_dir() / "queries" / QUESTION).read_text()
     sparql = sorted((r["plate"].rsplit("/", 1)[1], r["lacks"]) for r in store.query(query))
     python = incomplete_place_settings(story.world)
     truth = _true_incomplete_settings(story, domain, query)
-    out("  incomplete place settings (SPARQL, incomplete-place-settings.rq):")
+    out(f"  incomplete place settings (SPARQL, {QUESTION}):")
     for plate, lacks in sparql:
         real = story.owner.get(plate, "?")
         out(f"    {plate} (true object {real}) lacks {lacks}")
@@ -143,18 +148,44 @@ def _tabletop(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, q
 
 
 def incomplete_place_settings(world: Any) -> list[tuple[str, str]]:
-    """The waiter's question through the Python API: (plate anchor id, what it lacks) for every recognised plate
-    without a fork to its left or a knife to its right; the same closed-world reading as the SPARQL query."""
+    """The waiter's question through the Python API: (anchor id, what it lacks) for every recognised object of a
+    defined class's base that misses one of the class's requirements; the same closed-world reading of the same
+    rule, read from the ontology (``DomainModel.defined_classes``), as ``incomplete-place-settings.rq``.
+
+    A requirement ``property some C`` holds when an anchor of C (or a subclass) stands in the inverse relation to the
+    object, or the object in ``property`` to it, as ``world.related`` judges them (each seen from its own frame).
+    Unknown anchors (``Anchor.unknown``) are of no class, as in the store.
+
+    Raises
+    ------
+    KbrecError
+        A requirement on a relation that kbrec cannot place (one outside ``kbrec.synth.RELATION_KINDS``).
+    """
+    from kbrec.synth import RELATION_KINDS, relation_kind
+
+    domain = world.domain
     anchors = world.anchors()
-    out = []
-    for plate in (a for a in anchors if a.class_name == "Plate"):
-        for cls, side, other_side, what in (("Fork", "left", "right", "a fork to its left"),
-                                            ("Knife", "right", "left", "a knife to its right")):
-            beside = any(a.class_name == cls for a in world.related(plate.id, side))
-            seen_from = any(plate.id in {x.id for x in world.related(a.id, other_side)}
-                            for a in anchors if a.class_name == cls)
-            if not (beside or seen_from):
-                out.append((plate.id, what))
+    iri_of = {c.name: c.iri for c in domain.classes}
+    classes = {a.id: () if a.unknown or a.class_name not in iri_of else domain.ancestors(iri_of[a.class_name])
+               for a in anchors}  # an unknown object fits no class (the store types it kbrec:UnknownObject)
+    related: dict[tuple[str, str], set[str]] = {}
+
+    def near(anchor_id: str, kind: str) -> set[str]:
+        if (anchor_id, kind) not in related:
+            related[anchor_id, kind] = {a.id for a in world.related(anchor_id, kind)}
+        return related[anchor_id, kind]
+
+    out: set[tuple[str, str]] = set()
+    for defined in domain.defined_classes:
+        for need in defined.requirements:
+            kind, inverse = relation_kind(need.property_iri), relation_kind(need.inverse_iri)
+            if kind is None or inverse is None:
+                raise KbrecError(f"<{defined.iri}> requires <{need.property_iri}> some <{need.class_iri}>, a relation "
+                                 f"kbrec cannot place; use one of {', '.join(RELATION_KINDS)} (or their inverses)")
+            others = {a.id for a in anchors if need.class_iri in classes[a.id]}
+            for subject in (a.id for a in anchors if defined.base in classes[a.id]):
+                if not (near(subject, inverse) & others or any(subject in near(o, kind) for o in sorted(others))):
+                    out.add((subject, need.description))
     return sorted(out)
 
 
@@ -164,6 +195,7 @@ def _true_incomplete_settings(story: Any, domain: DomainModel, query: str) -> li
 
     truth = WorldStore()
     truth.write(story.true_anchors(), domain, WriteContext(world="demo", robot="truth"), support=story.batch.supports)
+    truth.add_ontology(domain)  # the question reads its rule from there
     return sorted((r["plate"].rsplit("/", 1)[1], r["lacks"]) for r in truth.query(query))
 
 
@@ -182,10 +214,10 @@ def _reason(domain: DomainModel, store: Any, ctx: Any, reasoner: str, out: Calla
     result = report.result
     settings = ""
     complete: list[str] = []
-    if "Plate" in domain.class_names:
-        rows = store.query(f"SELECT ?a WHERE {{ GRAPH <{report.graph}> {{ ?a a <{T}CompletePlaceSetting> }} }}")
-        complete = sorted(r["a"].rsplit("/", 1)[1] for r in rows)
-        settings = f"; complete place settings it classified: {', '.join(complete) or 'none'}"
+    for defined in domain.defined_classes:  # the classes it defines, which only a reasoner puts objects into
+        members = sorted(r["a"].rsplit("/", 1)[1] for r in store.query(_MEMBERS, inferred=report.graph, cls=defined.iri))
+        complete += members
+        settings += f"; {defined.label}s it classified: {', '.join(members) or 'none'}"
     out(f"  {result.reasoner}: domain ontology + {what} {'consistent' if result.consistent else 'INCONSISTENT'} "
         f"({result.seconds:.1f} s){settings}")
     if result.consistent:
@@ -319,7 +351,7 @@ def _per_class_query(domain: DomainModel) -> str:
 
 
 # ---------------------------------------------------------------------------------------------------- files
-def _queries(folder: Path, query: str, name: str = "incomplete-place-settings.rq") -> dict[str, str]:
+def _queries(folder: Path, query: str, name: str = QUESTION) -> dict[str, str]:
     (folder / "queries").mkdir(exist_ok=True)
     with atomic_write(folder / "queries" / name, "w") as f:
         f.write(query)

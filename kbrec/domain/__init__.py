@@ -3,6 +3,7 @@
 from kbrec.domain._build import build_domain_model, load_domain
 from kbrec.domain._describe import describe
 from kbrec.domain._model import (
+    DefinedClass,
     DomainModel,
     Feature,
     FeatureSet,
@@ -10,12 +11,14 @@ from kbrec.domain._model import (
     QualitativeValue,
     Relation,
     RelationProperty,
+    Requirement,
     TypicalProperty,
     TypicalValue,
     local_name,
 )
 
 __all__ = [
+    "DefinedClass",
     "DomainModel",
     "Feature",
     "FeatureSet",
@@ -23,6 +26,7 @@ __all__ = [
     "QualitativeValue",
     "Relation",
     "RelationProperty",
+    "Requirement",
     "TypicalProperty",
     "TypicalValue",
     "build_domain_model",

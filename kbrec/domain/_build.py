@@ -13,6 +13,7 @@ from pathlib import Path
 
 from kbrec._errors import OntologyLoadError
 from kbrec.domain._model import (
+    DefinedClass,
     DomainModel,
     Feature,
     FeatureSet,
@@ -20,6 +21,7 @@ from kbrec.domain._model import (
     QualitativeValue,
     Relation,
     RelationProperty,
+    Requirement,
     TypicalProperty,
     TypicalValue,
     local_name,
@@ -152,6 +154,21 @@ class _Builder:
             if iri not in out or (inverse and not out[iri].inverse):
                 out[iri] = RelationProperty(iri, local_name(iri), str(row["label"] or local_name(iri)), inverse, bool(row["symmetric"]))
         return tuple(out.values())
+
+    def defined_classes(self, known: set[str]) -> tuple[DefinedClass, ...]:
+        """The defined classes whose base and required classes are classes of this domain; one base each."""
+        grouped: dict[str, list[dict[str, object]]] = defaultdict(list)
+        for row in self.kb.query("defined_classes"):
+            grouped[str(row["class"])].append(row)
+        out = []
+        for iri, rows in grouped.items():
+            bases = {str(r["base"]) for r in rows}
+            if len(bases) != 1 or not bases <= known or not {str(r["filler"]) for r in rows} <= known:
+                continue  # an intersection of named classes, or of classes outside the domain: not a rule on its objects
+            needs = dict.fromkeys(Requirement(str(r["property"]), str(r["inverse"]), str(r["filler"]), str(r["description"]))
+                                  for r in rows)
+            out.append(DefinedClass(iri, local_name(iri), str(rows[0]["label"]), bases.pop(), tuple(needs)))
+        return tuple(out)
 
     def classes(self, root: str, table: dict[str, QualitativeValue], recognise: bool) -> list[ObjectClass]:
         grouped: dict[str, dict[str, object]] = {}
@@ -424,6 +441,7 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
         features=tuple(features.values()), feature_sets=tuple(sets),
         qualitative_values=tuple(sorted(table.values(), key=lambda q: q.rank)),
         properties=tuple(props.values()), relation_properties=b.relation_properties(),
+        defined_classes=b.defined_classes({c.iri for c in classes}),
     )
 
 

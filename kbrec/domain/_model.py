@@ -15,6 +15,8 @@ __all__ = [
     "QualitativeValue",
     "TypicalProperty",
     "RelationProperty",
+    "Requirement",
+    "DefinedClass",
     "TypicalValue",
     "Relation",
     "ObjectClass",
@@ -76,6 +78,32 @@ class RelationProperty:
     label: str
     inverse: str | None
     symmetric: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Requirement:
+    """``property some class``, one restriction of a defined class: an object of the class's base needs an object of
+    ``class_iri`` that it stands in ``property_iri`` to (and that stands in ``inverse_iri`` to it).
+
+    ``description`` words what an object lacks without it, from the ontology's labels ("a <label> to its <side>")."""
+
+    property_iri: str
+    inverse_iri: str
+    class_iri: str
+    description: str
+
+
+@dataclass(frozen=True, slots=True)
+class DefinedClass:
+    """``iri EquivalentTo base and (property some class) and ...``: a class kbrec does not recognise, but which a
+    reasoner classifies recognised objects of ``base`` into when every requirement holds; SPARQL and the world model
+    can list the objects that miss one (closed world)."""
+
+    iri: str
+    name: str
+    label: str
+    base: str
+    requirements: tuple[Requirement, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,6 +226,11 @@ class DomainModel:
     context_neighbours : int
         Most scene-graph neighbours per object (the nearest within the context range; default 24), so that dense
         scenes cost linearly in their objects.
+    relation_properties : tuple of RelationProperty
+        The spatial relation properties, with their inverses.
+    defined_classes : tuple of DefinedClass
+        The classes the ontology defines (``owl:equivalentClass``) as a base class with required neighbours: rules
+        over recognised objects, which kbrec never recognises itself.
     """
 
     iri: str
@@ -222,6 +255,7 @@ class DomainModel:
     qualitative_values: tuple[QualitativeValue, ...]
     properties: tuple[TypicalProperty, ...]
     relation_properties: tuple[RelationProperty, ...] = field(default=())
+    defined_classes: tuple[DefinedClass, ...] = field(default=())
 
     @property
     def name(self) -> str:

@@ -40,6 +40,7 @@ def table():
     ]
     store = WorldStore()
     store.write(anchors, d, WriteContext(), support=TABLE)
+    store.add_ontology(d)  # the question reads its rule (CompletePlaceSetting's definition) from there
     return d, store
 
 
