@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.special import logsumexp
 
 __all__ = ["Design", "Layout", "Objective", "pseudo_likelihood", "unary_scores"]
 
@@ -119,9 +118,14 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
                 if len(by_src[m]):
                     a_dst[by_src[m]] = d.xp[by_src[m]] @ t[m, :, :].T + bb[m, :]
             cond = cond + src @ a_src + dst @ a_dst
-        log_z = logsumexp(cond, axis=1)
+        # log Z and the conditionals from one exp (scipy's logsumexp validates its input and exponentiates again:
+        # it was a third of the training time)
+        top = cond.max(axis=1, keepdims=True)
+        p = np.exp(cond - top)
+        total = p.sum(axis=1, keepdims=True)
+        log_z = top[:, 0] + np.log(total[:, 0])
         loss = float(np.sum(log_z - cond[np.arange(n), y])) / n
-        r = (np.exp(cond - log_z[:, None]) - onehot) / n
+        r = (p / total - onehot) / n
         grads = []
         if free != "pairwise":
             r_unary = r if d.conf is None or d.conf_mode == "log" else r * d.conf
