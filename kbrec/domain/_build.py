@@ -31,6 +31,8 @@ from kbrec.kb import KBREC_NS, KnowledgeBase, load_ontology
 __all__ = ["build_domain_model", "load_domain"]
 
 _PRIMITIVES = {KBREC_NS + "planarPatch": "planarPatch", KBREC_NS + "orientedBox": "orientedBox"}
+_SEGMENTATION_SCALE = (("voxelSize", "voxel_size"), ("planeDistance", "ransac_distance"), ("clusterDistance", "cluster_eps"))
+"""The domain's segmentation scale: its kbrec property -> the segmentation parameter it sets."""
 _HOWTO = "see README 'The ontology pattern'"
 DEFAULT_CONTACT_TOLERANCE = 0.02  # metres; a geometric tolerance, used when a domain does not state its own
 _SINGLE_CLASS_ANNOTATIONS = {"occurrence": "frequencyOfOccurrence", "repetition": "frequencyOfRepetition",
@@ -122,7 +124,8 @@ class _Builder:
         for key in ("rootClass", "defaultFeatureSet"):
             if row[key] is None:
                 self.problem(f"{where}: missing kbrec:{key}")
-        for key, minimum in (("sceneExtent", 0.0), ("contactTolerance", -1e-12)):
+        for key, minimum in (("sceneExtent", 0.0), ("contactTolerance", -1e-12), ("voxelSize", 0.0),
+                             ("planeDistance", 0.0), ("clusterDistance", 0.0)):
             if row[key] is not None and (not _is_number(row[key]) or float(row[key]) <= minimum):
                 self.problem(f"{where}: kbrec:{key} must be a positive number of metres, got {row[key]!r}")
         if row["supportClass"] is None and row["sceneExtent"] is None:
@@ -436,6 +439,8 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
                             else DEFAULT_CONTEXT_NEIGHBOURS),
         scene_extent=float(row["sceneExtent"]) if row["sceneExtent"] is not None else None,  # type: ignore[arg-type]
         contact_tolerance=float(row["contactTolerance"]) if row["contactTolerance"] is not None else DEFAULT_CONTACT_TOLERANCE,  # type: ignore[arg-type]
+        segmentation_scale=tuple((name, float(row[key])) for key, name in _SEGMENTATION_SCALE  # type: ignore[arg-type]
+                                 if row[key] is not None),
         root_class=root, support_class=support, default_feature_set=default,
         classes=tuple(sorted(classes, key=lambda c: c.iri)), typical_values=tuple(typical), relations=tuple(relations),
         features=tuple(features.values()), feature_sets=tuple(sets),

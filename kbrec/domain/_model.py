@@ -228,6 +228,10 @@ class DomainModel:
         scenes cost linearly in their objects.
     relation_properties : tuple of RelationProperty
         The spatial relation properties, with their inverses.
+    segmentation_scale : tuple of (str, float) pairs
+        What the domain says of the scale its clouds are segmented at (``kbrec:voxelSize``, ``kbrec:planeDistance``,
+        ``kbrec:clusterDistance``), as segmentation parameters (``voxel_size``, ``ransac_distance``,
+        ``cluster_eps``); what it does not say comes from the defaults of its segmentation mode.
     defined_classes : tuple of DefinedClass
         The classes the ontology defines (``owl:equivalentClass``) as a base class with required neighbours: rules
         over recognised objects, which kbrec never recognises itself.
@@ -256,6 +260,7 @@ class DomainModel:
     properties: tuple[TypicalProperty, ...]
     relation_properties: tuple[RelationProperty, ...] = field(default=())
     defined_classes: tuple[DefinedClass, ...] = field(default=())
+    segmentation_scale: tuple[tuple[str, float], ...] = field(default=())
 
     @property
     def name(self) -> str:

@@ -96,6 +96,9 @@ class KBREC(DefinedNamespace):
     contextNeighbours: URIRef
     sceneExtent: URIRef
     contactTolerance: URIRef
+    voxelSize: URIRef
+    planeDistance: URIRef
+    clusterDistance: URIRef
     hasTypicalValue: URIRef
     hasArea: URIRef
     hasCentroidHeight: URIRef

@@ -140,13 +140,13 @@ class SegmentationParams:
 
 
 _DEFAULTS: dict[str, dict[str, Any]] = {
-    # Offices: surfaces are large, so a 3 cm grid keeps a 300k-point frame to ~40k points; a 5 cm plane band
-    # because walls 4-5 m away carry 3-4 cm of depth noise.
+    # Per segmentation mode, for an ontology that does not state its scale (kbrec:voxelSize, kbrec:planeDistance,
+    # kbrec:clusterDistance on its kbrec:Domain; the shipped ontologies do, with these values).
+    # Planar patches: large surfaces, so a coarse grid; a wide plane band for walls several metres away.
     "patches": {"voxel_size": 0.03, "ransac_distance": 0.05, "cluster_eps": 0.12, "min_points": 25, "max_planes": 20},
-    # Rooms: furniture and items down to bottles; 2 cm keeps a bottle at a few dozen points, and walls several
-    # metres away need a wide plane band.
+    # Objects in rooms: furniture and items down to bottles.
     "objects": {"voxel_size": 0.02, "ransac_distance": 0.05, "cluster_eps": 0.05, "min_points": 20, "structure_area": 1.0},
-    # Table tops: cutlery is 1-2 cm high and 2 cm wide, so 4 mm points and a 5 mm plane band.
+    # Objects on a support: small items close to the sensor, a fine grid and a narrow plane band.
     "tabletop": {"voxel_size": 0.004, "ransac_distance": 0.005, "cluster_eps": 0.015, "min_points": 12,
                  "outlier_neighbours": 12, "color_threshold": 0.06},
 }
@@ -154,8 +154,9 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 
 def default_params(domain: DomainModel | None = None, mode: Mode | None = None, **overrides: Any) -> SegmentationParams:
     """The documented defaults for a domain: patches for a planar-patch domain, tabletop for a domain with a support
-    class (levelled on the support), objects otherwise; the smallest object's size and the support's height and
-    size come from the domain's typical values. ``overrides`` replace single fields."""
+    class (levelled on the support), objects otherwise; the scale (voxel size, plane and cluster distances) comes
+    from the domain's ``segmentation_scale`` where its ontology states it, the smallest object's size and the
+    support's height and size from its typical values. ``overrides`` replace single fields."""
     if mode is None:
         if domain is None:
             raise ValueError("give a domain or a mode ('patches', 'objects', 'tabletop')")
@@ -167,7 +168,7 @@ def default_params(domain: DomainModel | None = None, mode: Mode | None = None, 
             mode = "objects"
     if mode not in _DEFAULTS:
         raise ValueError(f"mode not supported: {mode!r}; use 'patches', 'objects' or 'tabletop'")
-    known = _from_domain(domain, mode) if domain is not None else {}
+    known = {**dict(domain.segmentation_scale), **_from_domain(domain, mode)} if domain is not None else {}
     return SegmentationParams(mode=mode, **{**_DEFAULTS[mode], **known}).with_overrides(**overrides)
 
 

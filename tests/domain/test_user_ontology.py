@@ -112,3 +112,32 @@ def test_user_domain_validates_clean(tmp_path: Path) -> None:
     report = validate(write_kitchen(tmp_path), reasoner="owlrl")
     assert report.conforms, report.format()
     assert report.domain is not None and report.domain.class_names == ("Counter", "Kettle", "Toaster")
+
+
+def test_the_segmentation_scale_is_the_ontologys(tmp_path: Path) -> None:
+    """A domain states the scale its clouds are segmented at on its kbrec:Domain; what it leaves out comes from its
+    segmentation mode's defaults. A bad value is a clear error naming the property."""
+    from kbrec.kb import KBREC
+    from kbrec.perception import default_params
+
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "fine").mkdir()
+    plain = default_params(load_domain(write_kitchen(tmp_path / "plain")))
+    path = write_kitchen(tmp_path / "fine")
+    g = Graph().parse(path)
+    g.add((KITCHEN.domain, KBREC.voxelSize, Literal("0.01", datatype=XSD.decimal)))
+    g.add((KITCHEN.domain, KBREC.clusterDistance, Literal("0.03", datatype=XSD.decimal)))
+    g.serialize(path, format="xml")
+    fine = load_domain(path)
+    assert dict(fine.segmentation_scale) == {"voxel_size": 0.01, "cluster_eps": 0.03}
+    params = default_params(fine)
+    assert (params.mode, params.voxel_size, params.cluster_eps) == ("objects", 0.01, 0.03)
+    assert params.ransac_distance == plain.ransac_distance  # not stated: the mode's default
+    g.set((KITCHEN.domain, KBREC.voxelSize, Literal("-0.01", datatype=XSD.decimal)))
+    g.serialize(path, format="xml")
+    with pytest.raises(Exception, match="kbrec:voxelSize must be a positive number of metres"):
+        load_domain(path)
+    from kbrec import validate
+
+    report = validate(path, reasoner="none")
+    assert not report.conforms and "kbrec:voxelSize must be one positive number of metres" in report.format()
