@@ -5,18 +5,29 @@ class, what changed since a time. Answers are :class:`Anchor` snapshots (class I
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
+from kbrec.anchoring._records import Anchor
+from kbrec.domain import DomainModel
 from kbrec.geometry import Primitives, Supports, box_gap
 from kbrec.scenes import SceneBatch
 
-if TYPE_CHECKING:
-    from kbrec.anchoring._records import Anchor
-    from kbrec.anchoring._world import World
+__all__ = ["Change", "WorldView", "anchors_to_batch", "class_probability", "objects_of", "related", "nearest"]
 
-__all__ = ["Change", "anchors_to_batch", "class_probability", "objects_of", "related", "nearest"]
+
+class WorldView(Protocol):
+    """What the planner's questions read of a world model (:class:`kbrec.World` is one): its anchors, its domain
+    and classes, and its fused support."""
+
+    domain: DomainModel
+    class_names: tuple[str, ...]
+
+    @property
+    def support(self) -> Supports: ...
+
+    def anchors(self) -> list[Anchor]: ...
 
 
 @dataclass(frozen=True)
@@ -29,14 +40,14 @@ class Change:
     timestamp: float
 
 
-def class_probability(world: World, anchor: Anchor, class_name_or_iri: str) -> float:
+def class_probability(world: WorldView, anchor: Anchor, class_name_or_iri: str) -> float:
     """Probability that the anchor is of the class: the sum over the recognised classes below it (itself included)."""
     target = world.domain.resolve_class(class_name_or_iri).iri
     return float(sum(p for name, p in anchor.distribution.items()
                      if target in world.domain.ancestors(world.domain.resolve_class(name).iri)))
 
 
-def objects_of(world: World, class_name_or_iri: str, min_probability: float = 0.0) -> list[tuple[Anchor, float]]:
+def objects_of(world: WorldView, class_name_or_iri: str, min_probability: float = 0.0) -> list[tuple[Anchor, float]]:
     """Anchors that are of the class (or a subclass) with at least ``min_probability``, most probable first."""
     out = [(a, class_probability(world, a, class_name_or_iri)) for a in world.anchors()]
     out = [(a, p) for a, p in out if p >= min_probability and p > 0]
@@ -53,7 +64,7 @@ def anchors_to_batch(anchors: list[Anchor], class_names: tuple[str, ...], suppor
                                 class_names=tuple(class_names))
 
 
-def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
+def related(world: WorldView, anchor_id: str, relation: str) -> list[Anchor]:
     """Anchors standing in ``relation`` to the given one: "on" (what is on it), "under" (what is under it), "near",
     "left" / "right" / "behind" / "front" (of it), with the geometry the synthetic scenes use."""
     from kbrec.synth import RELATION_KINDS, relation_holds
@@ -76,7 +87,7 @@ def related(world: World, anchor_id: str, relation: str) -> list[Anchor]:
     return [anchors[i] for i in others[holds]]
 
 
-def nearest(world: World, class_name_or_iri: str, point: tuple[float, float, float], *,
+def nearest(world: WorldView, class_name_or_iri: str, point: tuple[float, float, float], *,
             min_probability: float = 0.5) -> tuple[Anchor, float] | None:
     """The anchor of the class (at least ``min_probability``) whose centroid is nearest ``point``, and the distance."""
     best = None
