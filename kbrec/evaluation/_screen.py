@@ -29,8 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import logsumexp
 
-from kbrec.features import FeatureExtractor
-from kbrec.features._shaping import log_shaped
+from kbrec.features import FeatureExtractor, log_shaped
 from kbrec.scenes import SceneBatch
 
 __all__ = ["FeatureScreen", "MIN_OBJECTS", "mask_measured", "screen_measured"]

@@ -4,5 +4,7 @@ from kbrec.features import _computations  # noqa: F401  (registers the computati
 from kbrec.features._edges import context_edges
 from kbrec.features._extract import FeatureExtractor, GraphFeatures, unary_values
 from kbrec.features._registry import PAIRWISE, UNARY, FeatureContext
+from kbrec.features._shaping import log_shaped
 
-__all__ = ["FeatureContext", "FeatureExtractor", "GraphFeatures", "PAIRWISE", "UNARY", "context_edges", "unary_values"]
+__all__ = ["FeatureContext", "FeatureExtractor", "GraphFeatures", "PAIRWISE", "UNARY", "context_edges", "log_shaped",
+           "unary_values"]
