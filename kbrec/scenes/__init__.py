@@ -3,21 +3,9 @@
 from kbrec.scenes._batch import SceneBatch
 from kbrec.scenes._feature_map import FeatureMap, load_feature_map
 from kbrec.scenes._summary import summarise_scene_file
-from kbrec.scenes._io import (
-    COORDINATE_LIMIT,
-    FORMAT,
-    VERSION,
-    ReadReport,
-    SceneFileError,
-    iter_scene_batches,
-    make_header,
-    read_header,
-    read_scenes,
-    scene_dicts,
-    schema,
-    write_scene_dicts,
-    write_scenes,
-)
+from kbrec.scenes._check import COORDINATE_LIMIT, FORMAT, VERSION, schema
+from kbrec.scenes._read import ReadReport, SceneFileError, iter_scene_batches, read_header, read_scenes
+from kbrec.scenes._write import make_header, scene_dicts, write_scene_dicts, write_scenes
 
 __all__ = [
     "COORDINATE_LIMIT",

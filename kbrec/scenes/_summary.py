@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from kbrec.scenes._io import ReadReport, iter_scene_batches
+from kbrec.scenes._read import ReadReport, iter_scene_batches
 
 __all__ = ["summarise_scene_file"]
 

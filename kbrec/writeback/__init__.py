@@ -8,7 +8,9 @@ from kbrec.writeback._journal import StoreDamagedError
 from kbrec.writeback._mirror import StoreMirror
 from kbrec.writeback._sparql import (SparqlStore, StoreResponseError, StoreUnavailableError, StoreWarning,
                                     oxigraph_executable)
-from kbrec.writeback._store import SHACL_LIMIT, StoreBackend, WorldStore, WriteBackError, WriteReport, check_anchors
+from kbrec.writeback._constraints import check_anchors
+from kbrec.writeback._embedded import WorldStore
+from kbrec.writeback._store import SHACL_LIMIT, StoreBackend, WriteBackError, WriteReport
 from kbrec.writeback._triples import (RELATION_PROPERTIES, WORLD_BASE, WriteContext, anchor_iri, anchor_ntriples,
                                      support_iri)
 

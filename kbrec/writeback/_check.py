@@ -12,7 +12,7 @@ from kbrec._errors import KbrecError
 from kbrec.kb import KBREC
 from kbrec.writeback._journal import (JournalScan, StoreDamagedError, apply_record, load_snapshot, newest_generation,
                                       scan_journal, write_fresh)
-from kbrec.writeback._store import lock_folder
+from kbrec.writeback._embedded import lock_folder
 
 __all__ = ["RecoveryReport", "StoreCheck", "check_store", "recover_store"]
 

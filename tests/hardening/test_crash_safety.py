@@ -160,7 +160,7 @@ def test_every_model_and_scene_writer_goes_through_atomic_write(tmp_path: Path, 
     """Each writer the kill test covers calls atomic_write (so the kill test's guarantee holds for every one of them)."""
     import kbrec._atomic
     import kbrec.recognizers.model_file as model_io
-    import kbrec.scenes._io as scene_io
+    import kbrec.scenes._write as scene_io
 
     calls: list[Path] = []
     real = kbrec._atomic.atomic_write
