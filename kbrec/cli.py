@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -269,6 +270,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _UntilReaderLeaves:
+    """Standard output that, once its reader has gone (``kbrec recognize ... | head``), discards the rest instead of
+    raising BrokenPipeError: the command still finishes its work, so a store write after the printed results is
+    not lost, and no traceback follows the output."""
+
+    def __init__(self, stream: object) -> None:
+        self._stream = stream
+        self._gone = False
+
+    def write(self, text: str) -> int:
+        if not self._gone:
+            try:
+                return self._stream.write(text)  # type: ignore[attr-defined, no-any-return]
+            except BrokenPipeError:
+                self._leave()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._gone:
+            try:
+                self._stream.flush()  # type: ignore[attr-defined]
+            except BrokenPipeError:
+                self._leave()
+
+    def _leave(self) -> None:
+        self._gone = True
+        try:  # the interpreter's own flush at exit then writes to nowhere instead of the closed pipe
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())  # type: ignore[attr-defined]
+        except (AttributeError, OSError, ValueError):
+            pass
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``kbrec`` console script; returns the exit code."""
     parser = build_parser()
@@ -276,14 +312,19 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT
-    with warnings.catch_warnings(record=True) as caught:  # shown as one line each, without source lines
-        warnings.simplefilter("default")
-        try:
-            code = int(args.func(args))
-        except (KbrecError, ValueError) as exc:  # bad input: one line that names the file, the thing and the fix
-            print(f"kbrec {args.command}: {exc}", file=sys.stderr)
-            code = EXIT_BAD_INPUT
-    _print_warnings(args.command, caught)
+    stdout, sys.stdout = sys.stdout, _UntilReaderLeaves(sys.stdout)  # type: ignore[assignment]
+    try:
+        with warnings.catch_warnings(record=True) as caught:  # shown as one line each, without source lines
+            warnings.simplefilter("default")
+            try:
+                code = int(args.func(args))
+            except (KbrecError, ValueError) as exc:  # bad input: one line that names the file, the thing and the fix
+                print(f"kbrec {args.command}: {exc}", file=sys.stderr)
+                code = EXIT_BAD_INPUT
+        _print_warnings(args.command, caught)
+    finally:
+        sys.stdout.flush()
+        sys.stdout = stdout
     return code
 
 

@@ -144,3 +144,18 @@ def test_eval_and_cv(tmp_path, capsys) -> None:
     assert "micro precision/recall" in capsys.readouterr().out
     assert main(["eval", str(model), "--scenes", str(tmp_path / "none.jsonl")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_reader_that_leaves_early_gets_no_traceback(tmp_path) -> None:
+    """``kbrec domain home --json | head -c 10``: the command finishes quietly when its reader closes the pipe."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from kbrec.cli import main; sys.exit(main())",
+                             "domain", "home", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.read(10).startswith(b"{")
+    proc.stdout.close()  # the reader leaves with ~88 kB still to come, more than a pipe buffers
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err
