@@ -81,20 +81,13 @@ class Recognition:
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
         """Scene-file dictionaries whose objects also carry ``probabilities`` (class name -> probability)."""
         offset = 0
-        polygons = self.segmentation.polygons if self.segmentation is not None else ()
-        truncated = self.segmentation.truncated if self.segmentation is not None else ()
-        undersized = self.segmentation.undersized if self.segmentation is not None else ()
         for scene in scene_dicts(self.scene):
             for obj in scene["objects"]:
                 obj["probabilities"] = {c: round(float(p), 6) for c, p in zip(self.class_names, self.probabilities[offset])}
                 if self.scene.labels[offset] < 0:
                     obj["unknown"] = {"closest": [{"class": c, "atypicality": round(a, 3)} for c, a in self.closest(offset)]}
-                if offset < len(truncated) and truncated[offset]:
-                    obj["truncated"] = True
-                if offset < len(undersized) and undersized[offset]:
-                    obj["undersized"] = True
-                if offset < len(polygons) and polygons[offset] is not None and obj["geometry"]["type"] == "patch":
-                    obj["geometry"]["polygon"] = np.round(polygons[offset], 6).tolist()
+                if self.segmentation is not None:
+                    self.segmentation.annotate(offset, obj)
                 offset += 1
             yield scene
 

@@ -83,14 +83,20 @@ class Segmentation:
         segments cut by the image border and ``"undersized": true`` on those smaller than the domain's smallest
         object."""
         for scene in scene_dicts(self.scene):
-            for i, (obj, poly) in enumerate(zip(scene["objects"], self.polygons)):
-                if poly is not None and obj["geometry"]["type"] == "patch":
-                    obj["geometry"]["polygon"] = np.round(poly, 6).tolist()
-                if i < len(self.truncated) and self.truncated[i]:
-                    obj["truncated"] = True
-                if i < len(self.undersized) and self.undersized[i]:
-                    obj["undersized"] = True
+            for i, obj in enumerate(scene["objects"]):
+                self.annotate(i, obj)
             yield scene
+
+    def annotate(self, i: int, obj: dict[str, Any]) -> None:
+        """Add what segmentation knows of segment ``i`` to its scene-file object: the patch's polygon, and
+        ``"truncated"`` / ``"undersized"`` where they hold."""
+        poly = self.polygons[i] if i < len(self.polygons) else None
+        if poly is not None and obj["geometry"]["type"] == "patch":
+            obj["geometry"]["polygon"] = np.round(poly, 6).tolist()
+        if i < len(self.truncated) and self.truncated[i]:
+            obj["truncated"] = True
+        if i < len(self.undersized) and self.undersized[i]:
+            obj["undersized"] = True
 
     @property
     def n_segments(self) -> int:
