@@ -55,15 +55,8 @@ T0, STEP = 1_700_000_000_000_000_000, 1_000_000_000 // 15
 
 def organised(frame) -> tuple[np.ndarray, np.ndarray]:
     """A rendered frame as the camera delivers it: a point per pixel in the optical frame, NaN where nothing was hit."""
-    cam = frame.camera
-    c = cam.to_camera(frame.cloud.points)
-    k = cam.intrinsics()
-    u = np.clip(np.round(k[0, 0] * c[:, 0] / c[:, 2] + k[0, 2]).astype(int), 0, cam.width - 1)
-    v = np.clip(np.round(k[1, 1] * c[:, 1] / c[:, 2] + k[1, 2]).astype(int), 0, cam.height - 1)
-    points = np.full((cam.height * cam.width, 3), np.nan)
-    colors = np.zeros_like(points)
-    points[v * cam.width + u], colors[v * cam.width + u] = c, frame.cloud.colors
-    return points, colors
+    cloud = frame.organised()
+    return frame.camera.to_camera(cloud.points), cloud.colors
 
 
 def tf(parent: str, child: str, matrix: np.ndarray, stamp: int):

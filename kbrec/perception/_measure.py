@@ -13,7 +13,7 @@ from kbrec.perception._cloud import Cloud
 from kbrec.perception._params import SegmentationParams
 from kbrec.perception._prepare import ransac_plane
 
-__all__ = ["MEASUREMENTS", "planarity", "hue_variation", "hue"]
+__all__ = ["MEASUREMENTS", "planarity", "hue_variation", "hue", "hue_or_grey", "similar_hue"]
 
 
 def planarity(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams) -> float:
@@ -27,10 +27,27 @@ def planarity(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams)
 def hue(rgb: NDArray[np.float64]) -> NDArray[np.float64]:
     """Hue of RGB colours in [0, 1) (fraction of the hue circle)."""
     r, g, b = rgb[:, 0], rgb[:, 1], rgb[:, 2]
-    mx, mn = rgb.max(axis=1), rgb.min(axis=1)
+    mx, mn = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)  # column-wise: fast on (n, 3)
     delta = np.where(mx > mn, mx - mn, 1.0)
     h = np.where(mx == r, (g - b) / delta, np.where(mx == g, 2.0 + (b - r) / delta, 4.0 + (r - g) / delta))
     return np.mod(h / 6.0, 1.0)
+
+
+def hue_or_grey(rgb: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Hue of RGB colours in [0, 1), NaN for grey ones (too little saturation to have a hue): what
+    :func:`similar_hue` compares."""
+    r, g, b = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    grey = np.maximum(np.maximum(r, g), b) - np.minimum(np.minimum(r, g), b) < 0.08
+    return np.where(grey, np.nan, hue(rgb))
+
+
+def similar_hue(hues: NDArray[np.float64], first: NDArray[np.intp], second: NDArray[np.intp],
+                threshold: float) -> NDArray[np.bool_]:
+    """Which pairs of points (``first[i]``, ``second[i]``) may join one segment by colour: hues (of
+    :func:`hue_or_grey`) closer than ``threshold`` round the hue circle, or either point grey."""
+    dh = np.abs(hues[first] - hues[second])
+    with np.errstate(invalid="ignore"):
+        return ~(np.minimum(dh, 1.0 - dh) >= threshold)  # NaN (a grey point) compares False: similar
 
 
 def hue_variation(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams) -> float:

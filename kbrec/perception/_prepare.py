@@ -49,6 +49,10 @@ class PreparedCloud:
     edge : ndarray of shape (m, 3) or None
         For an organised cloud, the world points of the image's border (each row's and column's outermost valid
         pixels): a segment touching them is cut by the field of view.
+    pixel : ndarray of int, shape (len(full),) or None
+        For an organised cloud, the pixel (row-major) of each point of ``full``: which points are image neighbours.
+    width : int
+        The organised cloud's image width (0 for an unorganised one).
     """
 
     cloud: Cloud
@@ -58,6 +62,8 @@ class PreparedCloud:
     notes: tuple[str, ...]
     sensor: Array | None = None
     edge: Array | None = None
+    pixel: NDArray[np.intp] | None = None
+    width: int = 0
 
     @property
     def floor(self) -> tuple[Array, float] | None:
@@ -325,23 +331,26 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     src = cloud.source
     notes: list[str] = []
     edge = _image_edge(cloud)
+    width = 0 if cloud.grid is None else cloud.grid[1]
     cloud = _checked(cloud)
     pts = cloud.points
+    pixel = np.arange(len(pts)) if width else None
     if len(cloud) == 0:
         raise CloudError(f"{src}: the point cloud is empty; nothing to segment")
-    finite = np.isfinite(pts).all(axis=1)
+    finite = _finite_rows(pts)
     if cloud.colors is not None:
-        finite &= np.isfinite(cloud.colors).all(axis=1)
+        finite &= _finite_rows(cloud.colors)
     if not finite.any():
         raise CloudError(f"{src}: all {len(pts)} points are NaN or infinite; check the sensor driver's invalid-depth value")
     if not finite.all():
         notes.append(f"dropped {int((~finite).sum())} of {len(pts)} points with NaN or infinite coordinates")
         cloud = cloud.take(finite)
-        pts = pts[finite]
+        pts = cloud.points
+        pixel = None if pixel is None else pixel[finite]
     if params.scale != 1.0:
         pts = pts * params.scale
         edge = None if edge is None else edge * params.scale
-    lo, hi = np.percentile(pts, [1, 99], axis=0)
+    lo, hi = np.percentile(pts[::max(1, len(pts) // 50_000)], [1, 99], axis=0)  # a regular sample tells the range
     span = float(np.max(hi - lo))
     if span > 200.0:
         raise CloudError(f"{src}: the cloud spans {span:.0f} units, implausible for a robot's view in metres. In "
@@ -350,10 +359,12 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     if span < 0.02:
         raise CloudError(f"{src}: the cloud spans only {span:.4f} units; if it is in metres it is too small to segment, "
                          "otherwise give its scale (--scale)")
-    stray = ((pts < lo - _STRAY) | (pts > hi + _STRAY)).any(axis=1)
-    if stray.any():  # a few wild returns (beyond the 1-99 % range): no view reaches them, and voxel grids overflow
+    beyond = any(pts[:, k].min() < lo[k] - _STRAY or pts[:, k].max() > hi[k] + _STRAY for k in range(3))
+    stray = ((pts < lo - _STRAY) | (pts > hi + _STRAY)).any(axis=1) if beyond else None
+    if stray is not None:  # a few wild returns (beyond the 1-99 % range): no view reaches them, and voxel grids overflow
         notes.append(f"dropped {int(stray.sum())} of {len(pts)} points more than {_STRAY:.0f} m beyond the rest of the cloud")
         cloud, pts = cloud.take(~stray), pts[~stray]
+        pixel = None if pixel is None else pixel[~stray]
     rng = check_random_state(random_state)
     if len(pts) > params.max_points:
         keep = np.sort(rng.choice(len(pts), params.max_points, replace=False))
@@ -361,6 +372,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         warnings.warn(CloudWarning(msg), stacklevel=3)
         notes.append(msg)
         cloud, pts = cloud.take(keep), pts[keep]
+        pixel = None if pixel is None else pixel[keep]
     cloud = Cloud(pts, cloud.colors, cloud.truth, src)
     if voxel_size is None:
         down = voxel_down_sample(cloud, params.voxel_size, params.outlier_neighbours, params.outlier_std)
@@ -393,7 +405,14 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         sensor = t[:3, 3].copy()  # the input origin, where a camera-frame cloud's sensor is
     full = Cloud(pts, cloud.colors, cloud.truth, src)
     edge = None if edge is None else apply_transform(edge, t)
-    return PreparedCloud(Cloud(points, colors, truth, src), full, t, reference, tuple(notes), sensor, edge)
+    return PreparedCloud(Cloud(points, colors, truth, src), full, t, reference, tuple(notes), sensor, edge, pixel, width)
+
+
+def _finite_rows(values: Array) -> NDArray[np.bool_]:
+    """Rows of an (n, 3) array with all three numbers finite (the sum of columns: much faster than a reduction
+    along rows, and NaN or infinite wherever one of them is)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.isfinite(values[:, 0] + values[:, 1] + values[:, 2])
 
 
 def _image_edge(cloud: Cloud) -> Array | None:
@@ -401,7 +420,7 @@ def _image_edge(cloud: Cloud) -> Array | None:
     if cloud.grid is None:
         return None
     image = np.asarray(cloud.points, dtype=np.float64).reshape(*cloud.grid, 3)
-    valid = np.isfinite(image).all(axis=2)
+    valid = _finite_rows(image.reshape(-1, 3)).reshape(cloud.grid)
     picked = []
     for mask, axis in ((valid, 1), (valid.T, 1)):
         rows = np.flatnonzero(mask.any(axis=axis))

@@ -10,7 +10,7 @@ the distance like a structured-light sensor's (Nguyen et al. 2012: 1.2 mm + 1.9 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
@@ -139,11 +139,29 @@ class RenderedFrame:
     camera : Camera
     visible_points : ndarray of int, shape (n_objects,)
         How many returns each of the scene's objects gave.
+    pixel : ndarray of int, shape (len(cloud),)
+        The pixel (row-major) each point was seen at.
     """
 
     cloud: Cloud
     camera: Camera
     visible_points: NDArray[np.int64]
+    pixel: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def organised(self) -> Cloud:
+        """The frame as a depth camera delivers it: one point per pixel, row by row, NaN (colour 0, truth -1) where
+        the ray hit nothing; in the world frame like ``cloud``."""
+        cam, cloud = self.camera, self.cloud
+        n = cam.width * cam.height
+        points = np.full((n, 3), np.nan)
+        points[self.pixel] = cloud.points
+        colors = None if cloud.colors is None else np.zeros((n, 3))
+        if colors is not None:
+            colors[self.pixel] = cloud.colors
+        truth = None if cloud.truth is None else np.full(n, -1, np.int64)
+        if truth is not None:
+            truth[self.pixel] = cloud.truth
+        return Cloud(points, colors, truth, cloud.source, (cam.height, cam.width))
 
 
 def _hsv_to_rgb(h: Array, s: Array, v: Array) -> Array:
@@ -213,6 +231,7 @@ def render_scene(batch: SceneBatch, domain: DomainModel, camera: Camera | None =
     t = hit["t_hit"].numpy().astype(np.float64)
     gid = hit["geometry_ids"].numpy().astype(np.int64)
     ok = np.isfinite(t) & (t <= camera.max_range)
+    pixel = np.flatnonzero(ok)
     t, gid, d = t[ok], gid[ok], directions[ok]
     normals = hit["primitive_normals"].numpy()[ok].astype(np.float64)
     lookup = np.full(max(owner) + 1 if owner else 1, -1, dtype=np.int64)
@@ -227,7 +246,7 @@ def render_scene(batch: SceneBatch, domain: DomainModel, camera: Camera | None =
     if colors:
         rgb = _colours(batch, domain, scene, truth, normals, d, rng)
     visible = np.bincount(truth[truth >= 0], minlength=hi - lo).astype(np.int64)
-    return RenderedFrame(Cloud(points, rgb, truth, f"rendered:{batch.scene_ids[scene]}"), camera, visible)
+    return RenderedFrame(Cloud(points, rgb, truth, f"rendered:{batch.scene_ids[scene]}"), camera, visible, pixel)
 
 
 def _colours(batch: SceneBatch, domain: DomainModel, scene: int, truth: NDArray[np.int64], normals: Array,

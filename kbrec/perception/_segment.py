@@ -25,8 +25,9 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from kbrec._random import RandomState, check_random_state
 from kbrec.geometry import Primitives, Supports, rotation_z
 from kbrec.perception._cloud import Cloud, CloudError
-from kbrec.perception._measure import MEASUREMENTS, hue
+from kbrec.perception._measure import MEASUREMENTS, hue_or_grey, similar_hue
 from kbrec.perception._noise import depth_sigma
+from kbrec.perception._organised import image_clusters, voxel_by_label
 from kbrec.perception._params import SegmentationParams
 from kbrec.perception._prepare import PreparedCloud, ReferencePlane, fit_plane, prepare, ransac_plane, voxel_down_sample
 from kbrec.scenes import SceneBatch, scene_dicts
@@ -250,12 +251,7 @@ def _clusters(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams)
     pts = cloud.points[index]
     pairs = cKDTree(pts).query_pairs(params.cluster_eps, output_type="ndarray")
     if params.color_threshold > 0 and cloud.colors is not None and len(pairs):
-        rgb = cloud.colors[index]
-        h = hue(rgb)
-        grey = (rgb.max(axis=1) - rgb.min(axis=1)) < 0.08
-        dh = np.abs(h[pairs[:, 0]] - h[pairs[:, 1]])
-        dh = np.minimum(dh, 1.0 - dh)
-        pairs = pairs[(dh < params.color_threshold) | grey[pairs[:, 0]] | grey[pairs[:, 1]]]
+        pairs = pairs[similar_hue(hue_or_grey(cloud.colors[index]), pairs[:, 0], pairs[:, 1], params.color_threshold)]
     n = len(pts)
     graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else coo_matrix((n, n))
     _, labels = connected_components(graph, directed=False)
@@ -293,6 +289,7 @@ class _Support:
         return points @ self.normal + self.offset
 
 
+_PLANE_SAMPLE = 20_000  # points a plane is refitted on: a regular sample of more adds nothing to its fit
 _HORIZONTAL = float(np.cos(np.radians(10)))  # |n_z| of a plane within 10 degrees of horizontal
 
 
@@ -398,19 +395,30 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
     full = prepared.full
     h = table.above(full.points)
-    near = (h > -2 * table_params.ransac_distance) & (h < 0.5)
-    near[near] = _inside(full.points[near, :2], table.polygon, margin=params.cluster_eps)
-    band = near & (np.abs(h) < 2 * table_params.ransac_distance)
-    if band.sum() >= 10:  # refine the top's plane on the full-resolution points
+    band = np.flatnonzero(np.abs(h) < 2 * table_params.ransac_distance)
+    band = band[::max(1, len(band) // _PLANE_SAMPLE)]
+    band = band[_inside(full.points[band, :2], table.polygon, margin=params.cluster_eps)]
+    if len(band) >= 10:  # refine the top's plane on the full-resolution points
         n, d = fit_plane(full.points[band])
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(full.points[band, 2])), table.polygon, table.index, n, d)
         h = table.above(full.points)
-    above = near & (h > params.ransac_distance) & (h < 0.5)
-    fine = voxel_down_sample(full.take(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
-        if above.any() else Cloud(np.zeros((0, 3)), None, None, full.source)
+    above = np.flatnonzero((h > params.ransac_distance) & (h < 0.5))
+    above = above[_inside(full.points[above, :2], table.polygon, margin=params.cluster_eps)]
+    if prepared.pixel is not None:  # an organised cloud: neighbours along the image
+        labels = image_clusters(full.points[above], prepared.pixel[above], prepared.width, eps=params.cluster_eps,
+                                colors=None if full.colors is None else full.colors[above],
+                                color_threshold=params.color_threshold)
+        fine, labels = voxel_by_label(full.take(above), labels, params.voxel_size)
+        sizes = np.bincount(labels) if len(labels) else np.zeros(0, np.int64)
+        order = np.argsort(labels, kind="stable")
+        clusters = [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]
+    else:
+        fine = voxel_down_sample(full.take(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
+            if len(above) else Cloud(np.zeros((0, 3)), None, None, full.source)
+        clusters = _clusters(fine, np.arange(len(fine)), params)
     parts = _Parts.empty()
-    for cluster in _clusters(fine, np.arange(len(fine)), params):
+    for cluster in clusters:
         centre, axes, ext = _upright_box(fine.points[cluster], table.height)
         parts.add(centre, axes, ext, cluster)
     centre = np.array([*table.polygon.mean(axis=0), table.height])

@@ -104,12 +104,14 @@ def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: Segmentation
     too few points) gives no detections and says why in the notes.
     """
     k = len(domain.class_names)
-    valid = cloud.valid
-    points = cloud.points[valid]
-    colors = None if cloud.colors is None else cloud.colors[valid]
+    points = cloud.points[cloud.valid]
     start = time.perf_counter()
+    if cloud.organised:  # the pixel grid, holes and all: segmentation clusters along it
+        given = Cloud(cloud.points, cloud.colors, None, source, cloud.shape)
+    else:
+        given = Cloud(points, None if cloud.colors is None else cloud.colors[cloud.valid], None, source)
     try:
-        seg = segment(Cloud(points, colors, None, source), params, transform=transform,
+        seg = segment(given, params, transform=transform,
                       measured=measured_quantities(domain), scene_id=source, class_names=domain.class_names)
     except CloudError as exc:
         camera = blind_camera() if transform is None else sensor_camera(transform, points, cloud.shape)

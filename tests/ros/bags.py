@@ -48,19 +48,8 @@ def camera_pose(camera: Camera) -> np.ndarray:
 def organised(frame: RenderedFrame) -> tuple[np.ndarray, np.ndarray | None]:
     """A rendered frame as its camera delivers it: one point per pixel (NaN where the ray hit nothing), in the
     optical frame, row by row; and the colours (0 in the holes)."""
-    cam = frame.camera
-    c = cam.to_camera(frame.cloud.points)
-    k = cam.intrinsics()
-    u = np.clip(np.round(k[0, 0] * c[:, 0] / c[:, 2] + k[0, 2]).astype(int), 0, cam.width - 1)
-    v = np.clip(np.round(k[1, 1] * c[:, 1] / c[:, 2] + k[1, 2]).astype(int), 0, cam.height - 1)
-    pixel = v * cam.width + u
-    points = np.full((cam.width * cam.height, 3), np.nan)
-    points[pixel] = c
-    colors = None
-    if frame.cloud.colors is not None:
-        colors = np.zeros_like(points)
-        colors[pixel] = frame.cloud.colors
-    return points, colors
+    cloud = frame.organised()
+    return frame.camera.to_camera(cloud.points), cloud.colors
 
 
 def cloud_message(frame: RenderedFrame, stamp: int, *, colors: bool = True) -> Any:

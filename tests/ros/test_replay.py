@@ -231,11 +231,11 @@ def check_boxes_near_truth(anchors_xyz: np.ndarray, batch, views) -> None:
 
 
 def check_first_frame_as_segmented_directly(first, tabletop, view) -> None:
-    """After the first frame the anchors are the segments of that frame as kbrec segments it in the world frame
-    without any bag: the organised camera-frame cloud, float32, and the tf chain lose nothing that matters."""
+    """After the first frame the anchors are the segments of that frame as kbrec segments the same organised
+    cloud in the world frame without any bag: the camera frame, float32 and the tf chain lose nothing that matters."""
     from kbrec.perception import default_params, segment
 
-    seg = segment(view.cloud, default_params(tabletop), transform=np.eye(4))
+    seg = segment(view.organised(), default_params(tabletop), transform=np.eye(4))
     direct = seg.scene.primitives.centroid
     got = centres(first)
     assert abs(len(got) - len(direct)) <= 1

@@ -1,0 +1,101 @@
+"""Euclidean clustering of an organised cloud (one point per pixel of a depth camera) along its image grid.
+
+An unorganised cloud has to find each point's neighbours within the cluster distance in space (a k-d tree's pair
+search: tens of pairs per point when the distance is a few grid cells, the bulk of a frame's segmentation). A depth
+camera's image already says which points are neighbours: the four pixels around each. Clusters are the connected
+components of the points whose image neighbours are closer than the cluster distance in space (and of similar hue,
+with colours), as in the organised connected-component segmentation of depth images (Trevor et al., "Efficient
+organized point cloud segmentation with connected components", 2013). To keep the unorganised clustering's meaning,
+points at the border of their image component (at a hole, a depth jump or the edge of the mask) are also joined to
+any point within the cluster distance in space, so that an object seen through a hole, or two objects closer than the
+distance, come out as the unorganised clustering would have them.
+
+Then each cluster's points are down-sampled on the segmentation's voxel grid, cluster by cluster, so that what is
+measured of a segment is what the unorganised path measures: voxel-averaged points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from kbrec.perception._cloud import Cloud
+from kbrec.perception._measure import hue_or_grey, similar_hue
+
+__all__ = ["image_clusters", "voxel_by_label"]
+
+Array = NDArray[np.float64]
+
+
+def _image_edges(pixel: NDArray[np.intp], width: int) -> NDArray[np.intp]:
+    """Pairs (i, j) of points that are right or lower neighbours in the image; ``pixel`` is each point's row-major
+    pixel index."""
+    rows, cols = np.divmod(pixel, width)
+    r0, c0 = rows.min(), cols.min()
+    h, w = rows.max() - r0 + 1, cols.max() - c0 + 1
+    image = np.full((h, w), -1, dtype=np.intp)  # only the bounding box of the points: a table's objects are small
+    image[rows - r0, cols - c0] = np.arange(len(pixel))
+    pairs = []
+    for a, b in ((image[:, :-1], image[:, 1:]), (image[:-1, :], image[1:, :])):
+        both = (a >= 0) & (b >= 0)
+        pairs.append(np.stack([a[both], b[both]], axis=1))
+    return np.concatenate(pairs)
+
+
+def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: float,
+                   colors: Array | None = None, color_threshold: float = 0.0) -> NDArray[np.int64]:
+    """Cluster label (0, 1, ...) of each point of an organised cloud.
+
+    Parameters
+    ----------
+    points : ndarray of shape (n, 3)
+    pixel : ndarray of int, shape (n,)
+        Each point's pixel in the image, row-major (row * width + column); a point per pixel at most.
+    width : int
+        The image's width.
+    eps : float
+        Points closer than this join (image neighbours, and border points to any point).
+    colors, color_threshold
+        With colours and a threshold above 0, joined points must also have similar hues (or be grey).
+    """
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    pairs = _image_edges(np.asarray(pixel, np.intp), width)
+    gap = points[pairs[:, 0]] - points[pairs[:, 1]]
+    keep = np.einsum("ij,ij->i", gap, gap) < eps * eps
+    hues = hue_or_grey(colors) if colors is not None and color_threshold > 0 else None
+    if hues is not None:
+        keep &= similar_hue(hues, pairs[:, 0], pairs[:, 1], color_threshold)
+    pairs = pairs[keep]
+    border = np.flatnonzero(np.bincount(pairs.ravel(), minlength=n) < 4)  # fewer than four joined neighbours
+    if len(border) > 1:
+        near = border[cKDTree(points[border]).query_pairs(eps, output_type="ndarray")]
+        if hues is not None and len(near):
+            near = near[similar_hue(hues, near[:, 0], near[:, 1], color_threshold)]
+        pairs = np.concatenate([pairs, near])
+    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
+
+
+def voxel_by_label(cloud: Cloud, labels: NDArray[np.int64], voxel_size: float) -> tuple[Cloud, NDArray[np.int64]]:
+    """Down-sample each label's points on a grid of ``voxel_size`` (points and colours averaged per voxel, the
+    ground truth of the voxel's first point): the down-sampled cloud and each of its points' label."""
+    if len(cloud) == 0:
+        return cloud.take(np.zeros(0, np.intp)), np.zeros(0, np.int64)
+    cell = np.floor(cloud.points / voxel_size).astype(np.int64)
+    cell -= cell.min(axis=0)
+    span = cell.max(axis=0) + 1
+    key = ((labels * span[0] + cell[:, 0]) * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    _, first, inverse, counts = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
+
+    def mean(values: Array) -> Array:
+        return np.stack([np.bincount(inverse, values[:, k], len(counts)) for k in range(3)], axis=1) / counts[:, None]
+
+    colors = None if cloud.colors is None else mean(cloud.colors)
+    truth = None if cloud.truth is None else cloud.truth[first]
+    return Cloud(mean(cloud.points), colors, truth, cloud.source), labels[first]
