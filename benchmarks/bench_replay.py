@@ -8,9 +8,11 @@ map from tf, segmentation, optionally the local point recogniser, anchoring and 
 Detection3DArray and MarkerArray, median of --repeats runs per configuration:
 
 1. clouds, CRF only, sqlite3 in and out;
-2. clouds, CRF + point recogniser confidences (the full system), sqlite3;
-3. the same in MCAP;
-4. a detector's Detection3DArray of the same table instead of clouds (the world model and the bag I/O alone).
+2. the peer, in the same run: the same clouds without their pixel grid (height 1, the holes left out, as some
+   drivers send them), so segmentation clusters with a k-d tree instead of along the image;
+3. clouds, CRF + point recogniser confidences (the full system), sqlite3;
+4. the same in MCAP;
+5. a detector's Detection3DArray of the same table instead of clouds (the world model and the bag I/O alone).
 
 Each line gives frames/s and where the time goes per frame: decoding (reading the bag, CDR, PointCloud2 to
 arrays), segmentation, local recognition, world model (anchoring + CRF), writing (the output messages).
@@ -95,9 +97,9 @@ def write_bags(folder: Path, domain, n_frames: int) -> tuple[dict[str, Path], Pa
     render_s = time.perf_counter() - start
     store = typestore()
     bags = {}
-    for storage in STORAGES:
+    for storage in (*STORAGES, "unorganised"):
         path = folder / f"robot-{storage}"
-        with Writer(path, version=8, storage_plugin=STORAGES[storage]) as w:
+        with Writer(path, version=8, storage_plugin=STORAGES.get(storage, STORAGES["sqlite3"])) as w:
             c_tf = w.add_connection("/tf", TF_MESSAGE, typestore=store)
             c_cloud = w.add_connection("/camera/depth/points", POINTCLOUD2, typestore=store)
             for i, frame in enumerate(frames):
@@ -106,7 +108,11 @@ def write_bags(folder: Path, domain, n_frames: int) -> tuple[dict[str, Path], Pa
                 stamp = T0 + i * STEP
                 w.write(c_tf, stamp, store.serialize_cdr(tf("map", CAMERA, pose, stamp), TF_MESSAGE))
                 points, colors = organised(frame)
-                msg = cloud_to_msg(points, colors, shape=(480, 640), frame_id=CAMERA, stamp=stamp)
+                if storage == "unorganised":  # the returns alone, as a driver without the pixel grid sends them
+                    valid = np.isfinite(points[:, 0])
+                    msg = cloud_to_msg(points[valid], colors[valid], frame_id=CAMERA, stamp=stamp)
+                else:
+                    msg = cloud_to_msg(points, colors, shape=(480, 640), frame_id=CAMERA, stamp=stamp)
                 w.write(c_cloud, stamp + 1, store.serialize_cdr(msg, POINTCLOUD2))
         bags[storage] = path
     detector = folder / "detector"
@@ -139,6 +145,7 @@ def main() -> None:
         print(f"replay, median of {args.repeats} runs (target: 15 frames/s); per frame in ms:")
         print(f"  {'configuration':<40} {'frames/s':>8} " + " ".join(f"{s:>12}" for s in STAGES) + f" {'anchors':>8}")
         configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3"),
+                   ("the same clouds unorganised (peer)", bags["unorganised"], None, "sqlite3"),
                    ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3"),
                    ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap"),
                    ("detections (Detection3DArray), CRF", detector, None, "sqlite3")]

@@ -394,15 +394,15 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
                          "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
     full = prepared.full
-    h = table.above(full.points)
-    band = np.flatnonzero(np.abs(h) < 2 * table_params.ransac_distance)
+    band = np.arange(0, len(full), max(1, len(full) // (5 * _PLANE_SAMPLE)))  # a regular sample holds the top
+    band = band[np.abs(table.above(full.points[band])) < 2 * table_params.ransac_distance]
     band = band[::max(1, len(band) // _PLANE_SAMPLE)]
     band = band[_inside(full.points[band, :2], table.polygon, margin=params.cluster_eps)]
     if len(band) >= 10:  # refine the top's plane on the full-resolution points
         n, d = fit_plane(full.points[band])
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(full.points[band, 2])), table.polygon, table.index, n, d)
-        h = table.above(full.points)
+    h = table.above(full.points)
     above = np.flatnonzero((h > params.ransac_distance) & (h < 0.5))
     above = above[_inside(full.points[above, :2], table.polygon, margin=params.cluster_eps)]
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image

@@ -129,7 +129,7 @@ def cloud_from_msg(msg: Any) -> CloudArrays:
                            is_dense=bool(msg.is_dense))
     rec = _records(msg, layout, shape)
     points = np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
-    points[~np.isfinite(points).all(axis=1)] = np.nan  # one bad coordinate makes the whole point a hole
+    points[~np.isfinite(points[:, 0] + points[:, 1] + points[:, 2])] = np.nan  # one bad coordinate: a hole
     colors = None
     if "rgb" in layout:
         v = rec["rgb"].astype(np.uint32)
