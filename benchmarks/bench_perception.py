@@ -3,7 +3,11 @@
 1. Segmentation time of a synthetic room (office) frame against its size: 100k, 300k (target <= 0.3 s median)
    and 1M points; open3d's own planar-patch detector on the same frames as the peer.
 2. Segmentation quality per domain: the share of true objects with >= 200 visible points that come out as one
-   primitive (IoU >= 0.5); target >= 90 %.
+   primitive (IoU >= 0.5); target >= 90 %. Parts smaller than the domain's smallest object are kept, as
+   ``kbrec segment`` and ``recognize`` keep them (to call them unknown): an object the view cuts or occludes is
+   often that small (dropping them, as training data and the world model do, recovers 76 % of the office's
+   objects instead of 92 %, measured 2026-12-20). The tabletop frames also as a depth camera delivers them (organised:
+   a point per pixel, NaN holes), which segmentation clusters along the image.
 3. The local point recogniser on rendered held-out objects: accuracy per class (the published local recogniser got
    46 % on fork, knife and spoon) and its calibration (expected calibration error).
 
@@ -82,7 +86,7 @@ def timing(repeats: int) -> None:
 
 def quality(n_frames: int) -> None:
     print(f"2. segmentation quality over {n_frames} rendered frames per domain (objects with >= 200 visible points)")
-    for name in ("tabletop", "office", "home"):
+    for name, organised in (("tabletop", False), ("tabletop", True), ("office", False), ("home", False)):
         domain = load_domain(name)
         batch = SceneGenerator(domain, random_state=100).sample(n_frames)
         params = default_params(domain)
@@ -90,14 +94,16 @@ def quality(n_frames: int) -> None:
         seconds = []
         for s in range(n_frames):
             frame = render_scene(batch, domain, scene_camera(batch, s, azimuth=0.37 * s), scene=s, random_state=s)
+            cloud = frame.organised() if organised else frame.cloud  # organised: a point per pixel, NaN holes
             start = time.perf_counter()
-            seg = segment(frame.cloud, params, transform=None if name == "tabletop" else np.eye(4))
+            seg = segment(cloud, params, transform=None if name == "tabletop" else np.eye(4), keep_small=True)
             seconds.append(time.perf_counter() - start)
             q = match_truth(seg, frame.visible_points)
             f, t = q.recovered(200)
             found, total = found + f, total + t
             spurious, segments = spurious + q.spurious_segments, segments + seg.n_segments
-        print(f"   {name:<9} {100 * found / total:5.1f} % recovered ({found}/{total}); {spurious} of {segments} segments "
+        name = f"{name} (organised)" if organised else name
+        print(f"   {name:<22} {100 * found / total:5.1f} % recovered ({found}/{total}); {spurious} of {segments} segments "
               f"match no object; median {np.median(seconds):.3f} s per frame"
               + ("  [floor found in every frame]" if name == "tabletop" else ""))
 
