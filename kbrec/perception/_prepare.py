@@ -414,7 +414,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
 def _image_sample(points: Array, pixel: NDArray[np.intp], width: int, spacing: float) -> NDArray[np.intp]:
     """Indices of every k-th pixel of every k-th row of an organised cloud, k such that neighbouring samples are
     about ``spacing`` apart at the median distance between neighbouring pixels: the coarse pass's points without
-    a voxel grid (a fifth of the time on a 640x480 frame, and the same planes to RANSAC)."""
+    a voxel grid (a third of its time on a 640x480 frame; the planes the coarse pass looks for are large)."""
     beside = np.flatnonzero(np.diff(pixel) == 1)  # points whose next point is the pixel to their right
     beside = beside[:: max(1, len(beside) // 20_000)]
     gap = points[beside + 1] - points[beside]
