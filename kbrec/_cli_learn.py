@@ -49,6 +49,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                                  feature_set=args.features, recognizer=args.recognizer,
                                  representation=args.representation, missing_rate=args.missing_rate,
                                  feature_map=_feature_map(args), **params)
+        if args.calibrate_on:
+            calibration = _calibrate(args, model, domain, args.calibrate_on)
         path = model.save(args.output, domain=domain, feature_set=report.feature_set)
     except (KbrecError, KeyError) as exc:
         print(f"kbrec train: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
@@ -56,8 +58,23 @@ def _cmd_train(args: argparse.Namespace) -> int:
     print(report.format())
     if hasattr(model, "selection_"):
         print(f"  {model.selection_.summary()}")
+    if args.calibrate_on:
+        print(f"  {calibration}")
     print(f"  model written to {path}")
     return EXIT_OK
+
+
+def _calibrate(args: argparse.Namespace, model, domain, scenes: str) -> str:
+    """Refit a synthetic-trained CRF's temperature on the labelled scenes ``scenes``; what was done, to print."""
+    from kbrec.evaluation import calibrate_on, labelled_scenes
+
+    if not hasattr(model, "recalibrate"):
+        raise KbrecError(f"--calibrate-on refits a CRF's temperature; the {args.recognizer} recogniser has none")
+    before = model.temperature_
+    batch, _ = labelled_scenes(domain, scenes, feature_map=_feature_map(args))
+    calibrate_on(model, domain, batch)
+    return (f"temperature {before:.2f} (held-out synthetic scenes) -> {model.temperature_:.2f} on {scenes}'s "
+            f"{int((batch.labels >= 0).sum())} labelled objects")
 
 
 def _report_out(args: argparse.Namespace, report, command: str) -> int:
@@ -136,7 +153,7 @@ def _eval_refined(args: argparse.Namespace, domain, label_map, feature_map) -> i
     it the CRF trained on DEV's real objects, tested on the same file."""
     import tempfile
 
-    from kbrec.evaluation import evaluate_model, labelled_scenes, refine_and_train
+    from kbrec.evaluation import calibrate_on, evaluate_model, labelled_scenes, refine_and_train
     from kbrec.recognizers import train
 
     dev, _ = labelled_scenes(domain, args.refine_on, label_map=label_map, feature_map=feature_map)
@@ -146,6 +163,9 @@ def _eval_refined(args: argparse.Namespace, domain, label_map, feature_map) -> i
                                           feature_set=args.features, representation=args.representation,
                                           **_crf_params(args))
         print(f"  refined on {args.refine_on}; synthetic training: {model.selection_.summary()}", file=sys.stderr)
+        if not args.synthetic_temperature:
+            calibrate_on(model, refined, dev)
+            print(f"  temperature refitted on {args.refine_on}: {model.temperature_:.2f}", file=sys.stderr)
         context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes of the ontology refined on "
                                 f"{args.refine_on} (seed {args.seed})", "protocol": "refine, synthesise, train, test on the file"}
         report = evaluate_model(model, refined, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
@@ -172,7 +192,8 @@ def _cmd_cv(args: argparse.Namespace) -> int:
                                         prior_weight=args.prior_weight, feature_set=args.features,
                                         label_map=label_map, skip_invalid=args.skip_invalid,
                                         feature_map=_feature_map(args), representation=args.representation,
-                                        real_trained=not args.no_baselines, **_crf_params(args))
+                                        real_trained=not args.no_baselines, calibrate=not args.synthetic_temperature,
+                                        **_crf_params(args))
     else:
         report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by,
                                 feature_set=args.features, label_map=label_map, skip_invalid=args.skip_invalid,
@@ -180,6 +201,12 @@ def _cmd_cv(args: argparse.Namespace) -> int:
                                 representation=args.representation, feature_map=_feature_map(args),
                                 **_crf_params(args))
     return _report_out(args, report, "cv")
+
+
+def _add_temperature_option(p: argparse.ArgumentParser, refine: str) -> None:
+    p.add_argument("--synthetic-temperature", action="store_true",
+                   help=f"with {refine}: keep the temperature fitted on held-out synthetic scenes (by default it is "
+                        "refitted on the labelled scenes refinement uses, so that probabilities hold on real data)")
 
 
 def _add_crf_options(p: argparse.ArgumentParser) -> None:
@@ -210,6 +237,7 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                               "  kbrec train office --features '#1' -o office-unary.npz\n"
                               "  kbrec train office --representation raw --training joint -o published.npz\n"
                               "  kbrec train home --scenes labelled.jsonl --feature-map my-features.json -o home-real.npz\n"
+                              "  kbrec train home-refined.owl -n 1500 --calibrate-on labelled.jsonl -o home-refined.npz\n"
                               "  kbrec train tabletop --scenes labelled.jsonl --recognizer local -o local.npz\n"
                               "  kbrec train tabletop --recognizer points -n 120 -o points.npz\n"
                               "  kbrec train tabletop --local points.npz -n 1500 -o tabletop-conf.npz")
@@ -231,6 +259,9 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                    help="train the CRF to use this point recogniser's confidences (renders a confidence bank first)")
     p.add_argument("--bank-scenes", type=int, default=20, metavar="N",
                    help="with --local: synthetic scenes rendered (2 views each) for the confidence bank (default: 20)")
+    p.add_argument("--calibrate-on", metavar="LABELLED.jsonl",
+                   help="refit the CRF's temperature on these labelled real scenes (e.g. those the ontology was refined "
+                        "on), so its probabilities hold on your sensor; never changes its predictions")
     _add_crf_options(p)
     p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
     p.set_defaults(func=_cmd_train)
@@ -255,6 +286,7 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--refine-on", metavar="DEV.jsonl", help="refine the ontology on these labelled scenes first (kbrec refine), "
                    "then synthesise and train; prints beside it the CRF trained on DEV's real objects")
     add_prior_weight_option(p, "with --refine-on: ")
+    _add_temperature_option(p, "--refine-on")
     p.add_argument("--seed", type=int, default=0, help="seed for the synthetic training scenes (default: 0)")
     p.add_argument("--features", metavar="SET", help="feature set when training from an ontology (default: the domain's)")
     p.add_argument("--label-map", metavar="FILE", help='JSON object mapping your labels to classes, null to leave unscored')
@@ -289,6 +321,7 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-synthetic", type=int, default=1500, metavar="N", help="with --refine: synthetic training "
                    "scenes per fold (default: 1500)")
     add_prior_weight_option(p, "with --refine: ")
+    _add_temperature_option(p, "--refine")
     p.add_argument("--label-map", metavar="FILE", help="JSON object mapping your labels to classes")
     p.add_argument("--feature-map", metavar="FILE", help="JSON map of the file's feature names and scales to the ontology's")
     p.add_argument("--skip-invalid", action="store_true", help="skip bad scenes instead of stopping")

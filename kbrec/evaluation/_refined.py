@@ -19,11 +19,12 @@ from kbrec.domain import DomainModel, load_domain
 from kbrec.evaluation._evaluate import _batches, _group_keys, cross_validate, extractor_for, infer_labels
 from kbrec.evaluation._metrics import EvaluationReport, evaluate_labels
 from kbrec.evaluation._screen import mask_measured, screen_measured
+from kbrec.features import GraphFeatures
 from kbrec.recognizers import Recognizer, train
 from kbrec.refinement import DEFAULT_PRIOR_WEIGHT, estimate_refinement, write_refined
 from kbrec.scenes import FeatureMap, ReadReport, SceneBatch
 
-__all__ = ["labelled_scenes", "refine_and_train", "cross_validate_refined"]
+__all__ = ["labelled_scenes", "refine_and_train", "calibrate_on", "cross_validate_refined"]
 
 
 def labelled_scenes(domain: DomainModel, scenes: str | Path, *, label_map: dict[str, str | None] | None = None,
@@ -50,22 +51,39 @@ def refine_and_train(domain: DomainModel, batch: SceneBatch, folder: str | Path,
     return model, refined
 
 
-def _recognise(model: Recognizer, domain: DomainModel, batch: SceneBatch) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Labels and probabilities of a synthetic-trained model on real scenes, measured features screened first."""
+def _screened_graphs(model: Recognizer, domain: DomainModel, batch: SceneBatch) -> tuple[GraphFeatures, list[str]]:
+    """Real scenes as a synthetic-trained model reads them: measured features it cannot trust set aside first."""
     extractor = extractor_for(model, domain)
     screens = screen_measured(model, extractor, batch)[0]
     graphs = extractor.transform(mask_measured(batch, [s.feature for s in screens if s.set_aside]))
+    return graphs, [s.note() for s in screens if s.set_aside]
+
+
+def calibrate_on(model: Recognizer, domain: DomainModel, batch: SceneBatch) -> Recognizer:
+    """A synthetic-trained CRF's temperature refitted on labelled real scenes (``CRFRecognizer.recalibrate``), read
+    as it will read real scenes; other recognisers are returned as they are."""
+    if hasattr(model, "recalibrate"):
+        model.recalibrate(_screened_graphs(model, domain, batch)[0])
+    return model
+
+
+def _recognise(model: Recognizer, domain: DomainModel, batch: SceneBatch) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Labels and probabilities of a synthetic-trained model on real scenes, measured features screened first."""
+    graphs, screened = _screened_graphs(model, domain, batch)
     labels, probabilities, _, _ = infer_labels(model, graphs)
-    return labels, probabilities, [s.note() for s in screens if s.set_aside]
+    return labels, probabilities, screened
 
 
 def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: int = 5, group_by: str | None = None,
                            n_synthetic: int = 1500, random_state: int = 0, prior_weight: float = DEFAULT_PRIOR_WEIGHT,
                            feature_set: str | None = None, label_map: dict[str, str | None] | None = None,
                            skip_invalid: bool = False, feature_map: FeatureMap | None = None,
-                           representation: str = "ontology", real_trained: bool = True, **params: Any) -> EvaluationReport:
+                           representation: str = "ontology", real_trained: bool = True, calibrate: bool = True,
+                           **params: Any) -> EvaluationReport:
     """Grouped K-fold cross-validation of refine -> synthesise -> train, and beside it (``real_trained``) the CRF
-    trained directly on the same folds' real objects (``kbrec.evaluation.cross_validate``, same folds)."""
+    trained directly on the same folds' real objects (``kbrec.evaluation.cross_validate``, same folds).
+    ``calibrate``: the synthetic-trained CRF's temperature is refitted on the training folds' real objects, the
+    ones refinement fitted the ontology to (see :func:`calibrate_on`)."""
     from sklearn.model_selection import GroupKFold
 
     batch, report = labelled_scenes(domain, scenes, label_map=label_map, skip_invalid=skip_invalid, feature_map=feature_map)
@@ -82,21 +100,25 @@ def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: in
         for k, (train_scenes, test_scenes) in enumerate(splits):
             fold = Path(tmp) / f"fold-{k}"
             fold.mkdir()
-            model, refined = refine_and_train(domain, SceneBatch.concatenate([batch], select=train_scenes.tolist()), fold,
-                                              n_synthetic=n_synthetic, random_state=random_state,
+            training = SceneBatch.concatenate([batch], select=train_scenes.tolist())
+            model, refined = refine_and_train(domain, training, fold, n_synthetic=n_synthetic, random_state=random_state,
                                               prior_weight=prior_weight, data_file=scenes, feature_set=feature_set,
                                               representation=representation, **params)
+            if calibrate:
+                calibrate_on(model, refined, training)
             labels, probs, screened = _recognise(model, refined, SceneBatch.concatenate([batch], select=test_scenes.tolist()))
             nodes = np.isin(node_scene, test_scenes)
             predicted[nodes], probabilities[nodes] = labels, probs
             known = truth[nodes] >= 0
             per_fold.append(float(np.mean(labels[known] == truth[nodes][known])))
             if hasattr(model, "selection_"):
-                notes.append(model.selection_.summary())
+                refitted = f"; refitted on the training folds' real objects: {model.temperature_:.2f}" if calibrate else ""
+                notes.append(model.selection_.summary() + refitted)
             set_aside += [f"fold {k + 1}: {line}" for line in screened]
     context: dict[str, Any] = {"evaluated": f"CRF trained on {n_synthetic} synthetic scenes of the ontology refined on "
                                             f"the training folds (seed {random_state})",
-                               "refinement_prior_weight": prior_weight}
+                               "refinement_prior_weight": prior_weight,
+                               "calibrated_on": "the training folds' real objects" if calibrate else "synthetic scenes"}
     if real_trained:
         real = cross_validate(domain, scenes, folds=folds, group_by=group_by, feature_set=feature_set, label_map=label_map,
                               skip_invalid=skip_invalid, random_state=random_state, representation=representation,

@@ -504,8 +504,31 @@ class CRFRecognizer(ModelFileEstimator):
                                                       minlength=graphs.n_scenes))) if len(graphs.edges) else 0
         return Inference(labels.astype(np.int64), probabilities, per_class, unconverged, with_edges)
 
-    def _marginals(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
-        """Calibrated marginals, the per-class atypicality and the scenes BP did not converge on."""
+    def recalibrate(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> CRFRecognizer:
+        """Refit the temperature on labelled scenes of the data the model will meet (``labels`` default to
+        ``graphs.labels``; unlabelled nodes are left out), and return the model.
+
+        A model trained on synthetic scenes fits its temperature on held-out synthetic scenes, where it is right
+        far more often than on a real sensor's: its probabilities then over-state its confidence there. A few
+        labelled real scenes (those ``kbrec refine`` fitted the ontology to) set it for the sensor instead. One
+        number: it changes how confident the model is, never which class it prefers.
+        """
+        self._check_fitted()
+        check_graphs(self, graphs)
+        y = np.asarray(graphs.labels if labels is None else labels, dtype=np.int64)
+        if y.shape != (len(graphs.node_features),):
+            raise ValueError(f"labels has shape {y.shape}, but the graphs have {len(graphs.node_features)} nodes")
+        known = y >= 0
+        if not known.any():
+            raise ValueError("recalibrate needs labelled nodes; none of the graphs' nodes has a label")
+        unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
+        log_beliefs, per_class, _ = self._log_beliefs(graphs, unary, pairwise)
+        softened = log_beliefs / self._distance_temperature(per_class.min(axis=1))[:, None]
+        self.temperature_ = fit_temperature(softened[known], y[known])
+        return self
+
+    def _log_beliefs(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
+        """Log marginals before calibration, the per-class atypicality and the scenes BP did not converge on."""
         unconverged = 0
         if self.inference == "exact":
             log_beliefs = np.log(np.maximum(exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr), 1e-300))
@@ -514,7 +537,11 @@ class CRFRecognizer(ModelFileEstimator):
                               max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr, warn=False)
             log_beliefs = np.log(np.maximum(result.beliefs.astype(np.float64), 1e-300))
             unconverged = result.unconverged_scenes
-        per_class = self.class_atypicality(graphs)
+        return log_beliefs, self.class_atypicality(graphs), unconverged
+
+    def _marginals(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
+        """Calibrated marginals, the per-class atypicality and the scenes BP did not converge on."""
+        log_beliefs, per_class, unconverged = self._log_beliefs(graphs, unary, pairwise)
         z = log_beliefs / (self.temperature_ * self._distance_temperature(per_class.min(axis=1)))[:, None]
         z -= z.max(axis=1, keepdims=True)
         probabilities = np.exp(z)

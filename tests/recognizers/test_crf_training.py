@@ -119,3 +119,28 @@ def test_the_published_joint_training_and_the_model_file(home, staged, tmp_path)
     raw_graphs = FeatureExtractor(domain, representation="raw").transform(SceneGenerator(domain, random_state=1).sample(5))
     with pytest.raises(ValueError, match="representation='ontology'"):
         staged.predict(raw_graphs)
+
+
+def test_recalibrating_on_data_the_model_gets_wrong_more_often_softens_it_and_never_changes_a_prediction(home, staged) -> None:
+    """A synthetic-trained model meets a sensor on which it is right less often (here: a third of the labels of
+    held-out scenes moved to another class). Refitted on half of those scenes, its temperature rises and its
+    probabilities on the other half are better calibrated; its predictions stay as they were."""
+    import copy
+
+    _, _, test = home
+    rng = np.random.default_rng(0)
+    k = len(test.class_names)
+    moved = rng.random(len(test.labels)) < 1 / 3
+    labels = np.where(moved, (test.labels + rng.integers(1, k, len(test.labels))) % k, test.labels)
+    first = np.arange(len(test.labels)) < test.node_ptr[test.n_scenes // 2]  # the first half of the scenes
+    before = staged.infer(test)
+    model = copy.deepcopy(staged)
+    assert model.recalibrate(test, np.where(first, labels, -1)) is model  # unlabelled nodes are left out
+    after = model.infer(test)
+    assert model.temperature_ > staged.temperature_
+    np.testing.assert_array_equal(after.labels, before.labels)
+    held = ~first
+    assert expected_calibration_error(after.probabilities[held], labels[held]) < \
+        expected_calibration_error(before.probabilities[held], labels[held]) - 0.05
+    with pytest.raises(ValueError, match="labelled nodes"):
+        model.recalibrate(test, np.full(len(test.labels), -1))

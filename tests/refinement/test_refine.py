@@ -313,3 +313,21 @@ def test_the_protocol_commands_print_the_real_trained_crf_beside(home, sensor_sc
     assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60"]) == 0
     out = capsys.readouterr().out
     assert "kbrec CRF trained on the same folds' real objects" in out and "micro precision/recall" in out
+
+
+@pytest.mark.slow
+def test_train_calibrates_a_synthetic_model_on_labelled_scenes(home, sensor_scenes, tmp_path, capsys) -> None:
+    """``kbrec train ONTOLOGY --calibrate-on LABELLED``: the model's temperature is refitted on the labelled scenes
+    and saved so; a recogniser without one is refused."""
+    from kbrec.recognizers import load_model
+
+    dev = tmp_path / "dev.jsonl"
+    write_scenes(dev, [sensor_scenes], make_header(home.ontology_iri, home.class_names))
+    model = tmp_path / "model.npz"
+    assert main(["train", "home", "-n", "80", "--calibrate-on", str(dev), "-o", str(model)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "labelled objects" in x)
+    after = float(line.split("->")[1].split()[0])
+    assert load_model(model, domain=home).temperature_ == pytest.approx(after, abs=0.005)
+    assert main(["train", "home", "-n", "80", "--recognizer", "local", "--calibrate-on", str(dev),
+                 "-o", str(tmp_path / "local.npz")]) == 2
+    assert "has none" in capsys.readouterr().err and not (tmp_path / "local.npz").exists()
