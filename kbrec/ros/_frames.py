@@ -104,12 +104,13 @@ def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: Segmentation
     too few points) gives no detections and says why in the notes.
     """
     k = len(domain.class_names)
-    points = cloud.points[cloud.valid]
     start = time.perf_counter()
     if cloud.organised:  # the pixel grid, holes and all: segmentation clusters along it
         given = Cloud(cloud.points, cloud.colors, None, source, cloud.shape)
     else:
-        given = Cloud(points, None if cloud.colors is None else cloud.colors[cloud.valid], None, source)
+        given = Cloud(cloud.points[cloud.valid], None if cloud.colors is None else cloud.colors[cloud.valid], None, source)
+    points = cloud.points[:: max(1, len(cloud.points) // _CAMERA_SAMPLE)]  # a regular sample sets the camera's view
+    points = points[np.isfinite(points[:, 0])]
     try:
         seg = segment(given, params, transform=transform,
                       measured=measured_quantities(domain), scene_id=source, class_names=domain.class_names)

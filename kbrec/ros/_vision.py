@@ -17,27 +17,30 @@ from kbrec.domain import DomainModel
 from kbrec.ros._errors import MessageError
 from kbrec.ros._typestore import make_header, typestore
 
-__all__ = ["anchors_to_detections", "detections_from_msg", "box_pose"]
+__all__ = ["anchors_to_detections", "detections_from_msg", "box_pose", "box_poses"]
 
 Array = NDArray[np.float64]
 
 
-def _rotation(axes: Array) -> Array:
-    """A proper rotation from box axes given as columns (a left-handed set has its third axis flipped)."""
-    r = np.asarray(axes, dtype=np.float64)
-    if np.linalg.det(r) < 0:
-        r = r.copy()
-        r[:, 2] = -r[:, 2]
-    return r
+def box_poses(centroids: Array, axes: Array) -> list[Any]:
+    """``geometry_msgs/Pose`` messages at ``centroids`` (n, 3), each turned as its box axes (columns, (n, 3, 3))
+    are; a left-handed set has its third axis flipped. One rotation conversion for all (a frame's anchors)."""
+    t = typestore().types
+    centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+    r = np.array(axes, dtype=np.float64).reshape(-1, 3, 3)
+    if not len(r):
+        return []
+    r[np.linalg.det(r) < 0, :, 2] *= -1
+    quats = Rotation.from_matrix(r).as_quat()
+    point, quaternion, pose = t["geometry_msgs/msg/Point"], t["geometry_msgs/msg/Quaternion"], t["geometry_msgs/msg/Pose"]
+    return [pose(position=point(x=float(c[0]), y=float(c[1]), z=float(c[2])),
+                 orientation=quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+            for c, q in zip(centroids, quats)]
 
 
 def box_pose(centroid: Sequence[float], axes: Array) -> Any:
     """A ``geometry_msgs/Pose`` at ``centroid`` turned as the box axes (columns) are."""
-    t = typestore().types
-    x, y, z, w = Rotation.from_matrix(_rotation(axes)).as_quat()
-    return t["geometry_msgs/msg/Pose"](
-        position=t["geometry_msgs/msg/Point"](x=float(centroid[0]), y=float(centroid[1]), z=float(centroid[2])),
-        orientation=t["geometry_msgs/msg/Quaternion"](x=float(x), y=float(y), z=float(z), w=float(w)))
+    return box_poses(np.asarray(centroid)[None], np.asarray(axes)[None])[0]
 
 
 def anchors_to_detections(anchors: Sequence[Anchor], *, frame_id: str, stamp: int) -> Any:
@@ -50,8 +53,8 @@ def anchors_to_detections(anchors: Sequence[Anchor], *, frame_id: str, stamp: in
     with_pose, hypothesis = t["vision_msgs/msg/ObjectHypothesisWithPose"], t["vision_msgs/msg/ObjectHypothesis"]
     header = make_header(frame_id, stamp)
     out = []
-    for a in anchors:
-        pose = box_pose(a.centroid, np.asarray(a.axes))
+    poses = box_poses(np.array([a.centroid for a in anchors]), np.array([a.axes for a in anchors]))
+    for a, pose in zip(anchors, poses):
         covariance = t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36))  # shared: one box
         ranked = sorted(a.distribution.items(), key=lambda kv: -kv[1])
         results = [with_pose(hypothesis=hypothesis(class_id=name, score=float(p)), pose=covariance) for name, p in ranked]
