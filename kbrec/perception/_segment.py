@@ -382,6 +382,20 @@ def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Ge
     return parts
 
 
+def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
+                    params: SegmentationParams) -> tuple[Cloud, list[NDArray[np.intp]]]:
+    """The points ``index`` of an organised cloud's full-resolution points clustered along its image, then
+    down-sampled cluster by cluster: (the down-sampled cloud, each cluster's indices into it)."""
+    full = prepared.full
+    labels = image_clusters(full.points[index], prepared.pixel[index], prepared.width, eps=params.cluster_eps,
+                            colors=None if full.colors is None else full.colors[index],
+                            color_threshold=params.color_threshold)
+    fine, labels = voxel_by_label(full.take(index), labels, params.voxel_size)
+    sizes = np.bincount(labels) if len(labels) else np.zeros(0, np.int64)
+    order = np.argsort(labels, kind="stable")
+    return fine, [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]
+
+
 def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
                       rng: np.random.Generator) -> tuple[Cloud, _Parts, Supports]:
     """Find the table top on the coarse cloud, re-sample its surroundings finely, cluster what stands on it."""
@@ -406,13 +420,7 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     above = np.flatnonzero((h > params.ransac_distance) & (h < 0.5))
     above = above[_inside(full.points[above, :2], table.polygon, margin=params.cluster_eps)]
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image
-        labels = image_clusters(full.points[above], prepared.pixel[above], prepared.width, eps=params.cluster_eps,
-                                colors=None if full.colors is None else full.colors[above],
-                                color_threshold=params.color_threshold)
-        fine, labels = voxel_by_label(full.take(above), labels, params.voxel_size)
-        sizes = np.bincount(labels) if len(labels) else np.zeros(0, np.int64)
-        order = np.argsort(labels, kind="stable")
-        clusters = [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]
+        fine, clusters = _image_clusters(prepared, above, params)
     else:
         fine = voxel_down_sample(full.take(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
             if len(above) else Cloud(np.zeros((0, 3)), None, None, full.source)
