@@ -35,6 +35,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         from kbrec._cli_perception import train_points
 
         return train_points(args, load_domain(args.ontology))
+    if args.calibrate_on and (args.local or args.recognizer != "crf"):
+        print("kbrec train: --calibrate-on refits a CRF's temperature; it does not apply to "
+              + ("--local" if args.local else f"the {args.recognizer} recogniser"), file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.local:
         from kbrec._cli_perception import train_with_confidences
 
@@ -68,13 +72,13 @@ def _calibrate(args: argparse.Namespace, model, domain, scenes: str) -> str:
     """Refit a synthetic-trained CRF's temperature on the labelled scenes ``scenes``; what was done, to print."""
     from kbrec.evaluation import calibrate_on, labelled_scenes
 
-    if not hasattr(model, "recalibrate"):
-        raise KbrecError(f"--calibrate-on refits a CRF's temperature; the {args.recognizer} recogniser has none")
     before = model.temperature_
     batch, _ = labelled_scenes(domain, scenes, feature_map=_feature_map(args))
+    labelled = int((batch.labels >= 0).sum())
+    if labelled == 0:
+        raise KbrecError(f"{scenes}: none of its objects has a label; --calibrate-on needs labelled scenes")
     calibrate_on(model, domain, batch)
-    return (f"temperature {before:.2f} (held-out synthetic scenes) -> {model.temperature_:.2f} on {scenes}'s "
-            f"{int((batch.labels >= 0).sum())} labelled objects")
+    return f"temperature {before:.2f} -> {model.temperature_:.2f}, refitted on {scenes}'s {labelled} labelled objects"
 
 
 def _report_out(args: argparse.Namespace, report, command: str) -> int:

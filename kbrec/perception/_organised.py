@@ -6,9 +6,10 @@ camera's image already says which points are neighbours: the four pixels around 
 components of the points whose image neighbours are closer than the cluster distance in space (and of similar hue,
 with colours), as in the organised connected-component segmentation of depth images (Trevor et al., "Efficient
 organized point cloud segmentation with connected components", 2013). To keep the unorganised clustering's meaning,
-points at the border of their image component (at a hole, a depth jump or the edge of the mask) are also joined to
-any point within the cluster distance in space, so that an object seen through a hole, or two objects closer than the
-distance, come out as the unorganised clustering would have them.
+points at the border of their image component (fewer than four joined image neighbours: at a hole, a depth jump, a
+change of hue or the edge of the mask) are also joined to every other such point within the cluster distance in
+space, so that an object seen through a hole, or two objects closer than the distance, come out as the unorganised
+clustering would have them (a gap is crossed from border to border).
 
 Then each cluster's points are down-sampled on the segmentation's voxel grid, cluster by cluster, so that what is
 measured of a segment is what the unorganised path measures: voxel-averaged points.
@@ -57,9 +58,16 @@ def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: f
     width : int
         The image's width.
     eps : float
-        Points closer than this join (image neighbours, and border points to any point).
-    colors, color_threshold
-        With colours and a threshold above 0, joined points must also have similar hues (or be grey).
+        Points closer than this join (image neighbours, and border points to other border points).
+    colors : ndarray of shape (n, 3), optional
+        RGB in [0, 1].
+    color_threshold : float, default=0.0
+        With colours and a threshold above 0, joined points must also have hues closer than this (or be grey).
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Each point's cluster, numbered from 0 in the order of each cluster's first point.
     """
     n = len(points)
     if n == 0:
@@ -84,7 +92,13 @@ def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: f
 
 def voxel_by_label(cloud: Cloud, labels: NDArray[np.int64], voxel_size: float) -> tuple[Cloud, NDArray[np.int64]]:
     """Down-sample each label's points on a grid of ``voxel_size`` (points and colours averaged per voxel, the
-    ground truth of the voxel's first point): the down-sampled cloud and each of its points' label."""
+    ground truth of the voxel's first point), never averaging two labels' points together.
+
+    Returns
+    -------
+    (Cloud, ndarray of int)
+        The down-sampled cloud and each of its points' label.
+    """
     if len(cloud) == 0:
         return cloud.take(np.zeros(0, np.intp)), np.zeros(0, np.int64)
     cell = np.floor(cloud.points / voxel_size).astype(np.int64)

@@ -42,7 +42,9 @@ class SegmentationParams:
     structure_area : float, default=1.5
         ``objects`` mode: planes of at least this area (m²) are structure (floor, walls) rather than furniture tops.
     outlier_neighbours : int, default=0
-        Statistical outlier removal over this many neighbours (0 turns it off).
+        Statistical outlier removal over this many neighbours (0 turns it off). Not applied where the tabletop mode
+        clusters an organised cloud along its image: an isolated pixel there has no image neighbour within the
+        cluster distance and stays a fragment below ``min_points``.
     outlier_std : float, default=2.5
     level : {"floor", "support", "none"}, default="floor"
         The reference plane the cloud is levelled on (rotated so that it is horizontal with z up). ``floor``: the

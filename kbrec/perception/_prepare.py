@@ -415,11 +415,12 @@ def _image_sample(points: Array, pixel: NDArray[np.intp], width: int, spacing: f
     """Indices of every k-th pixel of every k-th row of an organised cloud, k such that neighbouring samples are
     about ``spacing`` apart at the median distance between neighbouring pixels: the coarse pass's points without
     a voxel grid (a third of its time on a 640x480 frame; the planes the coarse pass looks for are large)."""
-    beside = np.flatnonzero(np.diff(pixel) == 1)  # points whose next point is the pixel to their right
-    beside = beside[:: max(1, len(beside) // 20_000)]
+    beside = np.flatnonzero((np.diff(pixel) == 1) & (pixel[:-1] % width != width - 1))  # the next point is the
+    beside = beside[:: max(1, len(beside) // 20_000)]                                       # pixel to the right
     gap = points[beside + 1] - points[beside]
     footprint = float(np.median(np.sqrt(np.einsum("ij,ij->i", gap, gap)))) if len(gap) else spacing
-    k = max(1, int(spacing / max(footprint, 1e-9)))
+    most = max(1, int(np.sqrt(len(pixel) / 1000)))  # keep at least about a thousand samples
+    k = min(max(1, int(spacing / max(footprint, 1e-9))), most)
     rows, cols = np.divmod(pixel, width)
     return np.flatnonzero((rows % k == 0) & (cols % k == 0))
 

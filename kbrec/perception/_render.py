@@ -152,6 +152,9 @@ class RenderedFrame:
         """The frame as a depth camera delivers it: one point per pixel, row by row, NaN (colour 0, truth -1) where
         the ray hit nothing; in the world frame like ``cloud``."""
         cam, cloud = self.camera, self.cloud
+        if len(self.pixel) != len(cloud):
+            raise ValueError(f"{cloud.source}: the frame does not say which pixel each of its {len(cloud)} points was "
+                             "seen at (RenderedFrame.pixel); render it with render_scene")
         n = cam.width * cam.height
         points = np.full((n, 3), np.nan)
         points[self.pixel] = cloud.points

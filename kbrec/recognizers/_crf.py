@@ -511,7 +511,25 @@ class CRFRecognizer(ModelFileEstimator):
         A model trained on synthetic scenes fits its temperature on held-out synthetic scenes, where it is right
         far more often than on a real sensor's: its probabilities then over-state its confidence there. A few
         labelled real scenes (those ``kbrec refine`` fitted the ontology to) set it for the sensor instead. One
-        number: it changes how confident the model is, never which class it prefers.
+        number: it changes how confident the model is, never which class it prefers. ``selection_`` keeps the
+        training's own record (its temperature included).
+
+        Parameters
+        ----------
+        graphs : GraphFeatures
+            Labelled scene graphs, extracted as the model reads the data it will meet.
+        labels : ndarray of int, shape (n_nodes,), optional
+            Class indices; -1 leaves a node out.
+
+        Returns
+        -------
+        CRFRecognizer
+            The model, its ``temperature_`` refitted.
+
+        Raises
+        ------
+        ValueError
+            ``labels`` of another length than the nodes, or no labelled node.
         """
         self._check_fitted()
         check_graphs(self, graphs)

@@ -33,7 +33,7 @@ def test_image_neighbours_at_a_depth_jump_are_apart() -> None:
 
 
 def test_a_hole_narrower_than_the_cluster_distance_is_bridged_a_wider_one_is_not() -> None:
-    # Columns 10-12 are holes (no return): 4 pixels, 8 mm, from one side to the other; then 12 pixels, 24 mm.
+    # Columns 10-13 are holes (no return): 10 mm from one side to the other; then columns 10-21, 26 mm.
     narrow = _join(_patch(range(10), range(0, 10), 1.0), _patch(range(10), range(14, 24), 1.0))
     assert len(np.unique(image_clusters(*narrow, WIDTH, eps=0.015))) == 1
     wide = _join(_patch(range(10), range(0, 10), 1.0), _patch(range(10), range(22, 32), 1.0))
@@ -67,6 +67,11 @@ def test_prepare_says_which_pixel_each_point_came_from(table_frames, tabletop) -
     assert prepared.width == frame.camera.width
     np.testing.assert_array_equal(np.sort(prepared.pixel), np.sort(frame.pixel))
     np.testing.assert_allclose(prepared.full.points, organised.points[prepared.pixel])
+    with pytest.warns(UserWarning, match="thinned"):  # and through thinning a cloud too large
+        thinned = prepare(organised, default_params(tabletop, max_points=50_000), transform=np.eye(4))
+    assert len(thinned.pixel) == 50_000
+    np.testing.assert_allclose(thinned.full.points, organised.points[thinned.pixel])
+    np.testing.assert_allclose(thinned.full.colors, organised.colors[thinned.pixel])
 
 
 def _objects(seg) -> list[int]:

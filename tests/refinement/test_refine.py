@@ -326,8 +326,10 @@ def test_train_calibrates_a_synthetic_model_on_labelled_scenes(home, sensor_scen
     model = tmp_path / "model.npz"
     assert main(["train", "home", "-n", "80", "--calibrate-on", str(dev), "-o", str(model)]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if "labelled objects" in x)
-    after = float(line.split("->")[1].split()[0])
+    first, second = line.split("->")  # "temperature a -> b, refitted on ..."
+    before, after = float(first.split()[-1]), float(second.split()[0].rstrip(","))
+    assert abs(after - before) > 0.05  # the sensor's scenes are not the synthetic ones: the temperature moves
     assert load_model(model, domain=home).temperature_ == pytest.approx(after, abs=0.005)
     assert main(["train", "home", "-n", "80", "--recognizer", "local", "--calibrate-on", str(dev),
                  "-o", str(tmp_path / "local.npz")]) == 2
-    assert "has none" in capsys.readouterr().err and not (tmp_path / "local.npz").exists()
+    assert "does not apply" in capsys.readouterr().err and not (tmp_path / "local.npz").exists()
