@@ -289,7 +289,6 @@ class _Support:
         return points @ self.normal + self.offset
 
 
-_PLANE_SAMPLE = 20_000  # points a plane is refitted on: a regular sample of more adds nothing to its fit
 _HORIZONTAL = float(np.cos(np.radians(10)))  # |n_z| of a plane within 10 degrees of horizontal
 
 
@@ -408,17 +407,16 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
                          "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
     full = prepared.full
-    band = np.arange(0, len(full), max(1, len(full) // (5 * _PLANE_SAMPLE)))  # a regular sample holds the top
-    band = band[np.abs(table.above(full.points[band])) < 2 * table_params.ransac_distance]
-    band = band[::max(1, len(band) // _PLANE_SAMPLE)]
-    band = band[_inside(full.points[band, :2], table.polygon, margin=params.cluster_eps)]
+    h = table.above(full.points)
+    near = np.flatnonzero((h > -2 * table_params.ransac_distance) & (h < 0.5))  # over the top, by the coarse plane
+    near = near[_inside(full.points[near, :2], table.polygon, margin=params.cluster_eps)]
+    band = near[np.abs(h[near]) < 2 * table_params.ransac_distance]
     if len(band) >= 10:  # refine the top's plane on the full-resolution points
         n, d = fit_plane(full.points[band])
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(full.points[band, 2])), table.polygon, table.index, n, d)
-    h = table.above(full.points)
-    above = np.flatnonzero((h > params.ransac_distance) & (h < 0.5))
-    above = above[_inside(full.points[above, :2], table.polygon, margin=params.cluster_eps)]
+    h_near = table.above(full.points[near])
+    above = near[(h_near > params.ransac_distance) & (h_near < 0.5)]
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image
         fine, clusters = _image_clusters(prepared, above, params)
     else:
