@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from kbrec.perception import Cloud, default_params, prepare, segment
-from kbrec.perception._organised import image_clusters, voxel_by_label
+from kbrec.perception._organised import _image_edges, image_clusters, voxel_by_label
 
 WIDTH = 40
 STEP = 0.002  # metres between neighbouring pixels: a table object seen from about a metre
@@ -90,3 +90,10 @@ def test_a_table_frame_segments_as_well_organised_as_not(table_frames, tabletop,
     assert set(flat) - {-1} <= set(grid)
     assert len(grid) <= len(flat) + 1
     assert max(np.bincount(np.array(grid) + 1)[1:]) <= max(np.bincount(np.array(flat) + 1)[1:])
+
+
+def test_the_last_pixel_of_a_row_is_no_image_neighbour_of_the_first_of_the_next() -> None:
+    """Pixels are neighbours within a row and within a column only (a row's end and the next row's start are
+    consecutive indices, and far apart in the image)."""
+    pairs = _image_edges(np.array([WIDTH - 2, WIDTH - 1, WIDTH, 2 * WIDTH - 1]), WIDTH)
+    assert sorted(map(tuple, pairs.tolist())) == [(0, 1), (1, 3)]  # the row's last two; the last column's two

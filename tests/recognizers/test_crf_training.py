@@ -144,3 +144,5 @@ def test_recalibrating_on_data_the_model_gets_wrong_more_often_softens_it_and_ne
         expected_calibration_error(before.probabilities[held], labels[held]) - 0.05
     with pytest.raises(ValueError, match="labelled nodes"):
         model.recalibrate(test, np.full(len(test.labels), -1))
+    with pytest.raises(ValueError, match="labels has shape"):
+        model.recalibrate(test, labels[:-1])
