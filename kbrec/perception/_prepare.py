@@ -330,8 +330,8 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     """
     src = cloud.source
     notes: list[str] = []
-    edge = _image_edge(cloud)
-    width = 0 if cloud.grid is None else cloud.grid[1]
+    grid = cloud.grid
+    width = 0 if grid is None else grid[1]
     cloud = _checked(cloud)
     pts = cloud.points
     pixel = np.arange(len(pts)) if width else None
@@ -342,6 +342,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         finite &= _finite_rows(cloud.colors)
     if not finite.any():
         raise CloudError(f"{src}: all {len(pts)} points are NaN or infinite; check the sensor driver's invalid-depth value")
+    edge = None if grid is None else _image_edge(pts.reshape(*grid, 3), finite.reshape(grid))
     if not finite.all():
         notes.append(f"dropped {int((~finite).sum())} of {len(pts)} points with NaN or infinite coordinates")
         cloud = cloud.take(finite)
@@ -432,12 +433,8 @@ def _finite_rows(values: Array) -> NDArray[np.bool_]:
         return np.isfinite(values[:, 0] + values[:, 1] + values[:, 2])
 
 
-def _image_edge(cloud: Cloud) -> Array | None:
-    """The outermost valid pixel of every row and column of an organised cloud (None for an unorganised one)."""
-    if cloud.grid is None:
-        return None
-    image = np.asarray(cloud.points, dtype=np.float64).reshape(*cloud.grid, 3)
-    valid = _finite_rows(image.reshape(-1, 3)).reshape(cloud.grid)
+def _image_edge(image: Array, valid: NDArray[np.bool_]) -> Array | None:
+    """The outermost valid pixel of every row and column of an organised cloud's image (rows, columns, 3)."""
     picked = []
     for mask, axis in ((valid, 1), (valid.T, 1)):
         rows = np.flatnonzero(mask.any(axis=axis))

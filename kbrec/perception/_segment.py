@@ -385,11 +385,10 @@ def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
                     params: SegmentationParams) -> tuple[Cloud, list[NDArray[np.intp]]]:
     """The points ``index`` of an organised cloud's full-resolution points clustered along its image, then
     down-sampled cluster by cluster: (the down-sampled cloud, each cluster's indices into it)."""
-    full = prepared.full
-    labels = image_clusters(full.points[index], prepared.pixel[index], prepared.width, eps=params.cluster_eps,
-                            colors=None if full.colors is None else full.colors[index],
-                            color_threshold=params.color_threshold)
-    fine, labels = voxel_by_label(full.take(index), labels, params.voxel_size)
+    part = prepared.full.take(index)
+    labels = image_clusters(part.points, prepared.pixel[index], prepared.width, eps=params.cluster_eps,
+                            colors=part.colors, color_threshold=params.color_threshold)
+    fine, labels = voxel_by_label(part, labels, params.voxel_size)
     sizes = np.bincount(labels) if len(labels) else np.zeros(0, np.int64)
     order = np.argsort(labels, kind="stable")
     return fine, [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]

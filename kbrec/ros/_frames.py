@@ -108,7 +108,8 @@ def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: Segmentation
     if cloud.organised:  # the pixel grid, holes and all: segmentation clusters along it
         given = Cloud(cloud.points, cloud.colors, None, source, cloud.shape)
     else:
-        given = Cloud(cloud.points[cloud.valid], None if cloud.colors is None else cloud.colors[cloud.valid], None, source)
+        valid = cloud.valid
+        given = Cloud(cloud.points[valid], None if cloud.colors is None else cloud.colors[valid], None, source)
     points = cloud.points[:: max(1, len(cloud.points) // _CAMERA_SAMPLE)]  # a regular sample sets the camera's view
     points = points[np.isfinite(points[:, 0])]
     try:

@@ -10,7 +10,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from kbrec.anchoring import Anchor
 from kbrec.ros._typestore import make_header, typestore
@@ -71,30 +70,22 @@ def anchor_markers(anchors: Sequence[Anchor], retired: Sequence[str] = (), *, cl
     header = make_header(frame_id, stamp)
     colour = {c: _PALETTE[i % len(_PALETTE)] for i, c in enumerate(class_names)}
     out = []
+    extents = [np.maximum(np.asarray(a.extents, dtype=np.float64), 1e-3) for a in anchors]  # RViz draws no zero scale
+    heights = [float(np.clip(0.25 * e.max(), 0.03, 0.2)) for e in extents]
+    tops = [np.asarray(a.centroid, dtype=np.float64) + [0.0, 0.0, 0.5 * float(np.abs(np.asarray(a.axes)[2]) @ e) + 0.6 * h]
+            for a, e, h in zip(anchors, extents, heights)]
     boxes = box_poses(np.array([a.centroid for a in anchors]), np.array([a.axes for a in anchors]))
-    for a, pose in zip(anchors, boxes):
+    for a, pose, label, ext, height in zip(anchors, boxes, box_poses(np.array(tops)), extents, heights):
         ident = marker_id(a.id)
         r, g, b = _PALETTE[7] if a.unknown else colour.get(a.class_name, _PALETTE[7])
-        extents = np.maximum(np.asarray(a.extents, dtype=np.float64), 1e-3)  # RViz draws nothing of a zero scale
-        out.append(_marker(header, BOX_NAMESPACE, ident, m.ADD, kind=m.CUBE, pose=pose, scale=tuple(extents),
+        out.append(_marker(header, BOX_NAMESPACE, ident, m.ADD, kind=m.CUBE, pose=pose, scale=tuple(ext),
                            color=(r, g, b, 0.5)))
-        top = np.asarray(a.centroid, dtype=np.float64) + [0.0, 0.0, 0.5 * float(np.abs(np.asarray(a.axes)[2]) @ extents)]
-        height = float(np.clip(0.25 * extents.max(), 0.03, 0.2))
-        label = _upright_pose(top + [0.0, 0.0, 0.6 * height])
         out.append(_marker(header, LABEL_NAMESPACE, ident, m.ADD, kind=m.TEXT_VIEW_FACING, pose=label,
                            scale=(0.0, 0.0, height), color=(1.0, 1.0, 1.0, 1.0), text=_label(a)))
     for anchor_id in retired:
         ident = marker_id(anchor_id)
         out.extend(_marker(header, ns, ident, m.DELETE) for ns in (BOX_NAMESPACE, LABEL_NAMESPACE))
     return t["visualization_msgs/msg/MarkerArray"](markers=out)
-
-
-def _upright_pose(position: NDArray[np.float64]) -> Any:
-    """A pose at ``position`` without rotation (a text marker faces the viewer anyway)."""
-    t = typestore().types
-    return t["geometry_msgs/msg/Pose"](position=t["geometry_msgs/msg/Point"](x=float(position[0]), y=float(position[1]),
-                                                                             z=float(position[2])),
-                                       orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
 
 
 def _label(anchor: Anchor) -> str:

@@ -22,16 +22,20 @@ __all__ = ["anchors_to_detections", "detections_from_msg", "box_pose", "box_pose
 Array = NDArray[np.float64]
 
 
-def box_poses(centroids: Array, axes: Array) -> list[Any]:
+def box_poses(centroids: Array, axes: Array | None = None) -> list[Any]:
     """``geometry_msgs/Pose`` messages at ``centroids`` (n, 3), each turned as its box axes (columns, (n, 3, 3))
-    are; a left-handed set has its third axis flipped. One rotation conversion for all (a frame's anchors)."""
+    are (a left-handed set has its third axis flipped), or unturned without ``axes``. One rotation conversion for
+    all (a frame's anchors)."""
     t = typestore().types
     centroids = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
-    r = np.array(axes, dtype=np.float64).reshape(-1, 3, 3)
-    if not len(r):
+    if not len(centroids):
         return []
-    r[np.linalg.det(r) < 0, :, 2] *= -1
-    quats = Rotation.from_matrix(r).as_quat()
+    if axes is None:
+        quats = np.tile([0.0, 0.0, 0.0, 1.0], (len(centroids), 1))
+    else:
+        r = np.array(axes, dtype=np.float64).reshape(-1, 3, 3)
+        r[np.linalg.det(r) < 0, :, 2] *= -1
+        quats = Rotation.from_matrix(r).as_quat()
     point, quaternion, pose = t["geometry_msgs/msg/Point"], t["geometry_msgs/msg/Quaternion"], t["geometry_msgs/msg/Pose"]
     return [pose(position=point(x=float(c[0]), y=float(c[1]), z=float(c[2])),
                  orientation=quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))

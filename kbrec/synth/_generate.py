@@ -23,11 +23,10 @@ from numpy.typing import NDArray
 from scipy.special import ndtr, ndtri
 
 from kbrec._random import RandomState, check_random_state
-from kbrec.domain import DomainModel
+from kbrec.domain import DomainModel, TypicalProperty, TypicalValue
 from kbrec.features import context_edges
 from kbrec.geometry import Primitives, Supports, gap_axes, gap_from_axes, radius_along, rectangle_polygon, rotation_z, tilted_frames
 from kbrec.scenes import SceneBatch
-from kbrec.domain import TypicalProperty, TypicalValue
 from kbrec.synth._plan import INVERSE, PRIORITY, Copula, GenerationPlan, ValueSpec, compile_plan, value_spec
 
 __all__ = ["SceneGenerator", "SampledRelations", "generate_scenes", "truncated_normal", "value_quantiles"]
