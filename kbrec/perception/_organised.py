@@ -73,7 +73,7 @@ def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: f
     if n == 0:
         return np.zeros(0, np.int64)
     pairs = _image_edges(np.asarray(pixel, np.intp), width)
-    gap = points[pairs[:, 0]] - points[pairs[:, 1]]
+    gap = np.take(points, pairs[:, 0], axis=0) - np.take(points, pairs[:, 1], axis=0)
     keep = np.einsum("ij,ij->i", gap, gap) < eps * eps
     hues = hue_or_grey(colors) if colors is not None and color_threshold > 0 else None
     if hues is not None:
@@ -81,7 +81,7 @@ def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: f
     pairs = pairs[keep]
     border = np.flatnonzero(np.bincount(pairs.ravel(), minlength=n) < 4)  # fewer than four joined neighbours
     if len(border) > 1:
-        near = border[cKDTree(points[border]).query_pairs(eps, output_type="ndarray")]
+        near = border[cKDTree(np.take(points, border, axis=0)).query_pairs(eps, output_type="ndarray")]
         if hues is not None and len(near):
             near = near[similar_hue(hues, near[:, 0], near[:, 1], color_threshold)]
         pairs = np.concatenate([pairs, near])

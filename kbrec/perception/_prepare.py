@@ -73,7 +73,9 @@ class PreparedCloud:
 
 
 def apply_transform(points: Array, transform: Array) -> Array:
-    return points @ transform[:3, :3].T + transform[:3, 3]
+    out = points @ transform[:3, :3].T
+    out += transform[:3, 3]  # in place: a second (n, 3) array costs as much as the product on a full frame
+    return out
 
 
 def _rotation_between(a: Array, b: Array) -> Array:
@@ -93,10 +95,17 @@ def _rotation_between(a: Array, b: Array) -> Array:
 
 
 def fit_plane(points: Array) -> tuple[Array, float]:
-    """Least-squares plane through points (RANSAC's three-point model refined on its inliers): (unit n, d), n·p + d = 0."""
-    centre = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
-    n = vt[2]
+    """Least-squares plane through points (RANSAC's three-point model refined on its inliers): (unit n, d), n·p + d = 0.
+
+    The normal is the scatter matrix's least eigenvector, the scatter from the points' sums and products (two BLAS
+    passes over the points: a tenth of an SVD of the centred points on a table's 100,000 points). The cancellation
+    in sum(p p^T) - n c c^T costs about 8 of 16 digits for a plane a few metres away, far below sensor noise."""
+    count = len(points)
+    total = np.ones(count) @ points
+    centre = total / count
+    scatter = points.T @ points - np.outer(total, centre)
+    _, vectors = np.linalg.eigh(scatter)
+    n = vectors[:, 0]
     return n, float(-n @ centre)
 
 
@@ -351,7 +360,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     if params.scale != 1.0:
         pts = pts * params.scale
         edge = None if edge is None else edge * params.scale
-    lo, hi = np.percentile(pts[::max(1, len(pts) // 50_000)], [1, 99], axis=0)  # a regular sample tells the range
+    lo, hi = np.percentile(pts[::max(1, len(pts) // 20_000)], [1, 99], axis=0)  # a regular sample tells the range
     span = float(np.max(hi - lo))
     if span > 200.0:
         raise CloudError(f"{src}: the cloud spans {span:.0f} units, implausible for a robot's view in metres. In "
@@ -416,14 +425,15 @@ def _image_sample(points: Array, pixel: NDArray[np.intp], width: int, spacing: f
     """Indices of every k-th pixel of every k-th row of an organised cloud, k such that neighbouring samples are
     about ``spacing`` apart at the median distance between neighbouring pixels: the coarse pass's points without
     a voxel grid (a third of its time on a 640x480 frame; the planes the coarse pass looks for are large)."""
-    beside = np.flatnonzero((np.diff(pixel) == 1) & (pixel[:-1] % width != width - 1))  # the next point is the
-    beside = beside[:: max(1, len(beside) // 20_000)]                                       # pixel to the right
-    gap = points[beside + 1] - points[beside]
+    at = np.arange(0, len(pixel) - 1, max(1, len(pixel) // 20_000))  # a regular sample of points whose next
+    beside = at[(pixel[at + 1] - pixel[at] == 1) & (pixel[at] % width != width - 1)]  # point is the pixel to the right
+    gap = np.take(points, beside + 1, axis=0) - np.take(points, beside, axis=0)
     footprint = float(np.median(np.sqrt(np.einsum("ij,ij->i", gap, gap)))) if len(gap) else spacing
     most = max(1, int(np.sqrt(len(pixel) / 1000)))  # keep at least about a thousand samples
     k = min(max(1, int(spacing / max(footprint, 1e-9))), most)
-    rows, cols = np.divmod(pixel, width)
-    return np.flatnonzero((rows % k == 0) & (cols % k == 0))
+    grid = np.zeros((int(pixel.max()) // width + 1, width), bool)
+    grid[::k, ::k] = True
+    return np.flatnonzero(grid.ravel()[pixel])
 
 
 def _finite_rows(values: Array) -> NDArray[np.bool_]:

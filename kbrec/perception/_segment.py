@@ -265,9 +265,11 @@ def _inside(xy: Array, polygon: Array, margin: float = 0.0) -> NDArray[np.bool_]
     edge = end - start
     normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise order
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    limit = np.einsum("ij,ij->i", start, normal) + margin
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     inside = np.ones(len(xy), bool)
-    for (sx, sy), (nx, ny) in zip(start, normal):  # one sweep per edge: a handful of edges, many points
-        inside &= (xy[:, 0] - sx) * nx + (xy[:, 1] - sy) * ny <= margin
+    for (nx, ny), c in zip(normal, limit):  # one sweep per edge: a handful of edges, many points
+        inside &= x * nx + y * ny <= c
     return inside
 
 
@@ -408,13 +410,16 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     full = prepared.full
     h = table.above(full.points)
     near = np.flatnonzero((h > -2 * table_params.ransac_distance) & (h < 0.5))  # over the top, by the coarse plane
-    near = near[_inside(full.points[near, :2], table.polygon, margin=params.cluster_eps)]
-    band = near[np.abs(h[near]) < 2 * table_params.ransac_distance]
+    p_near = np.take(full.points, near, axis=0)  # rows by np.take throughout: fancy indexing is 3x slower
+    inside = np.flatnonzero(_inside(p_near[:, :2], table.polygon, margin=params.cluster_eps))
+    near, p_near = near[inside], np.take(p_near, inside, axis=0)
+    band = np.flatnonzero(np.abs(table.above(p_near)) < 2 * table_params.ransac_distance)
     if len(band) >= 10:  # refine the top's plane on the full-resolution points
-        n, d = fit_plane(full.points[band])
+        p_band = np.take(p_near, band, axis=0)
+        n, d = fit_plane(p_band)
         n, d = (n, d) if n[2] > 0 else (-n, -d)
-        table = _Support(float(np.median(full.points[band, 2])), table.polygon, table.index, n, d)
-    h_near = table.above(full.points[near])
+        table = _Support(float(np.median(p_band[:, 2])), table.polygon, table.index, n, d)
+    h_near = table.above(p_near)
     above = near[(h_near > params.ransac_distance) & (h_near < 0.5)]
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image
         fine, clusters = _image_clusters(prepared, above, params)
