@@ -78,16 +78,23 @@ def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: f
     hues = hue_or_grey(colors) if colors is not None and color_threshold > 0 else None
     if hues is not None:
         keep &= similar_hue(hues, pairs[:, 0], pairs[:, 1], color_threshold)
-    pairs = pairs[keep]
+    pairs = np.compress(keep, pairs, axis=0)
+    image = _components(pairs, n)  # the image's components
     border = np.flatnonzero(np.bincount(pairs.ravel(), minlength=n) < 4)  # fewer than four joined neighbours
-    if len(border) > 1:
-        near = border[cKDTree(np.take(points, border, axis=0)).query_pairs(eps, output_type="ndarray")]
-        if hues is not None and len(near):
-            near = near[similar_hue(hues, near[:, 0], near[:, 1], color_threshold)]
-        pairs = np.concatenate([pairs, near])
+    if len(border) < 2:
+        return image
+    near = border[cKDTree(np.take(points, border, axis=0)).query_pairs(eps, output_type="ndarray")]
+    near = np.compress(image[near[:, 0]] != image[near[:, 1]], near, axis=0)  # pairs within a component add nothing
+    if hues is not None and len(near):
+        near = np.compress(similar_hue(hues, near[:, 0], near[:, 1], color_threshold), near, axis=0)
+    return _components(image[near], int(image.max()) + 1)[image]  # the image's components joined across gaps
+
+
+def _components(pairs: NDArray[np.intp], n: int) -> NDArray[np.int64]:
+    """Each of n nodes' connected component under the edges ``pairs``, numbered in the order of each component's
+    first node (scipy's numbering)."""
     graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    return labels.astype(np.int64)
+    return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
 def voxel_by_label(cloud: Cloud, labels: NDArray[np.int64], voxel_size: float) -> tuple[Cloud, NDArray[np.int64]]:
