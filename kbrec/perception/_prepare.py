@@ -35,8 +35,9 @@ class PreparedCloud:
     cloud : Cloud
         Down-sampled points in the world frame: z up, floor at z = 0 (when levelled).
     full : Cloud
-        The cleaned input at full resolution in the same frame (the tabletop mode re-samples the table's
-        surroundings from it at a finer grid).
+        The cleaned input at full resolution, in the input's (scaled) coordinates: ``transform`` takes it to the
+        world frame (see :meth:`levelled`). The tabletop mode re-samples the table's surroundings from it at a finer
+        grid; it is left untransformed because only those surroundings need levelling (a tenth of a frame's time).
     transform : ndarray of shape (4, 4)
         Applied to the (scaled) input points.
     reference : ReferencePlane or None
@@ -64,6 +65,16 @@ class PreparedCloud:
     edge: Array | None = None
     pixel: NDArray[np.intp] | None = None
     width: int = 0
+
+    def levelled(self, index: NDArray[np.intp]) -> Cloud:
+        """The full-resolution points at ``index`` in the world frame."""
+        part = self.full.take(index)
+        return Cloud(apply_transform(part.points, self.transform), part.colors, part.truth, part.source)
+
+    def full_plane(self, normal: Array, offset: float) -> tuple[Array, float]:
+        """A world plane n·p + d = 0 as a plane over :attr:`full`'s input coordinates."""
+        rotation, shift = self.transform[:3, :3], self.transform[:3, 3]
+        return rotation.T @ normal, float(normal @ shift + offset)
 
     @property
     def floor(self) -> tuple[Array, float] | None:
@@ -413,7 +424,7 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     else:
         t, sensor = np.eye(4), None
     if not np.allclose(t, np.eye(4)):
-        points, pts = apply_transform(points, t), apply_transform(pts, t)
+        points = apply_transform(points, t)
     if sensor is not None:
         sensor = t[:3, 3].copy()  # the input origin, where a camera-frame cloud's sensor is
     full = Cloud(pts, cloud.colors, cloud.truth, src)

@@ -387,7 +387,7 @@ def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
                     params: SegmentationParams) -> tuple[Cloud, list[NDArray[np.intp]]]:
     """The points ``index`` of an organised cloud's full-resolution points clustered along its image, then
     down-sampled cluster by cluster: (the down-sampled cloud, each cluster's indices into it)."""
-    part = prepared.full.take(index)
+    part = prepared.levelled(index)
     labels = image_clusters(part.points, prepared.pixel[index], prepared.width, eps=params.cluster_eps,
                             colors=part.colors, color_threshold=params.color_threshold)
     fine, labels = voxel_by_label(part, labels, params.voxel_size)
@@ -407,10 +407,10 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
         raise CloudError(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m above "
                          "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
-    full = prepared.full
-    h = table.above(full.points)
+    normal, offset = prepared.full_plane(table.normal, table.offset)
+    h = prepared.full.points @ normal + offset
     near = np.flatnonzero((h > -2 * table_params.ransac_distance) & (h < 0.5))  # over the top, by the coarse plane
-    p_near = np.take(full.points, near, axis=0)  # rows by np.take throughout: fancy indexing is 3x slower
+    p_near = prepared.levelled(near).points  # rows by np.take: fancy indexing is 3x slower on a frame
     inside = np.flatnonzero(_inside(p_near[:, :2], table.polygon, margin=params.cluster_eps))
     near, p_near = near[inside], np.take(p_near, inside, axis=0)
     band = np.flatnonzero(np.abs(table.above(p_near)) < 2 * table_params.ransac_distance)
@@ -424,8 +424,8 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image
         fine, clusters = _image_clusters(prepared, above, params)
     else:
-        fine = voxel_down_sample(full.take(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
-            if len(above) else Cloud(np.zeros((0, 3)), None, None, full.source)
+        fine = voxel_down_sample(prepared.levelled(above), params.voxel_size, params.outlier_neighbours, params.outlier_std) \
+            if len(above) else Cloud(np.zeros((0, 3)), None, None, coarse.source)
         clusters = _clusters(fine, np.arange(len(fine)), params)
     parts = _Parts.empty()
     for cluster in clusters:
