@@ -83,7 +83,8 @@ def image_clusters(points: Array, pixel: NDArray[np.intp], width: int, *, eps: f
     border = np.flatnonzero(np.bincount(pairs.ravel(), minlength=n) < 4)  # fewer than four joined neighbours
     if len(border) < 2:
         return image
-    near = border[cKDTree(np.take(points, border, axis=0)).query_pairs(eps, output_type="ndarray")]
+    tree = cKDTree(np.take(points, border, axis=0), balanced_tree=False, compact_nodes=False)  # quicker to build
+    near = border[tree.query_pairs(eps, output_type="ndarray")]
     near = np.compress(image[near[:, 0]] != image[near[:, 1]], near, axis=0)  # pairs within a component add nothing
     if hues is not None and len(near):
         near = np.compress(similar_hue(hues, near[:, 0], near[:, 1], color_threshold), near, axis=0)

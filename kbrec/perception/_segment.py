@@ -530,7 +530,8 @@ def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array
     out = np.zeros(n, bool)
     if edge is None or not n or not len(points):
         return out
-    distance, nearest = cKDTree(points).query(edge, distance_upper_bound=2 * params.voxel_size)
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)  # built in half the time, for one query
+    distance, nearest = tree.query(edge, distance_upper_bound=2 * params.voxel_size)
     hit = segment_of[nearest[np.isfinite(distance)]]
     out[hit[hit >= 0]] = True
     return out
