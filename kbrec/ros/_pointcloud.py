@@ -128,16 +128,30 @@ def cloud_from_msg(msg: Any) -> CloudArrays:
         return CloudArrays(points=np.zeros((0, 3)), colors=None, shape=shape, frame_id=frame_id, stamp=stamp,
                            is_dense=bool(msg.is_dense))
     rec = _records(msg, layout, shape)
-    points = np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
-    points[~np.isfinite(points[:, 0] + points[:, 1] + points[:, 2])] = np.nan  # one bad coordinate: a hole
+    points = _columns(rec, ("x", "y", "z"))
+    with np.errstate(invalid="ignore", over="ignore"):
+        hole = np.flatnonzero(~np.isfinite(points[:, 0] + points[:, 1] + points[:, 2]))  # one bad coordinate: a hole
+    points[hole] = np.nan  # by row number: a boolean mask over the rows is several times slower
     colors = None
-    if "rgb" in layout:
-        v = rec["rgb"].astype(np.uint32)
-        colors = np.stack([(v >> 16) & 255, (v >> 8) & 255, v & 255], axis=1) / 255.0
+    if "rgb" in layout:  # 0x00RRGGBB: as little-endian bytes, B G R 0
+        colors = _columns(np.ascontiguousarray(rec["rgb"], dtype="<u4").view(_BGR0), ("r", "g", "b"))
+        colors *= 1 / 255.0
     elif "_r" in layout:
-        colors = np.stack([rec["_r"], rec["_g"], rec["_b"]], axis=1) / 255.0
+        colors = _columns(rec, ("_r", "_g", "_b"))
+        colors *= 1 / 255.0
     return CloudArrays(points=points, colors=colors, shape=shape, frame_id=frame_id, stamp=stamp,
                        is_dense=bool(msg.is_dense))
+
+
+_BGR0 = np.dtype({"names": ["b", "g", "r"], "formats": ["u1"] * 3, "offsets": [0, 1, 2], "itemsize": 4})
+
+
+def _columns(rec: np.ndarray, names: tuple[str, str, str]) -> Array:
+    """Three fields of a structured array as the columns of a float (n, 3) array (one pass each, no stacking)."""
+    out = np.empty((len(rec), 3))
+    for k, name in enumerate(names):
+        out[:, k] = rec[name]
+    return out
 
 
 def cloud_to_msg(points: Array, colors: Array | None = None, *, shape: tuple[int, int] | None = None,
