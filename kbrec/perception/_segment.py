@@ -29,7 +29,8 @@ from kbrec.perception._measure import MEASUREMENTS, hue_or_grey, similar_hue
 from kbrec.perception._noise import depth_sigma
 from kbrec.perception._organised import image_clusters, voxel_by_label
 from kbrec.perception._params import SegmentationParams
-from kbrec.perception._prepare import PreparedCloud, ReferencePlane, fit_plane, prepare, ransac_plane, voxel_down_sample
+from kbrec.perception._prepare import (PreparedCloud, ReferencePlane, apply_transform, fit_plane, prepare, ransac_plane,
+                                      voxel_down_sample)
 from kbrec.scenes import SceneBatch, scene_dicts
 
 __all__ = ["Segmentation", "segment", "segment_prepared", "min_area_rectangle"]
@@ -407,20 +408,24 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
         raise CloudError(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m above "
                          "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
+    # The full-resolution points stay in input coordinates (planes are carried over to them), and only the table's
+    # surroundings are levelled; rows are gathered by np.take (fancy indexing is 3x slower on a frame).
     normal, offset = prepared.full_plane(table.normal, table.offset)
     h = prepared.full.points @ normal + offset
     near = np.flatnonzero((h > -2 * table_params.ransac_distance) & (h < 0.5))  # over the top, by the coarse plane
-    p_near = prepared.levelled(near).points  # rows by np.take: fancy indexing is 3x slower on a frame
-    inside = np.flatnonzero(_inside(p_near[:, :2], table.polygon, margin=params.cluster_eps))
-    near, p_near = near[inside], np.take(p_near, inside, axis=0)
-    band = np.flatnonzero(np.abs(table.above(p_near)) < 2 * table_params.ransac_distance)
+    raw = np.take(prepared.full.points, near, axis=0)
+    rotation, shift = prepared.transform[:2, :3], prepared.transform[:2, 3]
+    inside = np.flatnonzero(_inside(raw @ rotation.T + shift, table.polygon, margin=params.cluster_eps))
+    near, raw, h = near[inside], np.take(raw, inside, axis=0), h[near[inside]]
+    band = np.flatnonzero(np.abs(h) < 2 * table_params.ransac_distance)
     if len(band) >= 10:  # refine the top's plane on the full-resolution points
-        p_band = np.take(p_near, band, axis=0)
+        p_band = apply_transform(np.take(raw, band, axis=0), prepared.transform)
         n, d = fit_plane(p_band)
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(p_band[:, 2])), table.polygon, table.index, n, d)
-    h_near = table.above(p_near)
-    above = near[(h_near > params.ransac_distance) & (h_near < 0.5)]
+        normal, offset = prepared.full_plane(table.normal, table.offset)
+        h = raw @ normal + offset
+    above = near[(h > params.ransac_distance) & (h < 0.5)]
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image
         fine, clusters = _image_clusters(prepared, above, params)
     else:
