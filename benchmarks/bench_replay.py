@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from kbrec import load_domain
 from kbrec.anchoring import train_crf, train_matcher
-from kbrec.perception import render_scene, train_point_recognizer
+from kbrec.perception import render_scene, retain_freed_memory, train_point_recognizer
 from kbrec.ros import (
     DETECTION3D_ARRAY,
     POINTCLOUD2,
@@ -129,6 +129,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--point-scenes", type=int, default=12, help="scenes the point recogniser is trained on")
     args = parser.parse_args()
+    retained = retain_freed_memory()  # as `kbrec replay` does
     domain = load_domain("tabletop")
     folder = Path(tempfile.mkdtemp(prefix="bench-replay-"))
     try:
@@ -142,7 +143,9 @@ def main() -> None:
         points, _ = train_point_recognizer(domain, n_scenes=args.point_scenes, views=2, random_state=0)
         print(f"models: CRF (1000 synthetic scenes), matcher, point recogniser ({args.point_scenes} scenes x 2 views) "
               f"in {time.perf_counter() - start:.1f} s")
-        print(f"replay, median of {args.repeats} runs (target: 15 frames/s); per frame in ms:")
+        print(f"replay, median of {args.repeats} runs (target: 15 frames/s; freed memory "
+              f"{'retained for reuse, as kbrec replay asks' if retained else 'returned to the system (not glibc)'}); "
+              "per frame in ms:")
         print(f"  {'configuration':<40} {'frames/s':>8} " + " ".join(f"{s:>12}" for s in STAGES) + f" {'anchors':>8}")
         configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3"),
                    ("the same clouds unorganised (peer)", bags["unorganised"], None, "sqlite3"),

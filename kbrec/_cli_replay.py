@@ -19,9 +19,11 @@ _NOTES_SHOWN = 10
 def _cmd_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from kbrec.perception import retain_freed_memory
     from kbrec.ros import replay_bag
 
     domain, model, local, store = recognition_inputs(args, "replay")
+    retain_freed_memory()  # frame after frame of large arrays: reuse their memory
     with tqdm(desc="replaying", unit="frame", disable=True if args.quiet else None, file=sys.stderr) as bar:
         def total(n: int) -> None:
             bar.total = n

@@ -11,6 +11,7 @@ from kbrec.perception._local import (
     upright_frame,
 )
 from kbrec.perception._measure import MEASUREMENTS, hue_variation, planarity
+from kbrec.perception._memory import retain_freed_memory
 from kbrec.perception._noise import DEPTH_NOISE, depth_sigma
 from kbrec.perception._params import SegmentationParams, default_params
 from kbrec.perception._plot import pixel_segments, plot_segmentation
@@ -53,6 +54,7 @@ __all__ = [
     "read_rgbd",
     "render_scene",
     "rendered_objects",
+    "retain_freed_memory",
     "scene_camera",
     "segment",
     "segment_prepared",

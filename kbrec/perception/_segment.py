@@ -260,17 +260,41 @@ def _clusters(cloud: Cloud, index: NDArray[np.intp], params: SegmentationParams)
     return [index[labels == c] for c in np.flatnonzero(sizes >= params.min_points)]
 
 
-def _inside(xy: Array, polygon: Array, margin: float = 0.0) -> NDArray[np.bool_]:
-    """Points inside a counter-clockwise convex polygon grown by ``margin``."""
+def _inside(x: Array, y: Array, polygon: Array, margin: float = 0.0, *, cells: int = 64) -> NDArray[np.bool_]:
+    """Points (x, y) inside a counter-clockwise convex polygon grown by ``margin`` (each edge's line moved out by it).
+
+    A frame's table has a few hundred thousand points and its hull a few dozen edges, so the points are first
+    binned on a grid of about ``cells`` x ``cells`` over their bounding box: a cell whose four corners are inside
+    is inside (the grown polygon is convex), a cell whose four corners are all beyond one edge is outside, and
+    only the points of the cells in between are tested edge by edge."""
     start, end = polygon, np.roll(polygon, -1, axis=0)
     edge = end - start
     normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise order
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     limit = np.einsum("ij,ij->i", start, normal) + margin
-    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-    inside = np.ones(len(xy), bool)
-    for (nx, ny), c in zip(normal, limit):  # one sweep per edge: a handful of edges, many points
-        inside &= x * nx + y * ny <= c
+
+    def test(x: Array, y: Array) -> NDArray[np.bool_]:
+        inside = np.ones(len(x), bool)
+        for (nx, ny), c in zip(normal, limit):  # one sweep per edge
+            inside &= x * nx + y * ny <= c
+        return inside
+
+    if len(x) < 16 * cells * cells:
+        return test(x, y)
+    lo = np.array([x.min(), y.min()])
+    size = max(float(max(x.max() - lo[0], y.max() - lo[1])) / cells, 1e-9)
+    i = ((x - lo[0]) / size).astype(np.intp)
+    j = ((y - lo[1]) / size).astype(np.intp)
+    shape = (int(i.max()) + 1, int(j.max()) + 1)
+    cx, cy = np.meshgrid(lo[0] + size * np.arange(shape[0] + 1), lo[1] + size * np.arange(shape[1] + 1), indexing="ij")
+    beyond = np.einsum("ek,kab->eab", normal, np.stack([cx, cy])) > limit[:, None, None]  # (edge, corner x, corner y)
+    corners_in = ~beyond.any(axis=0)
+    cell_in = corners_in[:-1, :-1] & corners_in[1:, :-1] & corners_in[:-1, 1:] & corners_in[1:, 1:]
+    cell_out = (beyond[:, :-1, :-1] & beyond[:, 1:, :-1] & beyond[:, :-1, 1:] & beyond[:, 1:, 1:]).any(axis=0)
+    cell = i * shape[1] + j
+    inside = cell_in.ravel()[cell]
+    unsure = np.flatnonzero(~(cell_in | cell_out).ravel()[cell])
+    inside[unsure] = test(x[unsure], y[unsure])
     return inside
 
 
@@ -323,7 +347,7 @@ def _on_support(points: Array, index: NDArray[np.intp], s: _Support, params: Seg
     above = (h > params.ransac_distance) & (h < reach)
     out = np.zeros(len(index), bool)
     if above.any():
-        out[above] = _inside(p[above, :2], s.polygon, margin=params.cluster_eps)
+        out[above] = _inside(p[above, 0], p[above, 1], s.polygon, margin=params.cluster_eps)
     return out
 
 
@@ -414,8 +438,8 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     h = prepared.full.points @ normal + offset
     near = np.flatnonzero((h > -2 * table_params.ransac_distance) & (h < 0.5))  # over the top, by the coarse plane
     raw = np.take(prepared.full.points, near, axis=0)
-    rotation, shift = prepared.transform[:2, :3], prepared.transform[:2, 3]
-    inside = np.flatnonzero(_inside(raw @ rotation.T + shift, table.polygon, margin=params.cluster_eps))
+    x, y = [raw @ prepared.transform[k, :3] + prepared.transform[k, 3] for k in range(2)]
+    inside = np.flatnonzero(_inside(x, y, table.polygon, margin=params.cluster_eps))
     near, raw, h = near[inside], np.take(raw, inside, axis=0), h[near[inside]]
     band = np.flatnonzero(np.abs(h) < 2 * table_params.ransac_distance)
     if len(band) >= 10:  # refine the top's plane on the full-resolution points
