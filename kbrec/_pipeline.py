@@ -111,7 +111,8 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
     against the ontology and recognises without those the sensor defines differently (said in ``notes``). With
     ``reject``, an object farther from every class than nearly all of that class's training objects (atypicality
     above 1, see ``CRFRecognizer.class_atypicality``) is ``unknown``: label -1, its closest classes kept in
-    ``atypicality``, rather than a confident wrong class."""
+    ``atypicality``, rather than a confident wrong class; so is an object flagged ``undersized`` (a segment smaller
+    than the domain's smallest object, as ``kbrec segment`` writes it)."""
     if isinstance(model, PointCloudRecognizer):
         raise KbrecError("a point recogniser needs point clouds (recognize_cloud); scenes without points need a CRF "
                          "or local model trained on the ontology's features")
@@ -147,6 +148,11 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
         if unknown.any():
             notes.append(f"{int(unknown.sum())} of {len(labels)} objects fit no class (unknown): each is farther from "
                          "every class's typical values than nearly all of that class's training objects")
+    small = np.zeros(len(labels), bool) if batch.undersized is None else batch.undersized & (labels >= 0)
+    if reject and small.any():
+        labels = np.where(small, -1, labels)
+        notes.append(f"{int(small.sum())} more objects are unknown: segmentation found them smaller than the domain's "
+                     "smallest object, which no class of the domain can be")
     return Recognition(replace(batch, labels=labels), proba, notes=tuple(notes), atypicality=atypicality)
 
 
@@ -172,8 +178,8 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
         Sensor position in the world frame, to orient normals for the point descriptors.
     reject : bool, default=True
         Objects that fit no class are ``unknown`` (see :func:`recognize_scenes`); so are the segments smaller than
-        the domain's smallest object that the sensor still resolves (``Segmentation.undersized``), which without
-        ``reject`` get their best class like the others.
+        the domain's smallest object that the sensor still resolves (``Segmentation.undersized``, carried in the
+        scene as ``SceneBatch.undersized``), which without ``reject`` get their best class like the others.
     """
     params = default_params(domain) if params is None else params
     seg = segment(cloud, params, transform=transform, measured=measured_quantities(domain), scene_id=scene_id,
@@ -193,13 +199,7 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
         labelled = replace(scene, labels=np.argmax(confidence, axis=1).astype(np.int64) if len(confidence) else scene.labels)
         return Recognition(labelled, confidence, seg)
     result = recognize_scenes(scene, domain, model, screen=False, reject=reject)  # kbrec measures the cloud its own way
-    notes = seg.notes + result.notes
-    small = seg.undersized & (result.scene.labels >= 0)
-    if reject and small.any():
-        result = replace(result, scene=replace(result.scene, labels=np.where(small, -1, result.scene.labels)))
-        notes += (f"{int(small.sum())} more objects are unknown: smaller than the domain's smallest object "
-                  f"({100 * params.min_size:.1f} cm), which no class of the domain can be",)
-    return replace(result, segmentation=seg, notes=notes)
+    return replace(result, segmentation=seg, notes=seg.notes + result.notes)
 
 
 def write_recognition(path: str | Path, recognition: Recognition, domain: DomainModel, **header: object) -> Path:

@@ -91,14 +91,12 @@ class Segmentation:
 
     def annotate(self, i: int, obj: dict[str, Any]) -> None:
         """Add what segmentation knows of segment ``i`` to its scene-file object: the patch's polygon, and
-        ``"truncated"`` / ``"undersized"`` where they hold."""
+        ``"truncated"`` where it holds."""
         poly = self.polygons[i] if i < len(self.polygons) else None
         if poly is not None and obj["geometry"]["type"] == "patch":
             obj["geometry"]["polygon"] = np.round(poly, 6).tolist()
         if i < len(self.truncated) and self.truncated[i]:
-            obj["truncated"] = True
-        if i < len(self.undersized) and self.undersized[i]:
-            obj["undersized"] = True
+            obj["truncated"] = True  # (``"undersized"`` is the scene's own: SceneBatch.undersized)
 
     @property
     def n_segments(self) -> int:
@@ -547,7 +545,8 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
         values[name] = np.array([fn(cloud, idx, params) for idx in parts.index]) if fn else np.full(n, np.nan)
     scene = SceneBatch.one_scene(scene_id=scene_id, primitives=prims, object_ids=[f"seg-{i}" for i in range(n)],
                                  measured=values, supports=support, class_names=tuple(class_names),
-                                 metadata={"source": cloud.source, "segmentation": params.mode})
+                                 metadata={"source": cloud.source, "segmentation": params.mode},
+                                 undersized=small if small.any() else None)
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
                         tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params),
                         prepared.reference, small)

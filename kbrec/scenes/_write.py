@@ -71,6 +71,8 @@ def scene_dicts(batch: SceneBatch) -> Iterator[dict[str, Any]]:
                 obj["confidence"] = _round(batch.confidence[i])
             if batch.track_ids[i]:
                 obj["track"] = str(batch.track_ids[i])
+            if batch.undersized is not None and batch.undersized[i]:
+                obj["undersized"] = True
             objects.append(obj)
         scene: dict[str, Any] = {"id": str(batch.scene_ids[s]), "objects": objects}
         if batch.edges is not None:
