@@ -69,6 +69,8 @@ class Cloud:
         array, which matters on a 640x480 frame."""
         index = np.asarray(index)
         if index.dtype == bool:
+            if index.shape != (len(self.points),):
+                raise IndexError(f"{self.source}: a mask of {index.shape} for {len(self.points)} points")
             index = np.flatnonzero(index)
         return Cloud(np.take(self.points, index, axis=0), None if self.colors is None else np.take(self.colors, index, axis=0),
                      None if self.truth is None else np.take(self.truth, index), self.source)

@@ -22,9 +22,16 @@ def retain_freed_memory(keep: int = 512 << 20) -> bool:
     """Ask the C allocator to serve arrays up to 32 MB from its heap and to keep up to ``keep`` bytes of freed
     heap instead of returning them to the system.
 
-    Affects the whole process (its peak memory is kept for reuse, not returned). Returns whether it applied: it
-    does with glibc (Linux) and is a no-op elsewhere.
+    Affects the whole process (its peak memory is kept for reuse, not returned). Returns whether both settings
+    applied: they do with glibc (Linux); elsewhere the call changes nothing.
+
+    Raises
+    ------
+    ValueError
+        ``keep`` is negative or does not fit a C int (2 GiB and more).
     """
+    if not 0 <= keep < 2**31:
+        raise ValueError(f"keep must be between 0 and 2**31 - 1 bytes; got {keep}")
     name = ctypes.util.find_library("c")
     try:
         libc = ctypes.CDLL(name)

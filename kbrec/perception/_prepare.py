@@ -34,10 +34,11 @@ class PreparedCloud:
     ----------
     cloud : Cloud
         Down-sampled points in the world frame: z up, floor at z = 0 (when levelled).
-    full : Cloud
+    raw : Cloud
         The cleaned input at full resolution, in the input's (scaled) coordinates: ``transform`` takes it to the
         world frame (see :meth:`levelled`). The tabletop mode re-samples the table's surroundings from it at a finer
         grid; it is left untransformed because only those surroundings need levelling (a tenth of a frame's time).
+        (Before 2026-12-20 this was ``full``, levelled.)
     transform : ndarray of shape (4, 4)
         Applied to the (scaled) input points.
     reference : ReferencePlane or None
@@ -50,14 +51,14 @@ class PreparedCloud:
     edge : ndarray of shape (m, 3) or None
         For an organised cloud, the world points of the image's border (each row's and column's outermost valid
         pixels): a segment touching them is cut by the field of view.
-    pixel : ndarray of int, shape (len(full),) or None
-        For an organised cloud, the pixel (row-major) of each point of ``full``: which points are image neighbours.
+    pixel : ndarray of int, shape (len(raw),) or None
+        For an organised cloud, the pixel (row-major) of each point of ``raw``: which points are image neighbours.
     width : int
         The organised cloud's image width (0 for an unorganised one).
     """
 
     cloud: Cloud
-    full: Cloud
+    raw: Cloud
     transform: Array
     reference: ReferencePlane | None
     notes: tuple[str, ...]
@@ -68,11 +69,11 @@ class PreparedCloud:
 
     def levelled(self, index: NDArray[np.intp]) -> Cloud:
         """The full-resolution points at ``index`` in the world frame."""
-        part = self.full.take(index)
+        part = self.raw.take(index)
         return Cloud(apply_transform(part.points, self.transform), part.colors, part.truth, part.source)
 
-    def full_plane(self, normal: Array, offset: float) -> tuple[Array, float]:
-        """A world plane n·p + d = 0 as a plane over :attr:`full`'s input coordinates."""
+    def raw_plane(self, normal: Array, offset: float) -> tuple[Array, float]:
+        """A world plane n·p + d = 0 as a plane over :attr:`raw`'s input coordinates."""
         rotation, shift = self.transform[:3, :3], self.transform[:3, 3]
         return rotation.T @ normal, float(normal @ shift + offset)
 
@@ -109,12 +110,16 @@ def fit_plane(points: Array) -> tuple[Array, float]:
     """Least-squares plane through points (RANSAC's three-point model refined on its inliers): (unit n, d), n·p + d = 0.
 
     The normal is the scatter matrix's least eigenvector, the scatter from the points' sums and products (two BLAS
-    passes over the points: a tenth of an SVD of the centred points on a table's 100,000 points). The cancellation
-    in sum(p p^T) - n c c^T costs about 8 of 16 digits for a plane a few metres away, far below sensor noise."""
+    passes over the points: a tenth of an SVD of the centred points on a table's 100,000 points). sum(p p^T) -
+    n c c^T cancels digits as the centre's distance grows against the points' spread (about 8 of 16 digits for a
+    plane a few metres across, a few metres away); beyond a hundred spreads the points are centred first."""
     count = len(points)
     total = np.ones(count) @ points
     centre = total / count
     scatter = points.T @ points - np.outer(total, centre)
+    if centre @ centre > 1e4 * max(np.trace(scatter) / count, 1e-300):  # far from the origin: centre, then multiply
+        centred = points - centre
+        scatter = centred.T @ centred
     _, vectors = np.linalg.eigh(scatter)
     n = vectors[:, 0]
     return n, float(-n @ centre)
@@ -427,9 +432,9 @@ def prepare(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         points = apply_transform(points, t)
     if sensor is not None:
         sensor = t[:3, 3].copy()  # the input origin, where a camera-frame cloud's sensor is
-    full = Cloud(pts, cloud.colors, cloud.truth, src)
+    raw = Cloud(pts, cloud.colors, cloud.truth, src)
     edge = None if edge is None else apply_transform(edge, t)
-    return PreparedCloud(Cloud(points, colors, truth, src), full, t, reference, tuple(notes), sensor, edge, pixel, width)
+    return PreparedCloud(Cloud(points, colors, truth, src), raw, t, reference, tuple(notes), sensor, edge, pixel, width)
 
 
 def _image_sample(points: Array, pixel: NDArray[np.intp], width: int, spacing: float) -> NDArray[np.intp]:

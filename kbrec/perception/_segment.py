@@ -281,6 +281,8 @@ def _inside(x: Array, y: Array, polygon: Array, margin: float = 0.0, *, cells: i
         return test(x, y)
     lo = np.array([x.min(), y.min()])
     size = max(float(max(x.max() - lo[0], y.max() - lo[1])) / cells, 1e-9)
+    if not (np.isfinite(lo).all() and np.isfinite(size)):  # a NaN or infinite point: the plain test says False
+        return test(x, y)
     i = ((x - lo[0]) / size).astype(np.intp)
     j = ((y - lo[1]) / size).astype(np.intp)
     shape = (int(i.max()) + 1, int(j.max()) + 1)
@@ -432,10 +434,10 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     table = max(supports, key=lambda s: _polygon_area(s.polygon))
     # The full-resolution points stay in input coordinates (planes are carried over to them), and only the table's
     # surroundings are levelled; rows are gathered by np.take (fancy indexing is 3x slower on a frame).
-    normal, offset = prepared.full_plane(table.normal, table.offset)
-    h = prepared.full.points @ normal + offset
+    normal, offset = prepared.raw_plane(table.normal, table.offset)
+    h = prepared.raw.points @ normal + offset
     near = np.flatnonzero((h > -2 * table_params.ransac_distance) & (h < 0.5))  # over the top, by the coarse plane
-    raw = np.take(prepared.full.points, near, axis=0)
+    raw = np.take(prepared.raw.points, near, axis=0)
     x, y = [raw @ prepared.transform[k, :3] + prepared.transform[k, 3] for k in range(2)]
     inside = np.flatnonzero(_inside(x, y, table.polygon, margin=params.cluster_eps))
     near, raw, h = near[inside], np.take(raw, inside, axis=0), h[near[inside]]
@@ -445,7 +447,7 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
         n, d = fit_plane(p_band)
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(p_band[:, 2])), table.polygon, table.index, n, d)
-        normal, offset = prepared.full_plane(table.normal, table.offset)
+        normal, offset = prepared.raw_plane(table.normal, table.offset)
         h = raw @ normal + offset
     above = near[(h > params.ransac_distance) & (h < 0.5)]
     if prepared.pixel is not None:  # an organised cloud: neighbours along the image

@@ -5,6 +5,8 @@ allocator setting a replay asks for."""
 from __future__ import annotations
 
 import platform
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -38,7 +40,7 @@ def test_polygon_test_on_cells_agrees_with_every_edge(margin: float) -> None:
 
 def test_plane_from_the_scatter_matrix_is_the_least_squares_plane() -> None:
     rng = np.random.default_rng(3)
-    for distance in (0.5, 5.0, 50.0):  # far from the origin: the sums cancel the most
+    for distance in (0.5, 5.0, 50.0, 1e5, 5e6):  # far from the origin: the sums cancel the most (map coordinates)
         normal = rng.normal(size=3)
         normal /= np.linalg.norm(normal)
         a = np.cross(normal, [1.0, 0.0, 0.0])
@@ -83,4 +85,22 @@ def test_bridged_components_are_the_components_of_every_pair() -> None:
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's; elsewhere the call is a no-op")
 def test_freed_memory_is_retained_with_glibc() -> None:
-    assert retain_freed_memory() is True
+    """In a process of its own: the setting holds for the whole process."""
+    code = "from kbrec.perception import retain_freed_memory as r; raise SystemExit(0 if r() is True else 1)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+@pytest.mark.parametrize("keep", [-1, 2**31, 4 << 30])
+def test_freed_memory_setting_refuses_what_a_c_int_cannot_hold(keep: int) -> None:
+    with pytest.raises(ValueError, match="between 0 and"):
+        retain_freed_memory(keep)
+
+
+def test_polygon_test_on_cells_gives_false_for_a_nan_point() -> None:
+    rng = np.random.default_rng(2)
+    xy = rng.uniform(-1, 1, (70_000, 2))
+    xy[5] = np.nan
+    square = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+    inside = _inside(xy[:, 0], xy[:, 1], square, 0.0)
+    assert not inside[5]
+    np.testing.assert_array_equal(np.delete(inside, 5), np.delete(_edge_by_edge(xy[:, 0], xy[:, 1], square, 0.0), 5))

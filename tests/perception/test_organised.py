@@ -66,12 +66,21 @@ def test_prepare_says_which_pixel_each_point_came_from(table_frames, tabletop) -
     prepared = prepare(organised, default_params(tabletop), transform=np.eye(4))
     assert prepared.width == frame.camera.width
     np.testing.assert_array_equal(np.sort(prepared.pixel), np.sort(frame.pixel))
-    np.testing.assert_allclose(prepared.full.points, organised.points[prepared.pixel])
+    np.testing.assert_allclose(prepared.raw.points, organised.points[prepared.pixel])
+    turn = np.eye(4)  # the full-resolution points stay in input coordinates; levelled() takes them to the world
+    turn[:3, :3], turn[:3, 3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [0.5, -0.2, 0.1]
+    turned = prepare(organised, default_params(tabletop), transform=turn)
+    np.testing.assert_allclose(turned.raw.points, prepared.raw.points)
+    some = np.arange(0, len(turned.raw), 97)
+    np.testing.assert_allclose(turned.levelled(some).points, prepared.raw.points[some] @ turn[:3, :3].T + turn[:3, 3])
+    n, d = np.array([0.0, 0.6, 0.8]), -0.3  # a world plane, carried over to the input coordinates
+    raw_n, raw_d = turned.raw_plane(n, d)
+    np.testing.assert_allclose(turned.raw.points[some] @ raw_n + raw_d, turned.levelled(some).points @ n + d, atol=1e-12)
     with pytest.warns(UserWarning, match="thinned"):  # and through thinning a cloud too large
         thinned = prepare(organised, default_params(tabletop, max_points=50_000), transform=np.eye(4))
     assert len(thinned.pixel) == 50_000
-    np.testing.assert_allclose(thinned.full.points, organised.points[thinned.pixel])
-    np.testing.assert_allclose(thinned.full.colors, organised.colors[thinned.pixel])
+    np.testing.assert_allclose(thinned.raw.points, organised.points[thinned.pixel])
+    np.testing.assert_allclose(thinned.raw.colors, organised.colors[thinned.pixel])
 
 
 def _objects(seg) -> list[int]:

@@ -78,7 +78,7 @@ def test_huge_clouds_are_thinned_with_a_warning(tabletop) -> None:
         warnings.simplefilter("always")
         prepared = prepare(Cloud(pts, source="big.ply"), default_params(tabletop, voxel_size=0.05, max_points=20_000))
     assert any(issubclass(w.category, CloudWarning) and "randomly thinned to 20000" in str(w.message) for w in caught)
-    assert len(prepared.full) == 20_000
+    assert len(prepared.raw) == 20_000
 
 
 def test_parameters_are_checked_by_name() -> None:
