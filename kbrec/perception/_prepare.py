@@ -149,7 +149,7 @@ def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: n
     _, neighbours = cKDTree(sub).query(sub[first], k=k + 1)  # only the seeds' neighbours are needed
     rows = np.arange(iterations)
     a, b, c = sub[first], sub[neighbours[rows, pick[:, 0]]], sub[neighbours[rows, pick[:, 1]]]
-    normal = np.cross(b - a, c - a)
+    normal = _cross(b - a, c - a)
     length = np.linalg.norm(normal, axis=1)
     ok = length > 1e-12
     normal, a = normal[ok] / length[ok, None], a[ok]
@@ -159,7 +159,10 @@ def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: n
     if not len(normal):
         return None
     offset = -np.einsum("ij,ij->i", normal, a)
-    score = (np.abs(sub @ normal.T + offset) < sub_band[:, None]).sum(axis=0)
+    gap = sub @ normal.T  # (points, candidates), in place from here: the largest arrays of a segmentation's RANSAC
+    gap += offset
+    np.abs(gap, out=gap)
+    score = (gap < (sub_band[:, None] if np.ndim(distance) else float(distance))).sum(axis=0)
     best = int(np.argmax(score))
     n, d = normal[best], float(offset[best])
     for _ in range(2):
@@ -170,6 +173,13 @@ def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: n
         if min_normal_z is not None and abs(n[2]) < min_normal_z:
             return None
     return n, d, np.abs(points @ n + d) < band
+
+
+def _cross(u: Array, v: Array) -> Array:
+    """Row-wise cross products of (n, 3) arrays, as ``np.cross`` computes them (without its axis handling, which
+    costs more than the products for the few hundred rows of a RANSAC round)."""
+    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1], u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)
 
 
 @dataclass(frozen=True, kw_only=True)
