@@ -148,8 +148,8 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
         if unknown.any():
             notes.append(f"{int(unknown.sum())} of {len(labels)} objects fit no class (unknown): each is farther from "
                          "every class's typical values than nearly all of that class's training objects")
-    small = np.zeros(len(labels), bool) if batch.undersized is None else batch.undersized & (labels >= 0)
-    if reject and small.any():
+    small = batch.undersized & (labels >= 0) if reject and batch.undersized is not None else np.zeros(0, bool)
+    if small.any():
         labels = np.where(small, -1, labels)
         notes.append(f"{int(small.sum())} more objects are unknown: segmentation found them smaller than the domain's "
                      "smallest object, which no class of the domain can be")

@@ -64,9 +64,6 @@ class Segmentation:
         are lower bounds (all False for an unorganised cloud, where the border is unknown).
     reference : ReferencePlane or None
         The plane the cloud was levelled on (None with a given transform or no levelling).
-    undersized : ndarray of bool, shape (n_segments,)
-        Segments smaller than the domain's smallest object but resolved by the sensor (kept only with
-        ``segment(..., keep_small=True)``): no class of the domain can be this small, so they are unknown.
     """
 
     scene: SceneBatch
@@ -78,7 +75,14 @@ class Segmentation:
     polygons: tuple[Array | None, ...] = ()
     truncated: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
     reference: ReferencePlane | None = None
-    undersized: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def undersized(self) -> NDArray[np.bool_]:
+        """Segments smaller than the domain's smallest object but resolved by the sensor (kept only with
+        ``segment(..., keep_small=True)``), shape (n_segments,): no class of the domain can be this small, so they
+        are unknown. The scene's own flags (``SceneBatch.undersized``)."""
+        flags = self.scene.undersized
+        return np.zeros(self.scene.n_nodes, bool) if flags is None else flags
 
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
         """The scene in the file format, with each patch's polygon added to its geometry, ``"truncated": true`` on
@@ -551,7 +555,7 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
                                  undersized=small if small.any() else None)
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
                         tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params),
-                        prepared.reference, small)
+                        prepared.reference)
 
 
 def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array | None,
