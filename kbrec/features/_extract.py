@@ -49,6 +49,11 @@ class GraphFeatures:
     class_feature_names : tuple of str
     representation : {'ontology', 'raw'}
         How the features were shaped (see ``kbrec.features._shaping``).
+    reverse_edge_features : ndarray of shape (n_edges, n_pairwise) or None
+        The same pairwise features read from each edge's other end, (j, i): a vertical distance's sign, a ratio's
+        direction. The order of a scene's objects says nothing about the world (a file may list the walls last),
+        so a model of pairs reads every edge both ways (see ``CRFRecognizer``). None: the features are symmetric
+        (the same either way), as in graphs built by hand.
     """
 
     node_features: NDArray[np.float64]
@@ -63,6 +68,7 @@ class GraphFeatures:
     class_features: NDArray[np.float64] | None = None
     class_feature_names: tuple[str, ...] = ()
     representation: str = "raw"
+    reverse_edge_features: NDArray[np.float64] | None = None
 
     @property
     def n_scenes(self) -> int:
@@ -88,7 +94,8 @@ class GraphFeatures:
             np.concatenate([[0], np.cumsum(sizes[keep])]).astype(np.int64), self.labels[node_keep],
             None if self.confidence is None else self.confidence[node_keep], self.unary_names, self.pairwise_names,
             self.class_names, None if self.class_features is None else self.class_features[node_keep],
-            self.class_feature_names, self.representation)
+            self.class_feature_names, self.representation,
+            None if self.reverse_edge_features is None else self.reverse_edge_features[edge_keep])
 
 
 class FeatureExtractor:
@@ -158,11 +165,14 @@ class FeatureExtractor:
         ctx = self.context(batch)
         edges = self.edges(batch)
         unary, pairwise = self.unary(batch, ctx), self.pairwise(batch, edges, ctx)
+        reverse = self.pairwise(batch, edges[:, ::-1], ctx)
         class_features = None
         if self.class_values is not None:
             class_features = self.class_values.class_features(unary)
             unary = log_shaped(unary, np.array([f.log_scale for f in self.unary_features], bool))
-            pairwise = log_shaped(pairwise, np.array([f.log_scale for f in self.pairwise_features], bool))
+            logs = np.array([f.log_scale for f in self.pairwise_features], bool)
+            pairwise, reverse = log_shaped(pairwise, logs), log_shaped(reverse, logs)
         return GraphFeatures(unary, edges, pairwise, batch.node_ptr, batch.labels, batch.confidence, self.unary_names,
                              self.pairwise_names, batch.class_names, class_features,
-                             self.class_values.names if self.class_values is not None else (), self.representation)
+                             self.class_values.names if self.class_values is not None else (), self.representation,
+                             reverse)

@@ -3,7 +3,9 @@
 Sign convention: the model learns log-potentials (scores). The unary score of node i in class l is
 ``phi_i(l) = w_l . f(x_i) + v_l . g_l(x_i) + b_l``, where ``g_l`` are the class features that speak about class l
 alone (how far the object is from l's typical values, in the ontology representation), and the pairwise score of
-edge (i, j) in classes (l, m) is ``psi_ij(l, m) = theta_lm . h(x_i, x_j) + B_lm`` (B is the co-occurrence bias).
+edge (i, j) in classes (l, m) is ``psi_ij(l, m) = theta_lm . h(x_i, x_j) + theta_ml . h(x_j, x_i) + B_lm + B_ml``
+(B is the co-occurrence bias): each edge is read from both ends, so that no score depends on the order in which a
+scene lists its objects (a file that lists walls last would otherwise teach the model that order).
 The energy is minus their sum and ``P(y | x) = exp(sum phi + sum psi) / Z``, so MAP maximises the scores.
 
 With local-recogniser confidences ``c_i``, ``confidence="multiply"`` is the published Eq. 6:
@@ -24,7 +26,7 @@ from kbrec._random import RandomState, check_random_state
 from kbrec.features import GraphFeatures
 from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selection, fit_temperature, lbfgs,
                                         validation_folds, warn_lbfgs)
-from kbrec.recognizers._crf_objectives import Design, Layout, pseudo_likelihood, unary_scores
+from kbrec.recognizers._crf_objectives import Design, Layout, pairwise_table, pseudo_likelihood, unary_scores
 from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_bp
 from kbrec.recognizers._estimator import ModelFileEstimator
 from kbrec.recognizers.model_file import float_array, names
@@ -36,6 +38,11 @@ __all__ = ["CRFRecognizer", "Inference"]
 _EPS = 1e-6
 _Z_LIMIT = 1e6  # standard deviations; see CRFRecognizer._design
 _PUBLISHED_L2 = 1e-3  # the fixed strengths of the published joint training
+
+
+def _reverse(graphs: GraphFeatures) -> NDArray[np.float64]:
+    """The edges' features read from their other end; the same features where the graphs say they are symmetric."""
+    return graphs.edge_features if graphs.reverse_edge_features is None else graphs.reverse_edge_features
 
 
 @dataclass(frozen=True)
@@ -173,7 +180,7 @@ class CRFRecognizer(ModelFileEstimator):
         they would overflow the float32 potentials of approximate inference (NaN messages).
         """
         xu = np.clip(self.unary_scaler_.transform(graphs.unary_columns()), -_Z_LIMIT, _Z_LIMIT)
-        xp = np.clip(self.pairwise_scaler_.transform(graphs.edge_features), -_Z_LIMIT, _Z_LIMIT)
+        xp, xr = self._edge_design(graphs)
         xc = graphs.class_features if self.class_feature_names_ else None
         k, n = len(self.classes_), len(xu)
         if self.confidence == "features":  # learned trust: log c(l) per class, and every class's, as features
@@ -184,8 +191,13 @@ class CRFRecognizer(ModelFileEstimator):
                 log_conf[has] = np.log(normalised[has] + _EPS) - np.log(1.0 / k)  # 0: no confidence, or a uniform one
             xu = np.concatenate([xu, log_conf, has[:, None].astype(float)], axis=1)
             xc = np.concatenate([xc if xc is not None else np.zeros((n, k, 0)), log_conf[:, :, None]], axis=2)
-            return Design(xu, xc, xp, None, self.confidence, graphs.edges, graphs.node_ptr)
-        return Design(xu, xc, xp, self._design_confidence(graphs, n), self.confidence, graphs.edges, graphs.node_ptr)
+            return Design(xu, xc, xp, None, self.confidence, graphs.edges, graphs.node_ptr, xr)
+        return Design(xu, xc, xp, self._design_confidence(graphs, n), self.confidence, graphs.edges, graphs.node_ptr, xr)
+
+    def _edge_design(self, graphs: GraphFeatures) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The standardised pairwise features of each edge read from i and from j (clipped as in ``_design``)."""
+        return tuple(np.clip(self.pairwise_scaler_.transform(x), -_Z_LIMIT, _Z_LIMIT)  # type: ignore[return-value]
+                     for x in (graphs.edge_features, _reverse(graphs)))
 
     def _normalised_confidence(self, graphs: GraphFeatures, n: int) -> NDArray[np.float64] | None:
         """Confidence vectors normalised to sum to 1 (1 for every class where a node has none); None without any."""
@@ -217,16 +229,11 @@ class CRFRecognizer(ModelFileEstimator):
     def _tables(self, d: Design, unary_x: NDArray, pairwise_x: NDArray,
                 dtype: type = np.float64) -> tuple[NDArray, NDArray]:
         unary = unary_scores(d, *self._layout().unary(unary_x)).astype(dtype, copy=False)
-        return unary, self._pairwise_table(d.xp, pairwise_x, dtype)
+        return unary, self._pairwise_table(d.xp, d.xr, pairwise_x, dtype)
 
-    def _pairwise_table(self, xp: NDArray, pairwise_x: NDArray, dtype: type) -> NDArray:
-        layout = self._layout()
-        t, bb = layout.pairwise(pairwise_x)
-        t, bb = self._tie(t), self._tie(bb)
-        k = layout.k
-        pairwise = xp.astype(dtype, copy=False) @ t.reshape(k * k, -1).astype(dtype).T
-        pairwise += bb.reshape(-1).astype(dtype)  # in place: a second (n_edges, k*k) array costs more than the product
-        return pairwise.reshape(-1, k, k)
+    def _pairwise_table(self, xp: NDArray, xr: NDArray, pairwise_x: NDArray, dtype: type) -> NDArray:
+        t, bb = self._layout().pairwise(pairwise_x)
+        return pairwise_table(xp, xr, self._tie(t), self._tie(bb), dtype)
 
     def potentials(self, graphs: GraphFeatures, dtype: type = np.float64) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
         """Unary (n_nodes, n_classes) and pairwise (n_edges, n_classes, n_classes) log-potentials of a batch.
@@ -238,8 +245,8 @@ class CRFRecognizer(ModelFileEstimator):
         check_graphs(self, graphs)
         if self.confidence == "features":
             return self._tables(self._design(graphs), self._unary_x, self._pairwise_x, dtype)
-        xp = np.clip(self.pairwise_scaler_.transform(graphs.edge_features), -_Z_LIMIT, _Z_LIMIT)
-        return self._fast_unary(graphs).astype(dtype, copy=False), self._pairwise_table(xp, self._pairwise_x, dtype)
+        return self._fast_unary(graphs).astype(dtype, copy=False), self._pairwise_table(*self._edge_design(graphs),
+                                                                                          self._pairwise_x, dtype)
 
     def _fast_unary(self, graphs: GraphFeatures) -> NDArray[np.float64]:
         """The unary scores of a fitted model without building the standardised design: the standardisation is
@@ -299,7 +306,7 @@ class CRFRecognizer(ModelFileEstimator):
         self.class_feature_names_ = tuple(graphs.class_feature_names) if graphs.class_features is not None else ()
         self.representation_ = graphs.representation
         self.unary_scaler_ = Standardizer.fit(graphs.unary_columns())
-        self.pairwise_scaler_ = Standardizer.fit(graphs.edge_features)
+        self.pairwise_scaler_ = Standardizer.fit(np.concatenate([graphs.edge_features, _reverse(graphs)]))  # both ways
         with threadpool_limits(limits=1, user_api="blas"):  # see _fit's docstring
             return self._fit(graphs, y, groups)
 

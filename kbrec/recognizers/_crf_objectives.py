@@ -3,6 +3,10 @@ pairwise part (alone, the unary scores fixed, or jointly with the unary part as 
 
 Shapes: ``n`` nodes, ``k`` classes, ``fu`` shared unary columns, ``fc`` class-feature columns, ``e`` edges, ``fp``
 pairwise columns. Parameters travel as one flat vector; :class:`Layout` cuts it into weights.
+
+An edge is read both ways: its score in classes (l, m) is ``theta_lm . h(x_i, x_j) + theta_ml . h(x_j, x_i) + B_lm +
+B_ml``, the same whichever of its two objects a scene lists first (see :func:`pairwise_table`). The
+pseudo-likelihood gets this by counting each edge once in each direction, each with its own features.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-__all__ = ["Design", "Layout", "Objective", "pseudo_likelihood", "unary_scores"]
+__all__ = ["Design", "Layout", "Objective", "pairwise_table", "pseudo_likelihood", "unary_scores"]
 
 Objective = Callable[[NDArray[np.float64]], tuple[float, NDArray[np.float64]]]
 
@@ -25,11 +29,16 @@ class Design:
 
     xu: NDArray[np.float64]                # (n, fu)
     xc: NDArray[np.float64] | None         # (n, k, fc)
-    xp: NDArray[np.float64]                # (e, fp)
+    xp: NDArray[np.float64]                # (e, fp): edge (i, j) read from i
     conf: NDArray[np.float64] | None       # (n, k): multiplied into the unary score, or added ('log')
     conf_mode: str
     edges: NDArray[np.int64]               # (e, 2)
     node_ptr: NDArray[np.int64]
+    xp_reverse: NDArray[np.float64] | None = None  # (e, fp): the same edges read from j; None: as xp (symmetric)
+
+    @property
+    def xr(self) -> NDArray[np.float64]:
+        return self.xp if self.xp_reverse is None else self.xp_reverse
 
     def select(self, keep: NDArray[np.bool_]) -> Design:
         """The scenes where ``keep`` (n_scenes,) is True, renumbered."""
@@ -39,7 +48,8 @@ class Design:
         edge_keep = node_keep[self.edges[:, 0]] if len(self.edges) else np.zeros(0, bool)
         return Design(self.xu[node_keep], None if self.xc is None else self.xc[node_keep], self.xp[edge_keep],
                       None if self.conf is None else self.conf[node_keep], self.conf_mode,
-                      index[self.edges[edge_keep]].reshape(-1, 2), np.concatenate([[0], np.cumsum(sizes[keep])]).astype(np.int64))
+                      index[self.edges[edge_keep]].reshape(-1, 2), np.concatenate([[0], np.cumsum(sizes[keep])]).astype(np.int64),
+                      None if self.xp_reverse is None else self.xp_reverse[edge_keep])
 
 
 @dataclass(frozen=True)
@@ -79,6 +89,18 @@ def unary_scores(d: Design, w: NDArray, v: NDArray, b: NDArray) -> NDArray[np.fl
     return base + d.conf if d.conf_mode == "log" else base * d.conf
 
 
+def pairwise_table(xp: NDArray, xr: NDArray, t: NDArray, bb: NDArray, dtype: type = np.float64) -> NDArray:
+    """psi_e(l, m) of every edge, shape (e, k, k), from its features read from each end (``xp`` from i, ``xr``
+    from j) and the (tied) weights ``t`` (k, k, fp) and biases ``bb`` (k, k): symmetric under swapping the edge's
+    ends together with the classes, so no edge's score depends on which object came first."""
+    k = len(bb)
+    flat = t.reshape(k * k, -1).astype(dtype).T
+    table = (xp.astype(dtype, copy=False) @ flat).reshape(-1, k, k)
+    table += (xr.astype(dtype, copy=False) @ flat).reshape(-1, k, k).transpose(0, 2, 1)
+    table += (bb + bb.T).astype(dtype)  # in place: a second (e, k, k) array costs more than the product
+    return table
+
+
 def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: str, tie: Callable[[NDArray], NDArray],
                       l2_unary: float, l2_pairwise: float, fixed_unary: NDArray | None = None) -> Objective:
     """The penalised negative pseudo-log-likelihood (mean over nodes) and its gradient in the ``free`` parameters.
@@ -92,8 +114,10 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
     onehot = np.eye(k)[y]
     use_edges = free != "unary" and len(d.edges) > 0
     e = len(d.edges) if use_edges else 0
-    if use_edges:
-        ei, ej = d.edges[:, 0], d.edges[:, 1]
+    if use_edges:  # each edge once in each direction, each with the features read from its first end
+        ei, ej = np.concatenate([d.edges[:, 0], d.edges[:, 1]]), np.concatenate([d.edges[:, 1], d.edges[:, 0]])
+        xp = np.concatenate([d.xp, d.xr])
+        e = len(ei)
         src = sp.csr_matrix((np.ones(e), (ei, np.arange(e))), shape=(n, e))
         dst = sp.csr_matrix((np.ones(e), (ej, np.arange(e))), shape=(n, e))
         by_dst = [np.flatnonzero(y[ej] == m) for m in range(k)]
@@ -114,9 +138,9 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
             a_src, a_dst = np.zeros((e, k)), np.zeros((e, k))
             for m in range(k):  # psi_e(l, y_j) for i's conditional and psi_e(y_i, l) for j's, by the fixed label
                 if len(by_dst[m]):
-                    a_src[by_dst[m]] = d.xp[by_dst[m]] @ t[:, m, :].T + bb[:, m]
+                    a_src[by_dst[m]] = xp[by_dst[m]] @ t[:, m, :].T + bb[:, m]
                 if len(by_src[m]):
-                    a_dst[by_src[m]] = d.xp[by_src[m]] @ t[m, :, :].T + bb[m, :]
+                    a_dst[by_src[m]] = xp[by_src[m]] @ t[m, :, :].T + bb[m, :]
             cond = cond + src @ a_src + dst @ a_dst
         # log Z and the conditionals from one exp (scipy's logsumexp validates its input and exponentiates again:
         # it was a third of the training time)
@@ -140,10 +164,10 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
                 ri, rj = r[ei], r[ej]
                 for m in range(k):
                     if len(by_dst[m]):
-                        gt[:, m, :] += ri[by_dst[m]].T @ d.xp[by_dst[m]]
+                        gt[:, m, :] += ri[by_dst[m]].T @ xp[by_dst[m]]
                         gbb[:, m] += ri[by_dst[m]].sum(axis=0)
                     if len(by_src[m]):
-                        gt[m, :, :] += rj[by_src[m]].T @ d.xp[by_src[m]]
+                        gt[m, :, :] += rj[by_src[m]].T @ xp[by_src[m]]
                         gbb[m, :] += rj[by_src[m]].sum(axis=0)
             gt = tie(gt) + l2_pairwise * t_free
             gbb = tie(gbb) + l2_pairwise * bb_free

@@ -24,7 +24,9 @@ from kbrec._errors import ModelFileError
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "MALFORMED", "save_model_file", "load_model_file", "read_model_metadata",
            "check_domain", "float_array", "names", "malformed_file"]
 
-MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 1
+MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 2
+"""Version 2: a CRF's pairwise weights read each edge from both ends (version 1's read it from its first object
+only, so the same weights mean another model)."""
 
 
 def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
@@ -70,7 +72,8 @@ def load_model_file(path: str | Path, *, kind: str | None = None,
     if meta.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{path}: not a kbrec model file (format {meta.get('format')!r})")
     if meta.get("version") != MODEL_VERSION:
-        raise ModelFileError(f"{path}: model file version {meta.get('version')!r}; this kbrec reads version {MODEL_VERSION}")
+        raise ModelFileError(f"{path}: model file version {meta.get('version')!r}; this kbrec reads version {MODEL_VERSION}: "
+                             "train the model again with this kbrec ('kbrec train')")
     found = meta.get("recognizer")
     if kind is not None and found != kind:
         from kbrec.recognizers._registry import available_recognizers  # the registry builds on this module

@@ -11,7 +11,9 @@ from kbrec.features import GraphFeatures
 
 
 def random_graphs(rng: np.random.Generator, n_scenes: int, n_nodes: int, n_edges: int, k: int, fu: int = 3, fp: int = 2,
-                  labels: np.ndarray | None = None, confidence: np.ndarray | None = None) -> GraphFeatures:
+                  labels: np.ndarray | None = None, confidence: np.ndarray | None = None,
+                  reverse: bool = False) -> GraphFeatures:
+    """Random graphs; ``reverse``: each edge's features read from its other end differ (else they are symmetric)."""
     pairs = list(itertools.combinations(range(n_nodes), 2))
     edges = []
     for s in range(n_scenes):
@@ -21,7 +23,8 @@ def random_graphs(rng: np.random.Generator, n_scenes: int, n_nodes: int, n_edges
     return GraphFeatures(rng.normal(size=(n, fu)), np.array(edges, dtype=np.int64).reshape(-1, 2),
                          rng.normal(size=(len(edges), fp)), np.arange(0, n + 1, n_nodes, dtype=np.int64),
                          np.zeros(n, dtype=np.int64) if labels is None else labels, confidence,
-                         tuple(f"u{i}" for i in range(fu)), tuple(f"p{i}" for i in range(fp)), tuple(f"C{i}" for i in range(k)))
+                         tuple(f"u{i}" for i in range(fu)), tuple(f"p{i}" for i in range(fp)), tuple(f"C{i}" for i in range(k)),
+                         reverse_edge_features=rng.normal(size=(len(edges), fp)) if reverse else None)
 
 
 @pytest.fixture

@@ -33,7 +33,8 @@ def test_gradient_matches_finite_differences(rng, tying: str, confidence: str, f
     conf[::3] = 1.0 if confidence == "multiply" else 0.0  # objects without confidences
     graphs = random_graphs(rng, 8, 5, 6, k, labels=labels)
     design = Design(graphs.node_features, rng.normal(size=(40, k, fc)), graphs.edge_features,
-                    conf if confidence == "multiply" else np.log(conf + 1e-6), confidence, graphs.edges, graphs.node_ptr)
+                    conf if confidence == "multiply" else np.log(conf + 1e-6), confidence, graphs.edges, graphs.node_ptr,
+                    rng.normal(size=graphs.edge_features.shape))  # each edge read from its other end
     layout = Layout(k, fu, fc, fp)
     crf = CRFRecognizer(tying=tying)
     fixed = rng.normal(size=layout.n_unary)
@@ -73,18 +74,60 @@ def test_pseudo_likelihood_recovers_the_generating_model(rng) -> None:
     true.pairwise_scaler_ = Standardizer(np.zeros(2), np.ones(2), np.zeros(0, dtype=np.int64))
 
     def labelled(n_scenes: int) -> GraphFeatures:
-        g = random_graphs(rng, n_scenes, n_nodes, 6, k)
+        g = random_graphs(rng, n_scenes, n_nodes, 6, k, reverse=True)
         u, p = true.potentials(g)
         y = np.concatenate([sample_exact(u[s * n_nodes:(s + 1) * n_nodes], p[g.edges[:, 0] // n_nodes == s],
                                          g.edges[g.edges[:, 0] // n_nodes == s] - s * n_nodes, rng) for s in range(n_scenes)])
-        return GraphFeatures(g.node_features, g.edges, g.edge_features, g.node_ptr, y, None, g.unary_names, g.pairwise_names, g.class_names)
+        return dataclasses.replace(g, labels=y)
 
-    train, test = labelled(1500), random_graphs(rng, 200, n_nodes, 6, k)
+    train, test = labelled(1500), random_graphs(rng, 200, n_nodes, 6, k, reverse=True)
     learned = CRFRecognizer(inference="exact", training="joint", l2_unary=1e-4, l2_pairwise=1e-4).fit(train)
     u, p = true.potentials(test)
     truth = exact_map(u, p, test.edges, node_ptr=test.node_ptr)
     agreement = np.mean(learned.predict(test) == truth)
     assert agreement >= 0.9, agreement
+
+
+def _reordered(g: GraphFeatures, order: np.ndarray) -> GraphFeatures:
+    """The same scenes with their objects listed in another order (node k of the result is node ``order[k]``;
+    ``order`` permutes within scenes): edges renumbered and re-sorted, an edge whose ends swap places read from
+    its other end."""
+    new = np.empty_like(order)
+    new[order] = np.arange(len(order))
+    i, j = new[g.edges[:, 0]], new[g.edges[:, 1]]
+    swap = i > j
+    forward = np.where(swap[:, None], g.reverse_edge_features, g.edge_features)
+    backward = np.where(swap[:, None], g.edge_features, g.reverse_edge_features)
+    edges = np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1)
+    sort = np.lexsort((edges[:, 1], edges[:, 0]))
+    return dataclasses.replace(g, node_features=g.node_features[order], edges=edges[sort], edge_features=forward[sort],
+                               reverse_edge_features=backward[sort], labels=g.labels[order],
+                               class_features=None if g.class_features is None else g.class_features[order])
+
+
+def test_recognition_and_training_ignore_the_order_of_a_scenes_objects() -> None:
+    """A scene file may list its objects in any order (Robot@Home lists walls and floor last): the order is no
+    knowledge of the world, so the CRF's probabilities on the same scene listed backwards are the same, and so is its
+    training objective. Tabletop's pairwise features include one-sided ones (offsets seen from one object's side
+    of the table) and signed ones (vertical distance)."""
+    from kbrec.recognizers._crf_objectives import pseudo_likelihood
+
+    tabletop = load_domain("tabletop")
+    fx = FeatureExtractor(tabletop)
+    train = fx.transform(SceneGenerator(tabletop, random_state=0).sample(300))
+    test = fx.transform(SceneGenerator(tabletop, random_state=1).sample(60))
+    assert not np.allclose(np.nan_to_num(test.edge_features), np.nan_to_num(test.reverse_edge_features))
+    order = np.concatenate([np.arange(hi - 1, lo - 1, -1) for lo, hi in zip(test.node_ptr[:-1], test.node_ptr[1:])])
+    backwards = _reordered(test, order)
+    crf = CRFRecognizer(random_state=0, context="always").fit(train)
+    assert np.abs(crf.pairwise_weights_).max() > 0.1  # context is really used
+    assert np.allclose(crf.predict_proba(backwards), crf.predict_proba(test)[order], atol=1e-5)
+    assert np.array_equal(crf.predict(backwards), crf.predict(test)[order])
+    layout, x = crf._layout(), np.concatenate([crf._unary_x, crf._pairwise_x])
+    losses = [pseudo_likelihood(crf._design(g), g.labels, layout, free="all", tie=crf._tie, l2_unary=1e-3,
+                                l2_pairwise=1e-3)(x) for g in (test, backwards)]
+    assert np.isclose(losses[0][0], losses[1][0], rtol=1e-10)
+    assert np.allclose(losses[0][1], losses[1][1], atol=1e-10)
 
 
 @pytest.fixture(scope="module")
