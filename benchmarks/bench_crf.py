@@ -62,6 +62,7 @@ def big_graph(template: GraphFeatures, n: int, rng: np.random.Generator, degree:
     edge_rows = rng.integers(0, len(template.edge_features), len(edges))
     return dataclasses.replace(
         template, node_features=template.node_features[nodes], edges=edges, edge_features=template.edge_features[edge_rows],
+        reverse_edge_features=None if template.reverse_edge_features is None else template.reverse_edge_features[edge_rows],
         node_ptr=np.array([0, n]), labels=template.labels[nodes], confidence=None,
         class_features=None if template.class_features is None else template.class_features[nodes])
 

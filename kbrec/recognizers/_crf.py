@@ -31,7 +31,7 @@ from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_
 from kbrec.recognizers._estimator import ModelFileEstimator
 from kbrec.recognizers.model_file import float_array, names
 from kbrec.recognizers._preprocess import Standardizer
-from kbrec.recognizers._validation import check_graphs, check_params
+from kbrec.recognizers._validation import check_graphs, check_params, check_reverse_features
 
 __all__ = ["CRFRecognizer", "Inference"]
 
@@ -300,6 +300,7 @@ class CRFRecognizer(ModelFileEstimator):
             raise ValueError("fit needs at least one labelled node and two classes")
         if groups is not None and len(groups) != graphs.n_scenes:
             raise ValueError(f"groups has {len(groups)} entries, but the graphs have {graphs.n_scenes} scenes")
+        check_reverse_features(graphs)
         self.classes_ = tuple(graphs.class_names)
         self.unary_names_ = tuple(graphs.unary_names)
         self.pairwise_names_ = tuple(graphs.pairwise_names)

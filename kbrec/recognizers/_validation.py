@@ -36,6 +36,14 @@ def _describe(allowed: Any) -> str:
     return f"a number >= {lo}" if hi is None else f"a number in [{lo}, {hi}]"
 
 
+def check_reverse_features(graphs: Any) -> None:
+    """Check that the edges' features read from their other end, where given, have a row per edge."""
+    reverse = getattr(graphs, "reverse_edge_features", None)
+    if reverse is not None and reverse.shape != graphs.edge_features.shape:
+        raise ValueError(f"reverse_edge_features has shape {reverse.shape}, but edge_features {graphs.edge_features.shape}: "
+                         "each edge's features read from its other end, one row per edge")
+
+
 def check_graphs(estimator: Any, graphs: Any) -> None:
     """Check that graphs carry the features (by name and count) and classes the estimator was fitted on."""
     name = type(estimator).__name__
@@ -46,6 +54,7 @@ def check_graphs(estimator: Any, graphs: Any) -> None:
     if pairwise is not None and tuple(graphs.pairwise_names) != pairwise:
         raise ValueError(f"X has {len(graphs.pairwise_names)} pairwise features {list(graphs.pairwise_names)}, but {name} "
                          f"expects {len(pairwise)}: {list(pairwise)}")
+    check_reverse_features(graphs)
     class_features = getattr(estimator, "class_feature_names_", None)
     if class_features is not None:
         given = tuple(graphs.class_feature_names) if graphs.class_features is not None else ()
