@@ -5,8 +5,9 @@ Shapes: ``n`` nodes, ``k`` classes, ``fu`` shared unary columns, ``fc`` class-fe
 pairwise columns. Parameters travel as one flat vector; :class:`Layout` cuts it into weights.
 
 An edge is read both ways: its score in classes (l, m) is ``theta_lm . h(x_i, x_j) + theta_ml . h(x_j, x_i) + B_lm +
-B_ml``, the same whichever of its two objects a scene lists first (see :func:`pairwise_table`). The
-pseudo-likelihood gets this by counting each edge once in each direction, each with its own features.
+B_ml``, the same whichever of its two objects a scene lists first (see :func:`pairwise_table`). Where a feature
+read from j is +- its reading from i (most are), the second reading folds into the first one's weights, so that
+an edge costs what a one-sided edge costs; only the others are read twice.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-__all__ = ["Design", "Layout", "Objective", "pairwise_table", "pseudo_likelihood", "unary_scores"]
+__all__ = ["Design", "Layout", "Objective", "edge_parity", "fold_reverse", "pairwise_table", "pseudo_likelihood",
+           "unary_scores"]
 
 Objective = Callable[[NDArray[np.float64]], tuple[float, NDArray[np.float64]]]
 
@@ -89,14 +91,35 @@ def unary_scores(d: Design, w: NDArray, v: NDArray, b: NDArray) -> NDArray[np.fl
     return base + d.conf if d.conf_mode == "log" else base * d.conf
 
 
+def edge_parity(xp: NDArray, xr: NDArray) -> NDArray[np.float64]:
+    """Per pairwise column, how the edges' reading from j relates to their reading from i: +1 the same (a distance,
+    a contact), -1 its negative (a signed height difference, a log ratio), 0 neither (an offset seen from one
+    object's side of the table). Where every column is +1 or -1, ``theta_ml . h(x_j, x_i)`` folds into the first
+    reading's weights, and an edge costs what a one-sided edge costs."""
+    tolerance = 1e-9 * (1.0 + np.abs(xp))
+    same = np.all(np.abs(xr - xp) <= tolerance, axis=0)
+    negative = np.all(np.abs(xr + xp) <= tolerance, axis=0) & ~same
+    return np.where(same, 1.0, np.where(negative, -1.0, 0.0))
+
+
+def fold_reverse(t: NDArray, parity: NDArray[np.float64]) -> NDArray:
+    """``theta_lm + parity * theta_ml`` per column: the weights of the first reading that also carry the second one
+    where it is +-the first (self-adjoint, so it maps gradients the same way)."""
+    return t + parity * np.swapaxes(t, 0, 1)
+
+
 def pairwise_table(xp: NDArray, xr: NDArray, t: NDArray, bb: NDArray, dtype: type = np.float64) -> NDArray:
     """psi_e(l, m) of every edge, shape (e, k, k), from its features read from each end (``xp`` from i, ``xr``
     from j) and the (tied) weights ``t`` (k, k, fp) and biases ``bb`` (k, k): symmetric under swapping the edge's
     ends together with the classes, so no edge's score depends on which object came first."""
     k = len(bb)
-    flat = t.reshape(k * k, -1).astype(dtype).T
-    table = (xp.astype(dtype, copy=False) @ flat).reshape(-1, k, k)
-    table += (xr.astype(dtype, copy=False) @ flat).reshape(-1, k, k).transpose(0, 2, 1)
+    parity = edge_parity(xp, xr)
+    one_sided = np.flatnonzero(parity == 0)
+    weights = fold_reverse(t, parity)
+    if len(one_sided):  # their reading from j as further columns, weighted by theta_ml: one product for both
+        xp = np.concatenate([xp, xr[:, one_sided]], axis=1)
+        weights = np.concatenate([weights, np.swapaxes(t, 0, 1)[:, :, one_sided]], axis=2)
+    table = (xp.astype(dtype, copy=False) @ weights.reshape(k * k, -1).astype(dtype).T).reshape(-1, k, k)
     table += (bb + bb.T).astype(dtype)  # in place: a second (e, k, k) array costs more than the product
     return table
 
@@ -114,10 +137,10 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
     onehot = np.eye(k)[y]
     use_edges = free != "unary" and len(d.edges) > 0
     e = len(d.edges) if use_edges else 0
-    if use_edges:  # each edge once in each direction, each with the features read from its first end
-        ei, ej = np.concatenate([d.edges[:, 0], d.edges[:, 1]]), np.concatenate([d.edges[:, 1], d.edges[:, 0]])
-        xp = np.concatenate([d.xp, d.xr])
-        e = len(ei)
+    parity = edge_parity(d.xp, d.xr)
+    one_sided = np.flatnonzero(parity == 0)  # their reading from j enters on its own; the others fold
+    if use_edges:
+        ei, ej, xp, xr = d.edges[:, 0], d.edges[:, 1], d.xp, d.xr[:, one_sided]
         src = sp.csr_matrix((np.ones(e), (ei, np.arange(e))), shape=(n, e))
         dst = sp.csr_matrix((np.ones(e), (ej, np.arange(e))), shape=(n, e))
         by_dst = [np.flatnonzero(y[ej] == m) for m in range(k)]
@@ -134,13 +157,18 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
             cond = unary_scores(d, w, v, b)
             t_free, bb_free = layout.pairwise(x[layout.n_unary:]) if free == "all" else (None, None)
         if use_edges:
-            t, bb = tie(t_free), tie(bb_free)
+            tied, bb = tie(t_free), tie(bb_free)
+            t, t_os, bb = fold_reverse(tied, parity), tied[:, :, one_sided], bb + bb.T
             a_src, a_dst = np.zeros((e, k)), np.zeros((e, k))
             for m in range(k):  # psi_e(l, y_j) for i's conditional and psi_e(y_i, l) for j's, by the fixed label
                 if len(by_dst[m]):
                     a_src[by_dst[m]] = xp[by_dst[m]] @ t[:, m, :].T + bb[:, m]
+                    if len(one_sided):  # theta_{y_j l} . h(x_j, x_i)
+                        a_src[by_dst[m]] += xr[by_dst[m]] @ t_os[m, :, :].T
                 if len(by_src[m]):
                     a_dst[by_src[m]] = xp[by_src[m]] @ t[m, :, :].T + bb[m, :]
+                    if len(one_sided):  # theta_{l y_i} . h(x_j, x_i)
+                        a_dst[by_src[m]] += xr[by_src[m]] @ t_os[:, m, :].T
             cond = cond + src @ a_src + dst @ a_dst
         # log Z and the conditionals from one exp (scipy's logsumexp validates its input and exponentiates again:
         # it was a third of the training time)
@@ -162,13 +190,18 @@ def pseudo_likelihood(d: Design, y: NDArray[np.int64], layout: Layout, *, free: 
             gt, gbb = np.zeros((k, k, layout.fp)), np.zeros((k, k))
             if use_edges:
                 ri, rj = r[ei], r[ej]
+                g_os = np.zeros((k, k, len(one_sided)))  # by psi_e(l, m), of the reading from j
                 for m in range(k):
                     if len(by_dst[m]):
                         gt[:, m, :] += ri[by_dst[m]].T @ xp[by_dst[m]]
                         gbb[:, m] += ri[by_dst[m]].sum(axis=0)
+                        g_os[:, m, :] += ri[by_dst[m]].T @ xr[by_dst[m]]
                     if len(by_src[m]):
                         gt[m, :, :] += rj[by_src[m]].T @ xp[by_src[m]]
                         gbb[m, :] += rj[by_src[m]].sum(axis=0)
+                        g_os[m, :, :] += rj[by_src[m]].T @ xr[by_src[m]]
+                gt, gbb = fold_reverse(gt, parity), gbb + gbb.T
+                gt[:, :, one_sided] += np.swapaxes(g_os, 0, 1)  # psi_e(l, m) holds theta_ml . h(x_j, x_i)
             gt = tie(gt) + l2_pairwise * t_free
             gbb = tie(gbb) + l2_pairwise * bb_free
             loss += 0.5 * l2_pairwise * float(np.sum(t_free * t_free) + np.sum(bb_free * bb_free))

@@ -20,11 +20,14 @@ from kbrec.synth import SceneGenerator
 from .conftest import random_graphs
 
 
+@pytest.mark.parametrize("reverse", ["one-sided", "signed", "mixed"])
 @pytest.mark.parametrize("free", ["unary", "pairwise", "all"])
 @pytest.mark.parametrize("tying", ["full", "symmetric", "diagonal"])
 @pytest.mark.parametrize("confidence", ["multiply", "log"])
-def test_gradient_matches_finite_differences(rng, tying: str, confidence: str, free: str) -> None:
-    """The objectives' analytic gradients, class features and confidences included, against central differences."""
+def test_gradient_matches_finite_differences(rng, tying: str, confidence: str, free: str, reverse: str) -> None:
+    """The objectives' analytic gradients, class features and confidences included, against central differences;
+    with edge features whose reading from the other end is unrelated ('one-sided': each edge counted both ways) and
+    +- the first ('signed': folded into the weights), and one of each ('mixed')."""
     from kbrec.recognizers._crf_objectives import Design, Layout, pseudo_likelihood
 
     k, fu, fc, fp = 3, 3, 2, 2
@@ -34,7 +37,9 @@ def test_gradient_matches_finite_differences(rng, tying: str, confidence: str, f
     graphs = random_graphs(rng, 8, 5, 6, k, labels=labels)
     design = Design(graphs.node_features, rng.normal(size=(40, k, fc)), graphs.edge_features,
                     conf if confidence == "multiply" else np.log(conf + 1e-6), confidence, graphs.edges, graphs.node_ptr,
-                    rng.normal(size=graphs.edge_features.shape))  # each edge read from its other end
+                    {"one-sided": rng.normal(size=graphs.edge_features.shape),
+                     "signed": graphs.edge_features * np.array([1.0, -1.0]),
+                     "mixed": np.stack([-graphs.edge_features[:, 0], rng.normal(size=len(graphs.edges))], axis=1)}[reverse])
     layout = Layout(k, fu, fc, fp)
     crf = CRFRecognizer(tying=tying)
     fixed = rng.normal(size=layout.n_unary)
@@ -47,6 +52,30 @@ def test_gradient_matches_finite_differences(rng, tying: str, confidence: str, f
     numeric = np.array([(objective(x + h * np.eye(len(x))[i])[0] - objective(x - h * np.eye(len(x))[i])[0]) / (2 * h)
                         for i in range(len(x))])
     assert np.allclose(g, numeric, rtol=1e-4, atol=1e-7)
+
+
+def test_folding_a_signed_reading_is_the_same_model(rng) -> None:
+    """Edges whose reading from the other end is +- the first are counted once, the second reading folded into the
+    weights: the same pseudo-likelihood and gradient as counting each edge both ways, and the same potentials."""
+    from kbrec.recognizers._crf_objectives import Design, Layout, edge_parity, pairwise_table, pseudo_likelihood
+
+    k = 3
+    labels = rng.integers(0, k, 40)
+    graphs = random_graphs(rng, 8, 5, 6, k, labels=labels)
+    signed = graphs.edge_features * np.array([1.0, -1.0])
+    nudged = signed + 1e-9 * rng.normal(size=signed.shape)  # no longer +-: each edge counted both ways
+    assert list(edge_parity(graphs.edge_features, signed)) == [1.0, -1.0]
+    assert list(edge_parity(graphs.edge_features, nudged)) == [0.0, 0.0]
+    layout = Layout(k, 3, 0, 2)
+    x = rng.normal(size=layout.n_unary + layout.n_pairwise)
+    results = [pseudo_likelihood(Design(graphs.node_features, None, graphs.edge_features, None, "multiply", graphs.edges,
+                                        graphs.node_ptr, xr), labels, layout, free="all", tie=lambda a: a, l2_unary=0.1,
+                                 l2_pairwise=0.05)(x) for xr in (signed, nudged)]
+    assert np.isclose(results[0][0], results[1][0], rtol=1e-7)
+    assert np.allclose(results[0][1], results[1][1], atol=1e-7)
+    t, bb = layout.pairwise(x[layout.n_unary:])
+    assert np.allclose(pairwise_table(graphs.edge_features, signed, t, bb),
+                       pairwise_table(graphs.edge_features, nudged, t, bb), atol=1e-7)
 
 
 def sample_exact(unary, pairwise, edges, rng):
