@@ -595,7 +595,8 @@ class CRFRecognizer(ModelFileEstimator):
     def _state(self, *, feature_set: str | None = None) -> tuple[dict[str, Any], dict[str, NDArray]]:
         """``save(path, *, domain=None, feature_set=None)``: ``feature_set`` records the feature set's notation."""
         meta = {"class_feature_names": list(self.class_feature_names_), "representation": self.representation_,
-                "n_iter": self.n_iter_, "feature_set": feature_set, "selection": self.selection_.to_json()}
+                "n_iter": self.n_iter_, "feature_set": feature_set, "selection": self.selection_.to_json(),
+                "edges_read": "both ends"}
         arrays = {"unary_weights": self.unary_weights_, "class_weights": self.class_weights_,
                   "unary_bias": self.unary_bias_, "pairwise_weights": self.pairwise_weights_,
                   "pairwise_bias": self.pairwise_bias_,
@@ -607,6 +608,9 @@ class CRFRecognizer(ModelFileEstimator):
         if "representation" not in meta:
             raise ModelFileError("a CRF from an earlier kbrec (raw features, joint training); train it again with "
                                  "'kbrec train'")
+        if meta.get("edges_read") != "both ends":  # before 2026-12-20 the same weights scored edges from one end
+            raise ModelFileError("a CRF from an earlier kbrec, which read each edge from its first object only (its "
+                                 "weights mean another model now); train it again with 'kbrec train'")
         self.class_feature_names_ = names(meta["class_feature_names"], "class_feature_names")
         self.representation_ = str(meta["representation"])
         self.n_iter_ = int(meta["n_iter"])

@@ -24,9 +24,7 @@ from kbrec._errors import ModelFileError
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "MALFORMED", "save_model_file", "load_model_file", "read_model_metadata",
            "check_domain", "float_array", "names", "malformed_file"]
 
-MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 2
-"""Version 2: a CRF's pairwise weights read each edge from both ends (version 1's read it from its first object
-only, so the same weights mean another model)."""
+MODEL_FORMAT, MODEL_VERSION = "kbrec-model", 1
 
 
 def save_model_file(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:

@@ -259,6 +259,15 @@ def test_save_load_round_trip_and_bad_files(office_graphs, tmp_path: Path) -> No
         CRFRecognizer.load(junk)
     with pytest.raises(ModelFileError, match="no such model file"):
         load_model(tmp_path / "none.npz")
+    from kbrec.recognizers.model_file import load_model_file, save_model_file
+
+    meta, arrays = load_model_file(path, kind="crf", what="a CRF")
+    del meta["edges_read"]  # as a CRF saved before it read each edge from both ends
+    one_sided = save_model_file(tmp_path / "one-sided.npz", {k: v for k, v in meta.items() if k not in ("format", "version")},
+                                arrays)
+    with pytest.raises(ModelFileError, match="one-sided.npz: a CRF from an earlier kbrec, which read each edge from its "
+                                             "first object only.*train it again"):
+        load_model(one_sided)
     local_path = LocalRecognizer().fit(train).save(tmp_path / "local.npz", domain=office)
     assert isinstance(load_model(local_path), LocalRecognizer)
     with pytest.raises(ModelFileError, match="holds a 'local' model, not a CRF"):
