@@ -14,6 +14,9 @@ Detection3DArray and MarkerArray, median of --repeats runs per configuration:
 4. the same in MCAP;
 5. a detector's Detection3DArray of the same table instead of clouds (the world model and the bag I/O alone).
 
+The runs go round by round (each configuration once per round), so that the machine's changing speed (it is
+shared) affects every line alike, and the ratio to the peer holds within one benchmark run.
+
 Each line gives frames/s and where the time goes per frame: decoding (reading the bag, CDR, PointCloud2 to
 arrays), segmentation, local recognition, world model (anchoring + CRF), writing (the output messages).
 
@@ -152,13 +155,15 @@ def main() -> None:
                    ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3"),
                    ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap"),
                    ("detections (Detection3DArray), CRF", detector, None, "sqlite3")]
-        for name, bag, local, storage in configs:
-            reports = []
-            for r in range(args.repeats):
+        runs: dict[str, list] = {name: [] for name, *_ in configs}
+        for r in range(args.repeats):  # round by round, so that the machine's changing speed hits every line alike
+            for name, bag, local, storage in configs:
                 out = folder / f"out-{r}"
-                reports.append(replay_bag(bag, domain, crf, local=local, output=out, storage=storage, tf=bag != detector,
-                                          matcher=matcher))
+                runs[name].append(replay_bag(bag, domain, crf, local=local, output=out, storage=storage,
+                                             tf=bag != detector, matcher=matcher))
                 shutil.rmtree(out)
+        for name, *_ in configs:
+            reports = runs[name]
             report = sorted(reports, key=lambda x: x.seconds)[len(reports) // 2]
             fps = statistics.median(x.frames_per_second for x in reports)
             stages = " ".join(f"{1000 * report.stages[s] / report.frames:>12.1f}" for s in STAGES)

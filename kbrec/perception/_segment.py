@@ -64,6 +64,9 @@ class Segmentation:
         are lower bounds (all False for an unorganised cloud, where the border is unknown).
     reference : ReferencePlane or None
         The plane the cloud was levelled on (None with a given transform or no levelling).
+    support_plane : ndarray of shape (4,) or None
+        In the tabletop mode, the table top's plane (a, b, c, d with a x + b y + c z + d = 0 in the world frame,
+        fitted on the full-resolution points): the next frame's ``previous_support`` (see :func:`segment`).
     """
 
     scene: SceneBatch
@@ -75,6 +78,7 @@ class Segmentation:
     polygons: tuple[Array | None, ...] = ()
     truncated: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
     reference: ReferencePlane | None = None
+    support_plane: Array | None = None
 
     @property
     def undersized(self) -> NDArray[np.bool_]:
@@ -108,9 +112,31 @@ class Segmentation:
 
 
 # ---------------------------------------------------------------- 2-D helpers
+_OCTAGON = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)])  # (2, 8) directions
+
+
 def _hull(xy: Array) -> NDArray[np.intp] | None:
+    """Indices of the convex hull's vertices of 2-D points, counter-clockwise; None for degenerate input.
+
+    Points strictly inside the octagon of the extreme points in eight directions cannot be vertices; they are most
+    of a large segment's points and are left out before qhull (the Akl-Toussaint heuristic): a tenth of its time
+    on 20,000 points.
+    """
+    candidates = np.arange(len(xy))
+    if len(xy) > 1000:  # below, qhull alone is quicker
+        along = _OCTAGON.T @ xy.T  # (8, n): rows, so that reductions run along contiguous memory
+        extreme = np.argmax(along, axis=1)  # counter-clockwise around the hull, repeats possible
+        extreme = extreme[np.r_[True, extreme[1:] != extreme[:-1]]]
+        extreme = extreme[:-1] if len(extreme) > 1 and extreme[0] == extreme[-1] else extreme
+        if len(extreme) >= 3:
+            corner = xy[extreme]
+            side = np.roll(corner, -1, axis=0) - corner
+            inward = np.stack([-side[:, 1], side[:, 0]], axis=1)  # (corners, 2): the cross product with each side
+            cross = inward @ xy.T - np.einsum("ij,ij->i", inward, corner)[:, None]  # as a product (corners, n)
+            tol = 1e-9 * float(np.abs(side).max() * np.abs(xy).max())  # rounding: only clearly inside is left out
+            candidates = np.flatnonzero(np.logical_or.reduce(cross <= tol, axis=0))  # on or outside a side
     try:
-        return ConvexHull(xy).vertices
+        return candidates[ConvexHull(xy[candidates]).vertices]
     except (QhullError, ValueError):
         return None
 
@@ -200,21 +226,26 @@ def _extract_planes(points: Array, params: SegmentationParams, pool: NDArray[np.
         if n[2] < 0 or (abs(n[2]) < 1e-9 and (n[0] < 0 or (n[0] == 0 and n[1] < 0))):
             n, d = -n, -d
         inliers = np.flatnonzero(inlier_mask)
-        idx = remaining[inliers]
         mask = ~inlier_mask
-        a1, a2 = _plane_basis(n)
-        uv = np.stack([points[idx] @ a1, points[idx] @ a2], axis=1)
-        comp = _grid_components(uv, params.cluster_eps)
-        sizes = np.bincount(comp)
-        big = np.flatnonzero(sizes >= params.min_points)
-        for c in big[np.argsort(-sizes[big])]:
-            planes.append(_Plane(n, d, idx[comp == c]))
-        taken = np.isin(comp, big)
+        found_parts, taken = _plane_parts(points, remaining[inliers], n, d, params)
+        planes += found_parts
         # Points of small components go back to the pool, unless nothing was taken (then drop them to progress).
         if taken.any():
             mask[inliers[~taken]] = True
         remaining = remaining[mask]
     return planes, remaining
+
+
+def _plane_parts(points: Array, idx: NDArray[np.intp], n: Array, d: float,
+                 params: SegmentationParams) -> tuple[list[_Plane], NDArray[np.bool_]]:
+    """A plane's inliers ``idx`` split into grid-connected components of at least ``min_points``, largest first;
+    and which of ``idx`` they took."""
+    a1, a2 = _plane_basis(n)
+    uv = np.stack([points[idx] @ a1, points[idx] @ a2], axis=1)
+    comp = _grid_components(uv, params.cluster_eps)
+    sizes = np.bincount(comp)
+    big = np.flatnonzero(sizes >= params.min_points)
+    return [_Plane(n, d, idx[comp == c]) for c in big[np.argsort(-sizes[big])]], np.isin(comp, big)
 
 
 def _patch(points: Array, plane: _Plane) -> tuple[Array, Array, Array, float, Array]:
@@ -321,6 +352,7 @@ class _Support:
 
 
 _HORIZONTAL = float(np.cos(np.radians(10)))  # |n_z| of a plane within 10 degrees of horizontal
+_REFIT_POINTS = 20_000  # a table top's plane is refitted on a regular sample of this many of its points at most
 
 
 def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp], rng: np.random.Generator, *,
@@ -330,18 +362,47 @@ def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp],
     planes, rest = _extract_planes(points, params, pool[high], max_planes=max_planes, rng=rng, min_normal_z=_HORIZONTAL)
     supports, back = [], [rest, pool[~high]]
     for pl in planes:
-        p = points[pl.index]
-        height = float(np.median(p[:, 2]))
-        vertices = _hull(p[:, :2])
-        if height < min_height or vertices is None:
+        support = _as_support(points, pl, min_height=min_height, min_area=min_area)
+        if support is None:
             back.append(pl.index)
-            continue
-        polygon = _ccw(p[vertices, :2])
-        if _polygon_area(polygon) < min_area:
-            back.append(pl.index)
-            continue
-        supports.append(_Support(height, polygon, pl.index, pl.normal, pl.offset))
+        else:
+            supports.append(support)
     return supports, np.concatenate(back) if back else np.zeros(0, np.intp)
+
+
+def _as_support(points: Array, plane: _Plane, *, min_height: float, min_area: float) -> _Support | None:
+    """A horizontal plane's patch as a support, or None when it is lower than ``min_height`` or its convex hull
+    smaller than ``min_area``."""
+    p = points[plane.index]
+    height = float(np.median(p[:, 2]))
+    vertices = _hull(p[:, :2])
+    if height < min_height or vertices is None:
+        return None
+    polygon = _ccw(p[vertices, :2])
+    if _polygon_area(polygon) < min_area:
+        return None
+    return _Support(height, polygon, plane.index, plane.normal, plane.offset)
+
+
+def _tracked_support(points: Array, params: SegmentationParams, plane: Array, *, min_height: float,
+                     min_area: float) -> _Support | None:
+    """The support whose plane ``plane`` (a, b, c, d) a previous frame found, if it still fits ``points``: its
+    inliers refitted as RANSAC refits its best candidate (twice), still horizontal, and their largest connected
+    patch a support (:func:`_as_support`); None when it does not fit (the support left the view or moved), and the
+    caller searches."""
+    n, d = np.asarray(plane[:3], float), float(plane[3])
+    pool = np.flatnonzero(points[:, 2] >= min_height - params.ransac_distance)
+    p = points[pool]
+    for _ in range(2):
+        inliers = np.abs(p @ n + d) < params.ransac_distance
+        if inliers.sum() < max(params.min_points, 3):
+            return None
+        n, d = fit_plane(p[inliers])
+        n, d = (n, d) if n[2] > 0 else (-n, -d)
+        if n[2] < _HORIZONTAL:
+            return None
+    parts, _ = _plane_parts(points, pool[np.abs(p @ n + d) < params.ransac_distance], n, d, params)
+    return _as_support(points, parts[0], min_height=min_height, min_area=min_area) if parts else None
 
 
 def _on_support(points: Array, index: NDArray[np.intp], s: _Support, params: SegmentationParams,
@@ -425,17 +486,22 @@ def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
     return fine, [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]
 
 
-def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
-                      rng: np.random.Generator) -> tuple[Cloud, _Parts, Supports]:
-    """Find the table top on the coarse cloud, re-sample its surroundings finely, cluster what stands on it."""
+def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: np.random.Generator,
+                      previous: Array | None = None) -> tuple[Cloud, _Parts, Supports, Array]:
+    """Find the table top on the coarse cloud (or keep the ``previous`` frame's, when it still fits), re-sample
+    its surroundings finely, cluster what stands on it; the last item returned is the top's refined plane."""
     coarse = prepared.cloud
     table_params = replace(params, ransac_distance=max(params.ransac_distance, 0.6 * params.support_voxel_size),
                            cluster_eps=max(params.cluster_eps, 2.5 * params.support_voxel_size))
-    supports, _ = _supports(coarse.points, table_params, np.arange(len(coarse)), rng, min_height=0.3, min_area=0.1, max_planes=4)
-    if not supports:
-        raise CloudError(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m above "
-                         "the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
-    table = max(supports, key=lambda s: _polygon_area(s.polygon))
+    table = None if previous is None else _tracked_support(coarse.points, table_params, previous, min_height=0.3,
+                                                           min_area=0.1)
+    if table is None:
+        supports, _ = _supports(coarse.points, table_params, np.arange(len(coarse)), rng, min_height=0.3, min_area=0.1,
+                                max_planes=4)
+        if not supports:
+            raise CloudError(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m "
+                             "above the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
+        table = max(supports, key=lambda s: _polygon_area(s.polygon))
     # The full-resolution points stay in input coordinates (planes are carried over to them), and only the table's
     # surroundings are levelled; rows are gathered by np.take (fancy indexing is 3x slower on a frame).
     normal, offset = prepared.raw_plane(table.normal, table.offset)
@@ -446,8 +512,9 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
     inside = np.flatnonzero(_inside(x, y, table.polygon, margin=params.cluster_eps))
     near, raw, h = near[inside], np.take(raw, inside, axis=0), h[near[inside]]
     band = np.flatnonzero(np.abs(h) < 2 * table_params.ransac_distance)
-    if len(band) >= 10:  # refine the top's plane on the full-resolution points
-        p_band = apply_transform(np.take(raw, band, axis=0), prepared.transform)
+    if len(band) >= 10:  # refine the top's plane on the full-resolution points (a regular sample of 20,000 at most:
+        p_band = apply_transform(np.take(raw, band[::max(1, len(band) // _REFIT_POINTS)], axis=0),  # sub-mm already)
+                                 prepared.transform)
         n, d = fit_plane(p_band)
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(p_band[:, 2])), table.polygon, table.index, n, d)
@@ -465,7 +532,7 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams,
         centre, axes, ext = _upright_box(fine.points[cluster], table.height)
         parts.add(centre, axes, ext, cluster)
     centre = np.array([*table.polygon.mean(axis=0), table.height])
-    return fine, parts, Supports(centre[None, :], table.polygon[None, :, :])
+    return fine, parts, Supports(centre[None, :], table.polygon[None, :, :]), np.array([*table.normal, table.offset])
 
 
 def _plane_band(points: Array, params: SegmentationParams, sensor: Array | None) -> Array:
@@ -512,20 +579,21 @@ def _resolvable(parts: _Parts, params: SegmentationParams, sensor: Array | None,
 # ---------------------------------------------------------------- public entry points
 def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, measured: dict[str, str] | None = None,
                      scene_id: str = "scene-0", class_names: tuple[str, ...] = (), random_state: RandomState = 0,
-                     started: float | None = None, keep_small: bool = False) -> Segmentation:
+                     started: float | None = None, keep_small: bool = False,
+                     previous_support: Array | None = None) -> Segmentation:
     """Segment a cloud that :func:`prepare` has cleaned and levelled (see :func:`segment`)."""
     started = time.perf_counter() if started is None else started
     measured = measured or {}
     rng = check_random_state(random_state)
     cloud = prepared.cloud
     points = cloud.points
-    support = Supports.none(1)
+    support, support_plane = Supports.none(1), None
     if params.mode == "patches":
         parts = _segment_patches(points, params, rng, _plane_band(points, params, prepared.sensor))
     elif params.mode == "objects":
         parts = _segment_objects(cloud, params, rng, _plane_band(points, params, prepared.sensor))
     else:
-        cloud, parts, support = _segment_tabletop(prepared, params, rng)
+        cloud, parts, support, support_plane = _segment_tabletop(prepared, params, rng, previous_support)
         points = cloud.points
     parts, small, noise, dropped_small = _resolvable(parts, params, prepared.sensor, keep_small=keep_small)
     notes = prepared.notes
@@ -555,7 +623,7 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
                                  undersized=small if small.any() else None)
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
                         tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params),
-                        prepared.reference)
+                        prepared.reference, support_plane)
 
 
 def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array | None,
@@ -573,7 +641,8 @@ def _truncated(points: Array, segment_of: NDArray[np.int64], n: int, edge: Array
 
 def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None = None,
             measured: dict[str, str] | None = None, scene_id: str = "scene-0", class_names: tuple[str, ...] = (),
-            random_state: RandomState = 0, keep_small: bool = False) -> Segmentation:
+            random_state: RandomState = 0, keep_small: bool = False,
+            previous_support: Array | None = None) -> Segmentation:
     """Segment a point cloud into the primitives of ``params.mode``.
 
     Parameters
@@ -592,6 +661,13 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         Keep parts that the sensor resolves but that are smaller than the domain's smallest object
         (``params.min_size``), flagged in ``Segmentation.undersized``, instead of dropping them: what recognition
         reports as unknown. Fragments below the sensor's noise are dropped either way.
+    previous_support : ndarray of shape (4,), optional
+        Tabletop mode, a frame of a sequence in one world frame (a robot's camera with its pose from tf): the
+        previous frame's ``Segmentation.support_plane``. When the plane still fits this frame's points (refitted
+        on its inliers, still horizontal, a top of at least 0.1 m²) the table top is taken from it instead of
+        searched for by RANSAC (about 10 ms, a sixth of a 640x480 frame's segmentation); otherwise it is searched
+        for as without it. A table does not move, so neither does its plane in the world frame. The outline is
+        fitted on the tracked plane's inliers, so an object at the top's edge may keep a few points more or less.
 
     Raises
     ------
@@ -603,4 +679,5 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     coarse = params.support_voxel_size if params.mode == "tabletop" else None
     prepared = prepare(cloud, params, transform=transform, random_state=rng, voxel_size=coarse)
     return segment_prepared(prepared, params, measured=measured, scene_id=scene_id, class_names=class_names,
-                            random_state=rng, started=started, keep_small=keep_small)
+                            random_state=rng, started=started, keep_small=keep_small,
+                            previous_support=previous_support)

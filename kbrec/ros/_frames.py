@@ -43,12 +43,16 @@ class Perceived:
         What perception had to say (a frame it could not segment, points it dropped, classes it did not know).
     seconds : dict of str to float
         Wall time per stage ("segmentation", "local recognition").
+    support_plane : ndarray of shape (4,) or None
+        The table top's plane a tabletop cloud was segmented on, in the world frame: the next frame's
+        ``previous_support`` (see :func:`kbrec.perception.segment`).
     """
 
     detections: Detections
     camera: Camera
     notes: tuple[str, ...] = ()
     seconds: dict[str, float] = field(default_factory=dict)
+    support_plane: Array | None = None
 
 
 def blind_camera() -> Camera:
@@ -96,12 +100,14 @@ def _no_detections(k: int) -> Detections:
 
 
 def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: SegmentationParams, *,
-                   transform: Array | None = None, local: Any = None, source: str = "<cloud>") -> Perceived:
+                   transform: Array | None = None, local: Any = None, source: str = "<cloud>",
+                   previous_support: Array | None = None) -> Perceived:
     """Segment one cloud frame into detections (with the local recogniser's confidences when ``local`` is given).
 
     ``transform`` is the sensor-to-world transform (from tf); without it the cloud is levelled as ``params`` say
-    (``params.up``: the sensor's rough up direction). A frame that cannot be segmented (no floor or table found,
-    too few points) gives no detections and says why in the notes.
+    (``params.up``: the sensor's rough up direction). ``previous_support`` is the previous frame's
+    ``Perceived.support_plane``: the table top is kept from it when it still fits. A frame that cannot be segmented
+    (no floor or table found, too few points) gives no detections and says why in the notes.
     """
     k = len(domain.class_names)
     start = time.perf_counter()
@@ -113,8 +119,8 @@ def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: Segmentation
     points = cloud.points[:: max(1, len(cloud.points) // _CAMERA_SAMPLE)]  # a regular sample sets the camera's view
     points = points[np.isfinite(points[:, 0])]
     try:
-        seg = segment(given, params, transform=transform,
-                      measured=measured_quantities(domain), scene_id=source, class_names=domain.class_names)
+        seg = segment(given, params, transform=transform, measured=measured_quantities(domain), scene_id=source,
+                      class_names=domain.class_names, previous_support=previous_support)
     except CloudError as exc:
         camera = blind_camera() if transform is None else sensor_camera(transform, points, cloud.shape)
         return Perceived(detections=_no_detections(k), camera=camera, notes=(f"no detections: {exc}",),
@@ -131,7 +137,8 @@ def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: Segmentation
             confidence = np.zeros((0, k))
         scene = replace(scene, confidence=confidence)
         seconds["local recognition"] = time.perf_counter() - start
-    return Perceived(detections=Detections.from_scene(scene), camera=camera, notes=tuple(seg.notes), seconds=seconds)
+    return Perceived(detections=Detections.from_scene(scene), camera=camera, notes=tuple(seg.notes), seconds=seconds,
+                     support_plane=seg.support_plane)
 
 
 def perceive_detections(msg: Any, domain: DomainModel, *, transform: Array | None = None) -> Perceived:

@@ -147,6 +147,7 @@ class _Frames:
         self.notes: Counter[str] = Counter()
         self.stages = dict.fromkeys(STAGES, 0.0)
         self.retired: tuple[str, ...] = ()  # anchors the last frame retired
+        self.support_plane: np.ndarray | None = None  # the table top the last cloud was segmented on (tracked)
 
     def where(self) -> str:
         return f"{self.bag}: topic {self.topic}, message {self.index}"
@@ -315,7 +316,9 @@ def _perceive(msg: Any, kind: str, state: _Frames, domain: DomainModel, params: 
         return None, frame_id, header_stamp
     if kind == "cloud":
         perceived = perceive_cloud(cloud, domain, params, transform=transform, local=local,
-                                   source=f"{state.bag.name}:{state.topic}#{state.index}")
+                                   source=f"{state.bag.name}:{state.topic}#{state.index}",
+                                   previous_support=state.support_plane)
+        state.support_plane = perceived.support_plane
         for stage, seconds in perceived.seconds.items():
             state.stages[stage] += seconds
         name = LEVEL_FRAME

@@ -1,6 +1,6 @@
 """The hot kernels of segmentation against the plain computations they replace: the table polygon's point test on
-a grid of cells, the plane fit from the scatter matrix, the image components bridged across gaps; and the
-allocator setting a replay asks for."""
+a grid of cells, the plane fit from the scatter matrix, the image components bridged across gaps, the convex hull
+after the octagon filter; and the allocator setting a replay asks for."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from scipy.spatial import ConvexHull, cKDTree
 from kbrec.perception import retain_freed_memory
 from kbrec.perception._organised import image_clusters
 from kbrec.perception._prepare import fit_plane
-from kbrec.perception._segment import _inside
+from kbrec.perception._segment import _hull, _inside
 
 
 def _edge_by_edge(x: np.ndarray, y: np.ndarray, polygon: np.ndarray, margin: float) -> np.ndarray:
@@ -104,3 +104,21 @@ def test_polygon_test_on_cells_gives_false_for_a_nan_point() -> None:
     inside = _inside(xy[:, 0], xy[:, 1], square, 0.0)
     assert not inside[5]
     np.testing.assert_array_equal(np.delete(inside, 5), np.delete(_edge_by_edge(xy[:, 0], xy[:, 1], square, 0.0), 5))
+
+
+@pytest.mark.parametrize("kind", ["normal", "uniform", "grid with repeats", "thin", "far from the origin"])
+def test_convex_hull_after_the_octagon_filter_is_qhulls(kind: str) -> None:
+    rng = np.random.default_rng(3)
+    for n in (5, 900, 1500, 4000, 20_000):
+        xy = {"normal": lambda: rng.normal(size=(n, 2)),
+              "uniform": lambda: rng.uniform(size=(n, 2)),
+              "grid with repeats": lambda: np.round(rng.uniform(size=(n, 2)) * 20) / 20,  # collinear, duplicated
+              "thin": lambda: rng.uniform(size=(n, 2)) * [1.0, 1e-3],
+              "far from the origin": lambda: rng.normal(size=(n, 2)) * 0.05 + [3.2, -1.7]}[kind]()
+        vertices = _hull(xy)
+        expected = xy[ConvexHull(xy).vertices]
+        assert sorted(map(tuple, xy[vertices])) == sorted(map(tuple, expected))  # the same corners (repeats: any)
+        corner = xy[vertices]
+        a, b = np.roll(corner, -1, axis=0) - corner, np.roll(corner, -2, axis=0) - corner
+        turn = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        assert (turn > 0).all()  # counter-clockwise, as qhull gives them

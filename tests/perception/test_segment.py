@@ -141,3 +141,66 @@ def test_min_area_rectangle_of_a_rotated_rectangle() -> None:
     np.testing.assert_allclose(size, [1.0, 0.4], atol=0.01)
     np.testing.assert_allclose(centre, [2.0, -1.0], atol=0.01)
     assert abs(np.mod(angle - a + np.pi / 2, np.pi) - np.pi / 2) < 0.01
+
+
+@pytest.fixture(scope="module")
+def waiter_sequence(tabletop) -> list:
+    """Consecutive organised frames of a robot walking round one table (camera frame, ground truth per pixel), with
+    their camera-to-world transforms."""
+    from kbrec.simulation import waiter_cameras
+
+    batch = SceneGenerator(tabletop, random_state=5).sample(1)
+    out = []
+    for i, cam in enumerate(waiter_cameras(batch, 0, 6, np.random.default_rng(3))):
+        frame = render_scene(batch, tabletop, cam, scene=0, random_state=i)
+        cloud = frame.organised()
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = cam.rotation, cam.position
+        out.append((Cloud(cam.to_camera(cloud.points), cloud.colors, cloud.truth, "frame", cloud.grid), pose,
+                    frame.visible_points))
+    return out
+
+
+def test_a_tracked_table_top_segments_as_a_searched_one(waiter_sequence, tabletop) -> None:
+    params = default_params(tabletop)
+    previous, moved = None, []
+    for cloud, pose, visible in waiter_sequence:
+        searched = segment(cloud, params, transform=pose)
+        tracked = segment(cloud, params, transform=pose, previous_support=previous)
+        previous = tracked.support_plane
+        assert searched.n_segments == tracked.n_segments >= 5
+        assert match_truth(tracked, visible).recovered(200) == match_truth(searched, visible).recovered(200)
+        np.testing.assert_allclose(tracked.support_plane, searched.support_plane, atol=1e-3)
+        assert abs(tracked.scene.supports.centre[0, 2] - searched.scene.supports.centre[0, 2]) < 1e-3
+        # The top's outline is fitted on other inliers: an object at its edge may keep a few points more or less.
+        moved.append(np.abs(tracked.scene.primitives.centroid - searched.scene.primitives.centroid).max(axis=1))
+    moved = np.concatenate(moved)
+    assert np.median(moved) < 1e-4 and moved.max() < 0.02
+
+
+def test_a_table_top_that_no_longer_fits_is_searched_for(waiter_sequence, tabletop) -> None:
+    from dataclasses import replace
+
+    from kbrec.perception import prepare
+    from kbrec.perception._segment import _tracked_support
+
+    params = default_params(tabletop)
+    cloud, pose, _ = waiter_sequence[0]
+    truth = segment(cloud, params, transform=pose)
+    coarse = prepare(cloud, params, transform=pose, voxel_size=params.support_voxel_size).cloud.points
+    band = replace(params, ransac_distance=max(params.ransac_distance, 0.6 * params.support_voxel_size))
+
+    def tracked(plane: np.ndarray):
+        return _tracked_support(coarse, band, plane, min_height=0.3, min_area=0.1)
+
+    assert abs(tracked(truth.support_plane).height - truth.scene.supports.centre[0, 2]) < 2e-3
+    raised = truth.support_plane - np.array([0, 0, 0, 0.1])  # the table 10 cm higher: nothing there
+    assert tracked(raised) is None
+    centre = truth.scene.supports.centre[0]
+    tilted = np.array([np.sin(0.5), 0.0, np.cos(0.5), 0.0])  # through the top's centre, 29 degrees off level
+    tilted[3] = -tilted[:3] @ centre
+    assert tracked(tilted) is None
+    # Given a stale plane, segmentation searches and finds the table as without one.
+    again = segment(cloud, params, transform=pose, previous_support=raised)
+    np.testing.assert_array_equal(again.support_plane, truth.support_plane)
+    np.testing.assert_array_equal(again.segment_of, truth.segment_of)
