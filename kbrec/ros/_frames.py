@@ -70,7 +70,7 @@ def sensor_camera(transform: Array, points: Array, shape: tuple[int, int]) -> Ca
     """
     rot, pos = transform[:3, :3], transform[:3, 3]
     stride = max(1, len(points) // _CAMERA_SAMPLE)  # neighbouring returns add nothing to the view's extent
-    rel = points[::stride] @ rot.T
+    rel = points[::stride] @ np.ascontiguousarray(rot.T)  # (a transposed view: BLAS's slow path)
     dist = np.linalg.norm(rel, axis=1)
     ok = dist > 1e-6
     if not ok.any():
