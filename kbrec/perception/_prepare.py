@@ -159,7 +159,9 @@ def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: n
     if not len(normal):
         return None
     offset = -np.einsum("ij,ij->i", normal, a)
-    gap = sub @ normal.T  # (points, candidates), in place from here: the largest arrays of a segmentation's RANSAC
+    # (points, candidates), in place from here: the largest arrays of a segmentation's RANSAC (the candidates'
+    # normals copied first: a transposed view of them is BLAS's slow path, up to 8x slower)
+    gap = sub @ np.ascontiguousarray(normal.T)
     gap += offset
     np.abs(gap, out=gap)
     score = (gap < (sub_band[:, None] if np.ndim(distance) else float(distance))).sum(axis=0)
@@ -278,7 +280,7 @@ def find_reference(points: Array, params: SegmentationParams, *, random_state: R
     sample = points if len(points) <= 30_000 else points[rng.choice(len(points), 30_000, replace=False)]
     up = np.asarray(params.up, float) / np.linalg.norm(params.up)
     rough = _rotation_between(up, np.array([0.0, 0.0, 1.0]))
-    q = sample @ rough.T
+    q = sample @ np.ascontiguousarray(rough.T)
     distance = max(params.ransac_distance, 0.015)  # the floor is far from the sensor, where depth noise is large
     candidates = _horizontal_planes(q, distance, params, rng)
     grounded = [c for c in candidates if c.below < 0.02]
