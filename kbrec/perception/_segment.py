@@ -512,9 +512,9 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: 
     inside = np.flatnonzero(_inside(x, y, table.polygon, margin=params.cluster_eps))
     near, raw, h = near[inside], np.take(raw, inside, axis=0), h[near[inside]]
     band = np.flatnonzero(np.abs(h) < 2 * table_params.ransac_distance)
-    if len(band) >= 10:  # refine the top's plane on the full-resolution points (a regular sample of 20,000 at most:
-        p_band = apply_transform(np.take(raw, band[::max(1, len(band) // _REFIT_POINTS)], axis=0),  # sub-mm already)
-                                 prepared.transform)
+    if len(band) >= 10:  # refine the top's plane on the full-resolution points (a regular sample: sub-mm already)
+        sample = band[::max(1, len(band) // _REFIT_POINTS)]
+        p_band = apply_transform(np.take(raw, sample, axis=0), prepared.transform)
         n, d = fit_plane(p_band)
         n, d = (n, d) if n[2] > 0 else (-n, -d)
         table = _Support(float(np.median(p_band[:, 2])), table.polygon, table.index, n, d)
@@ -673,8 +673,15 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     ------
     CloudError
         See :func:`prepare`; also when the tabletop mode finds no table.
+    ValueError
+        ``previous_support`` is not four finite numbers.
     """
     started = time.perf_counter()
+    if previous_support is not None:
+        previous_support = np.asarray(previous_support, dtype=float)
+        if previous_support.shape != (4,) or not np.isfinite(previous_support).all():
+            raise ValueError(f"previous_support must be a plane's four finite numbers (a, b, c, d), the previous frame's "
+                             f"Segmentation.support_plane; got shape {previous_support.shape}")
     rng = check_random_state(random_state)
     coarse = params.support_voxel_size if params.mode == "tabletop" else None
     prepared = prepare(cloud, params, transform=transform, random_state=rng, voxel_size=coarse)

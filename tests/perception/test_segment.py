@@ -204,3 +204,10 @@ def test_a_table_top_that_no_longer_fits_is_searched_for(waiter_sequence, tablet
     again = segment(cloud, params, transform=pose, previous_support=raised)
     np.testing.assert_array_equal(again.support_plane, truth.support_plane)
     np.testing.assert_array_equal(again.segment_of, truth.segment_of)
+
+
+def test_a_previous_support_that_is_no_plane_is_a_clear_error(waiter_sequence, tabletop) -> None:
+    cloud, pose, _ = waiter_sequence[0]
+    for bad in ([0.0, 0.0, 1.0], [0.0, 0.0, np.nan, -0.7]):
+        with pytest.raises(ValueError, match="previous_support must be a plane's four finite numbers"):
+            segment(cloud, default_params(tabletop), transform=pose, previous_support=bad)
