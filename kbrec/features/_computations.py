@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from kbrec.features._registry import Array, FeatureContext, Index, pairwise, unary
-from kbrec.geometry import border_frame, bottom, box_gap, footprint_contains, top
+from kbrec.geometry import bottom, box_gap, footprint_contains, top
 
 __all__: list[str] = []
 
@@ -154,17 +154,11 @@ def _frontal_offset(c: FeatureContext, i: Index, j: Index) -> Array:
 
 
 def _border_offsets(c: FeatureContext, i: Index, j: Index) -> tuple[Array, Array]:
-    """(left, ahead) offsets of j from i, for a person at the support border nearest i facing its centre."""
-    left = np.full(len(i), np.nan)
-    ahead = np.full(len(i), np.nan)
-    has = np.isfinite(c.support_centre[i, 0])
-    if has.any():
-        xy = c.p.centroid[i[has], :2]
-        forward, side = border_frame(xy, c.supports.polygon[c.scene_of[i[has]]])
-        delta = c.p.centroid[j[has], :2] - xy
-        left[has] = np.einsum("nk,nk->n", delta, side)
-        ahead[has] = np.einsum("nk,nk->n", delta, forward)
-    return left, ahead
+    """(left, ahead) offsets of j from i, for a person at the support border nearest i facing its centre (NaN
+    without a support)."""
+    forward, side = c.border_frames
+    delta = c.p.centroid[j, :2] - c.p.centroid[i, :2]
+    return np.einsum("nk,nk->n", delta, side[i]), np.einsum("nk,nk->n", delta, forward[i])
 
 
 @pairwise("angleFromSupportCentre")

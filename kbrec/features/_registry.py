@@ -17,6 +17,7 @@ from kbrec.geometry import (
     Primitives,
     Supports,
     border_distance,
+    border_frame,
     bounding_box_area,
     elongation,
     horizontal_extents,
@@ -86,6 +87,17 @@ class FeatureContext:
         if np.any(has):
             out[has] = border_distance(self.p.centroid[has, :2], self.supports.polygon[self.scene_of[has]])
         return out
+
+    @functools.cached_property
+    def border_frames(self) -> tuple[Array, Array]:
+        """(forward, left) unit vectors (n, 2) of a person at the support border nearest each node, facing the
+        support's centre (``geometry.border_frame``); NaN for nodes of scenes without a support. Once per node, so
+        that the offsets of every edge, read from either end, share it."""
+        forward, left = np.full((len(self.p), 2), np.nan), np.full((len(self.p), 2), np.nan)
+        has = np.isfinite(self.support_centre[:, 0])
+        if np.any(has):
+            forward[has], left[has] = border_frame(self.p.centroid[has, :2], self.supports.polygon[self.scene_of[has]])
+        return forward, left
 
 
 UNARY: dict[str, Callable[[FeatureContext], Array]] = {}
