@@ -662,8 +662,8 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         (``params.min_size``), flagged in ``Segmentation.undersized``, instead of dropping them: what recognition
         reports as unknown. Fragments below the sensor's noise are dropped either way.
     previous_support : ndarray of shape (4,), optional
-        Tabletop mode, a frame of a sequence in one world frame (a robot's camera with its pose from tf): the
-        previous frame's ``Segmentation.support_plane``. When the plane still fits this frame's points (refitted
+        Tabletop mode, a frame of a sequence (a robot's camera with its pose from tf, or frames each levelled on
+        the floor, which keep a table at its height): the previous frame's ``Segmentation.support_plane``. When the plane still fits this frame's points (refitted
         on its inliers, still horizontal, a top of at least 0.1 m²) the table top is taken from it instead of
         searched for by RANSAC (about 10 ms, a sixth of a 640x480 frame's segmentation); otherwise it is searched
         for as without it. A table does not move, so neither does its plane in the world frame. The outline is
