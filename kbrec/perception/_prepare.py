@@ -166,15 +166,23 @@ def ransac_plane(points: Array, distance: float | Array, iterations: int, rng: n
     np.abs(gap, out=gap)
     score = (gap < (sub_band[:, None] if np.ndim(distance) else float(distance))).sum(axis=0)
     best = int(np.argmax(score))
-    n, d = normal[best], float(offset[best])
+    return refit_plane(points, normal[best], float(offset[best]), band, min_normal_z=min_normal_z)
+
+
+def refit_plane(points: Array, normal: Array, offset: float, distance: float | Array, *,
+                min_normal_z: float | None = None, min_inliers: int = 3) -> tuple[Array, float, NDArray[np.bool_]] | None:
+    """A candidate plane refined by least squares on its inliers within ``distance``, twice: (unit normal, d,
+    inlier mask over ``points``), or None when fewer than ``min_inliers`` points are inliers or the plane tilts
+    below ``min_normal_z`` (|n_z|). RANSAC's last step, and how a plane found in an earlier frame is checked."""
+    n, d = normal, offset
     for _ in range(2):
-        inliers = np.abs(points @ n + d) < band
-        if inliers.sum() < 3:
+        inliers = np.abs(points @ n + d) < distance
+        if inliers.sum() < min_inliers:
             return None
         n, d = fit_plane(points[inliers])
         if min_normal_z is not None and abs(n[2]) < min_normal_z:
             return None
-    return n, d, np.abs(points @ n + d) < band
+    return n, d, np.abs(points @ n + d) < distance
 
 
 def _cross(u: Array, v: Array) -> Array:

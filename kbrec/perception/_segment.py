@@ -30,7 +30,7 @@ from kbrec.perception._noise import depth_sigma
 from kbrec.perception._organised import image_clusters, voxel_by_label
 from kbrec.perception._params import SegmentationParams
 from kbrec.perception._prepare import (PreparedCloud, ReferencePlane, apply_transform, fit_plane, prepare, ransac_plane,
-                                      voxel_down_sample)
+                                      refit_plane, voxel_down_sample)
 from kbrec.scenes import SceneBatch, scene_dicts
 
 __all__ = ["Segmentation", "segment", "segment_prepared", "min_area_rectangle"]
@@ -387,21 +387,17 @@ def _as_support(points: Array, plane: _Plane, *, min_height: float, min_area: fl
 def _tracked_support(points: Array, params: SegmentationParams, plane: Array, *, min_height: float,
                      min_area: float) -> _Support | None:
     """The support whose plane ``plane`` (a, b, c, d) a previous frame found, if it still fits ``points``: its
-    inliers refitted as RANSAC refits its best candidate (twice), still horizontal, and their largest connected
+    inliers refitted as RANSAC refits its best candidate (:func:`refit_plane`), still horizontal, and their largest connected
     patch a support (:func:`_as_support`); None when it does not fit (the support left the view or moved), and the
     caller searches."""
-    n, d = np.asarray(plane[:3], float), float(plane[3])
     pool = np.flatnonzero(points[:, 2] >= min_height - params.ransac_distance)
-    p = points[pool]
-    for _ in range(2):
-        inliers = np.abs(p @ n + d) < params.ransac_distance
-        if inliers.sum() < max(params.min_points, 3):
-            return None
-        n, d = fit_plane(p[inliers])
-        n, d = (n, d) if n[2] > 0 else (-n, -d)
-        if n[2] < _HORIZONTAL:
-            return None
-    parts, _ = _plane_parts(points, pool[np.abs(p @ n + d) < params.ransac_distance], n, d, params)
+    found = refit_plane(points[pool], np.asarray(plane[:3], float), float(plane[3]), params.ransac_distance,
+                        min_normal_z=_HORIZONTAL, min_inliers=max(params.min_points, 3))
+    if found is None:
+        return None
+    n, d, inliers = found
+    n, d = (n, d) if n[2] > 0 else (-n, -d)
+    parts, _ = _plane_parts(points, pool[inliers], n, d, params)
     return _as_support(points, parts[0], min_height=min_height, min_area=min_area) if parts else None
 
 
@@ -583,6 +579,11 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
                      previous_support: Array | None = None) -> Segmentation:
     """Segment a cloud that :func:`prepare` has cleaned and levelled (see :func:`segment`)."""
     started = time.perf_counter() if started is None else started
+    if previous_support is not None:
+        previous_support = np.asarray(previous_support, dtype=float)
+        if previous_support.shape != (4,) or not np.isfinite(previous_support).all():
+            raise ValueError(f"previous_support must be a plane's four finite numbers (a, b, c, d), the previous frame's "
+                             f"Segmentation.support_plane; got shape {previous_support.shape}")
     measured = measured or {}
     rng = check_random_state(random_state)
     cloud = prepared.cloud
@@ -677,11 +678,6 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
         ``previous_support`` is not four finite numbers.
     """
     started = time.perf_counter()
-    if previous_support is not None:
-        previous_support = np.asarray(previous_support, dtype=float)
-        if previous_support.shape != (4,) or not np.isfinite(previous_support).all():
-            raise ValueError(f"previous_support must be a plane's four finite numbers (a, b, c, d), the previous frame's "
-                             f"Segmentation.support_plane; got shape {previous_support.shape}")
     rng = check_random_state(random_state)
     coarse = params.support_voxel_size if params.mode == "tabletop" else None
     prepared = prepare(cloud, params, transform=transform, random_state=rng, voxel_size=coarse)
