@@ -21,7 +21,8 @@ def _feature_map(args: argparse.Namespace):
 
 
 def _crf_params(args: argparse.Namespace) -> dict:
-    params = {"inference": args.inference, "tying": args.tying, "training": args.training, "context": args.context}
+    params = {"inference": args.inference, "tying": args.tying, "training": args.training, "context": args.context,
+              "cooccurrence": args.cooccurrence}
     if args.training == "joint":
         params["calibrate"] = False
     return params
@@ -77,8 +78,11 @@ def _calibrate(args: argparse.Namespace, model, domain, scenes: str) -> str:
     labelled = int((batch.labels >= 0).sum())
     if labelled == 0:
         raise KbrecError(f"{scenes}: none of its objects has a label; --calibrate-on needs labelled scenes")
-    calibrate_on(model, domain, batch)
-    return f"temperature {before:.2f} -> {model.temperature_:.2f}, refitted on {scenes}'s {labelled} labelled objects"
+    calibrate_on(model, domain, batch, group_by=args.group_by)
+    strength = (f"; stated co-occurrence at strength {model.affinity_strength_:g}"
+                if getattr(model, "cooccurrence", "learned") == "stated" else "")
+    return (f"temperature {before:.2f} -> {model.temperature_:.2f}{strength}, refitted on {scenes}'s {labelled} "
+            "labelled objects")
 
 
 def _report_out(args: argparse.Namespace, report, command: str) -> int:
@@ -168,14 +172,17 @@ def _eval_refined(args: argparse.Namespace, domain, label_map, feature_map) -> i
                                           **_crf_params(args))
         print(f"  refined on {args.refine_on}; synthetic training: {model.selection_.summary()}", file=sys.stderr)
         if not args.synthetic_temperature:
-            calibrate_on(model, refined, dev)
-            print(f"  temperature refitted on {args.refine_on}: {model.temperature_:.2f}", file=sys.stderr)
+            calibrate_on(model, refined, dev, group_by=args.group_by)
+            strength = (f"stated co-occurrence at strength {model.affinity_strength_:g}, "
+                        if args.cooccurrence == "stated" else "")
+            print(f"  refitted on {args.refine_on}: {strength}temperature {model.temperature_:.2f}", file=sys.stderr)
         context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes of the ontology refined on "
                                 f"{args.refine_on} (seed {args.seed})", "protocol": "refine, synthesise, train, test on the file"}
         report = evaluate_model(model, refined, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
                                 context=context, feature_map=feature_map)
     real, _, _ = train(domain, scenes=args.refine_on, random_state=args.seed, feature_set=args.features,
-                       representation=args.representation, feature_map=feature_map, **_crf_params(args))
+                       representation=args.representation, feature_map=feature_map,
+                       **(_crf_params(args) | {"cooccurrence": "learned"}))
     direct = evaluate_model(real, domain, args.scenes, label_map=label_map, skip_invalid=args.skip_invalid,
                             feature_map=feature_map)
     report.context["baselines"] = {f"kbrec CRF trained on {args.refine_on}'s real objects": round(direct.micro_recall, 6)}
@@ -223,6 +230,11 @@ def _add_crf_options(p: argparse.ArgumentParser) -> None:
                         "'joint': one pseudo-likelihood fit, as published")
     g.add_argument("--context", choices=["auto", "always", "none"], default="auto",
                    help="'auto' (default) keeps context only where it beats no context on held-out scenes")
+    g.add_argument("--cooccurrence", choices=["learned", "stated"], default="learned",
+                   help="where the co-occurrence bias comes from: 'learned' (default, as published) from the training "
+                        "scenes; 'stated' from the ontology's neighbour affinities (kbrec:neighbourAffinity, which "
+                        "kbrec refine writes), at a strength chosen on held-out scenes and refitted with --calibrate-on "
+                        "or --refine / --refine-on")
     g.add_argument("--inference", choices=["bp", "icm", "exact"], default="bp", help="CRF MAP inference (default: bp)")
     g.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
 
@@ -265,7 +277,10 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                    help="with --local: synthetic scenes rendered (2 views each) for the confidence bank (default: 20)")
     p.add_argument("--calibrate-on", metavar="LABELLED.jsonl",
                    help="refit the CRF's temperature on these labelled real scenes (e.g. those the ontology was refined "
-                        "on), so its probabilities hold on your sensor; never changes its predictions")
+                        "on), so its probabilities hold on your sensor; never changes its predictions, except with "
+                        "--cooccurrence stated, whose strength is refitted there too")
+    p.add_argument("--group-by", metavar="KEY", help="with --calibrate-on and --cooccurrence stated: scene metadata field "
+                   "(e.g. room) whose scenes are held out together while the strength is chosen")
     _add_crf_options(p)
     p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
     p.set_defaults(func=_cmd_train)
@@ -291,6 +306,8 @@ def add_learning_commands(sub: argparse._SubParsersAction) -> None:
                    "then synthesise and train; prints beside it the CRF trained on DEV's real objects")
     add_prior_weight_option(p, "with --refine-on: ")
     _add_temperature_option(p, "--refine-on")
+    p.add_argument("--group-by", metavar="KEY", help="with --refine-on and --cooccurrence stated: scene metadata field "
+                   "(e.g. room) whose scenes are held out together while the strength is chosen")
     p.add_argument("--seed", type=int, default=0, help="seed for the synthetic training scenes (default: 0)")
     p.add_argument("--features", metavar="SET", help="feature set when training from an ontology (default: the domain's)")
     p.add_argument("--label-map", metavar="FILE", help='JSON object mapping your labels to classes, null to leave unscored')

@@ -1,5 +1,5 @@
-"""``kbrec refine``: fit an ontology's typical values, relation frequencies and occurrences to labelled scenes, into a
-separate, reviewable ontology file with provenance (registered by :mod:`kbrec.cli`)."""
+"""``kbrec refine``: fit an ontology's typical values, relation frequencies, occurrences and neighbour affinities to
+labelled scenes, into a separate, reviewable ontology file with provenance (registered by :mod:`kbrec.cli`)."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def _cmd_refine(args: argparse.Namespace) -> int:
     print(f"refined {domain.name} on {refinement.n_objects} labelled objects in {refinement.n_scenes} scenes "
           f"({seconds:.2f} s): {len(refinement.values)} typical values, {len(refinement.relations)} relations, "
           f"{len(refinement.occurrences)} occurrences re-estimated, {len(refinement.correlations)} value correlations "
-          "written")
+          f"and {len(refinement.affinities)} neighbour affinities written")
     print("largest changes (in the old deviations):")
     for c in refinement.largest(10):
         deviation = f"x/ {c.exact_gsd:.3g}" if c.exact_gsd is not None else f"± {c.std:.3g}"
@@ -51,6 +51,11 @@ def _cmd_refine(args: argparse.Namespace) -> int:
     if strongest:
         print("values that vary together, strongest (drawn jointly in synthetic scenes): " + "; ".join(
             f"{c.class_name} {local_name(c.first_iri)} & {local_name(c.second_iri)} {c.coefficient:+.2f}" for c in strongest))
+    together = sorted((a for a in refinement.affinities if a.affinity > 0), key=lambda a: -a.affinity)[:4]
+    if together:
+        print("classes that stand together, most often against chance (kbrec:neighbourAffinity, for a CRF trained with "
+              "--cooccurrence stated): " + "; ".join(f"{a.first_name}-{a.second_name} x{a.ratio:.1f} ({a.observed:g} edges)"
+                                                      for a in together))
     print(f"wrote {path} (validate it: kbrec validate {path}; review it in Protégé)")
     if catalog.is_file() and catalog.read_bytes() != before:
         print(f"{'wrote' if before is None else 'added the imports to'} {catalog}, which resolves its imports offline "
@@ -84,7 +89,10 @@ def add_refine_command(sub: argparse._SubParsersAction) -> None:
                                    "the sensor's definition. Classes and properties the data does not show keep their values.\n"
                                    "Each refined value also gets its distribution as quantiles (kbrec:quantiles), and values of a\n"
                                    "class that vary together a rank correlation (kbrec:valueCorrelation): synthetic scenes draw\n"
-                                   "from those, jointly, so skewed, two-moded and correlated classes come out as the data showed.\n\n"
+                                   "from those, jointly, so skewed, two-moded and correlated classes come out as the data showed.\n"
+                                   "Which classes stand next to which is written as each pair's neighbour affinity\n"
+                                   "(kbrec:neighbourAffinity: the log ratio of the context edges joining them to those chance\n"
+                                   "would give); a CRF trained with --cooccurrence stated takes these as its co-occurrence bias.\n\n"
                                    "The output is the original ontology (same IRIs and imports, RDF/XML, a catalog beside it)\n"
                                    "with the refined values; every changed axiom is annotated with its sample count and its\n"
                                    "previous value, an exact kbrec:standardDeviation (or kbrec:geometricStandardDeviation)\n"

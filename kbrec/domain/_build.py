@@ -17,6 +17,7 @@ from kbrec.domain._model import (
     DomainModel,
     Feature,
     FeatureSet,
+    NeighbourAffinity,
     ObjectClass,
     QualitativeValue,
     Relation,
@@ -53,6 +54,16 @@ def _is_number(value: object) -> bool:
     if isinstance(value, float):
         return math.isfinite(value)
     return isinstance(value, int) and not isinstance(value, bool) and abs(value) <= sys.float_info.max
+
+
+def _names_and_number(text: str, n_names: int) -> tuple[list[str], float]:
+    """An annotation that reads ``name ... number`` (``n_names`` names): its words and the number, NaN where it
+    does not read so."""
+    parts = text.split()
+    try:
+        return parts, float(parts[n_names]) if len(parts) == n_names + 1 else math.nan
+    except ValueError:
+        return parts, math.nan
 
 
 class _Builder:
@@ -320,11 +331,7 @@ class _Builder:
             if cls not in ancestors:
                 continue
             what = f"class {self.where(cls)}: kbrec:valueCorrelation {text!r}"
-            parts = text.split()
-            try:
-                coefficient = float(parts[2]) if len(parts) == 3 else math.nan
-            except ValueError:
-                coefficient = math.nan
+            parts, coefficient = _names_and_number(text, 2)
             if not -1.0 <= coefficient <= 1.0:
                 self.problem(f"{what} must read 'property property coefficient' with a coefficient in [-1, 1], e.g. "
                              "'hasBiggestArea hasSize 0.62'")
@@ -343,6 +350,36 @@ class _Builder:
             weight = self.exact(row["weight"], f"{what}: kbrec:weight", 0.0, math.inf)
             out.append(ValueCorrelation(cls, by_name[parts[0]], by_name[parts[1]], coefficient, _count(row["samples"]),
                                         weight or 0.0))
+        return out
+
+    def affinities(self, classes: list[ObjectClass]) -> list[NeighbourAffinity]:
+        """The classes' ``kbrec:neighbourAffinity`` annotations: each on a recognisable class, naming another (or the
+        same) recognisable class and a finite log ratio, each pair stated once."""
+        by_name = {c.name: c.iri for c in classes if c.recognisable}
+        out, seen = [], set()
+        for row in self.kb.query("neighbour_affinities"):
+            cls, text = str(row["class"]), str(row["text"])
+            if cls not in by_name.values():
+                continue
+            what = f"class {self.where(cls)}: kbrec:neighbourAffinity {text!r}"
+            parts, affinity = _names_and_number(text, 1)
+            if not math.isfinite(affinity):
+                self.problem(f"{what} must read 'Class affinity' (another class's local name and a finite log ratio), "
+                             "e.g. 'Sink 1.1'")
+                continue
+            other = by_name.get(parts[0])
+            if other is None:
+                self.problem(f"{what} names {parts[0]!r}, which is not a class the domain recognises; name one of "
+                             f"{', '.join(sorted(by_name))}")
+                continue
+            pair = frozenset((cls, other))
+            if pair in seen:
+                self.problem(f"{what}: the affinity of {local_name(cls)} and {parts[0]} is stated twice (an affinity is "
+                             "the same either way round); keep one")
+                continue
+            seen.add(pair)
+            weight = self.exact(row["weight"], f"{what}: kbrec:weight", 0.0, math.inf)
+            out.append(NeighbourAffinity(cls, other, affinity, _count(row["samples"]), weight or 0.0))
         return out
 
     def exact(self, value: object, what: str, lo: float, hi: float) -> float | None:
@@ -488,6 +525,7 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
     every = {c.iri: c for c in classes} | ({support.iri: support} if support else {})
     correlations = b.correlations(typical, props, {iri: lineage(iri, every) for iri in every})
     relations = b.relations(known, table)
+    affinities = b.affinities(classes)
     features = {f.iri: f for f in b.features()}
     sets = b.feature_sets(features)
     default = str(row["defaultFeatureSet"])
@@ -510,7 +548,7 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
                                  if row[key] is not None),
         root_class=root, support_class=support, default_feature_set=default,
         classes=tuple(sorted(classes, key=lambda c: c.iri)), typical_values=tuple(typical), relations=tuple(relations),
-        correlations=tuple(correlations),
+        correlations=tuple(correlations), affinities=tuple(affinities),
         features=tuple(features.values()), feature_sets=tuple(sets),
         qualitative_values=tuple(sorted(table.values(), key=lambda q: q.rank)),
         properties=tuple(props.values()), relation_properties=b.relation_properties(),

@@ -10,6 +10,9 @@ import difflib
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
+
 __all__ = [
     "local_name",
     "QualitativeValue",
@@ -19,6 +22,7 @@ __all__ = [
     "DefinedClass",
     "TypicalValue",
     "ValueCorrelation",
+    "NeighbourAffinity",
     "Relation",
     "ObjectClass",
     "Feature",
@@ -158,6 +162,20 @@ class ValueCorrelation:
 
 
 @dataclass(frozen=True, slots=True)
+class NeighbourAffinity:
+    """``first kbrec:neighbourAffinity "second affinity"``: how much more often than chance objects of two classes
+    are neighbours in a scene, as a log ratio (0: chance), the same either way round. ``samples``: how many edges
+    between the two kbrec refine observed; ``weight``: how many expected edges it counts as in the next
+    refinement (0 for one stated by hand)."""
+
+    first_iri: str
+    second_iri: str
+    affinity: float
+    samples: int = 0
+    weight: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
 class Relation:
     """``subject SubClassOf property some object``, annotated with how often it holds; ``samples``: how many labelled
     objects kbrec refine estimated ``probability`` from (0 for a knowledge-elicited one), ``weight`` how many it counts
@@ -263,6 +281,10 @@ class DomainModel:
     correlations : tuple of ValueCorrelation
         Pairs of a class's typical values that vary together (``kbrec:valueCorrelation``, written by kbrec refine);
         synthetic scenes draw them jointly.
+    affinities : tuple of NeighbourAffinity
+        Pairs of classes that are neighbours more or less often than chance (``kbrec:neighbourAffinity``, written
+        by kbrec refine); a CRF trained with ``cooccurrence='stated'`` takes them as its co-occurrence bias
+        (``affinity_matrix``).
     defined_classes : tuple of DefinedClass
         The classes the ontology defines (``owl:equivalentClass``) as a base class with required neighbours: rules
         over recognised objects, which kbrec never recognises itself.
@@ -293,6 +315,7 @@ class DomainModel:
     defined_classes: tuple[DefinedClass, ...] = field(default=())
     segmentation_scale: tuple[tuple[str, float], ...] = field(default=())
     correlations: tuple[ValueCorrelation, ...] = field(default=())
+    affinities: tuple[NeighbourAffinity, ...] = field(default=())
 
     @property
     def name(self) -> str:
@@ -372,6 +395,21 @@ class DomainModel:
         """The value correlations stated on a class, per (first, second) property IRI in sorted order."""
         return {tuple(sorted((c.first_iri, c.second_iri))): c for c in self.correlations  # type: ignore[misc]
                 if c.class_iri == class_iri}
+
+    def affinity_matrix(self) -> NDArray[np.float64]:
+        """The stated neighbour affinities of the recognisable classes, shape (n_classes, n_classes) in
+        ``class_names`` order, symmetric; 0 (chance) for a pair the ontology does not state."""
+        index = {c.iri: k for k, c in enumerate(self.recognisable_classes)}
+        out = np.zeros((len(index), len(index)))
+        for a in self.affinities:
+            i, j = index.get(a.first_iri), index.get(a.second_iri)
+            if i is not None and j is not None:
+                out[i, j] = out[j, i] = a.affinity
+        return out
+
+    def affinity_of(self, first_iri: str, second_iri: str) -> NeighbourAffinity | None:
+        """The stated affinity of two classes, either way round, or None."""
+        return next((a for a in self.affinities if {a.first_iri, a.second_iri} == {first_iri, second_iri}), None)
 
     def qualitative_value(self, iri_or_name: str) -> QualitativeValue:
         for q in self.qualitative_values:

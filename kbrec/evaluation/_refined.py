@@ -59,11 +59,13 @@ def _screened_graphs(model: Recognizer, domain: DomainModel, batch: SceneBatch) 
     return graphs, [s.note() for s in screens if s.set_aside]
 
 
-def calibrate_on(model: Recognizer, domain: DomainModel, batch: SceneBatch) -> Recognizer:
-    """A synthetic-trained CRF's temperature refitted on labelled real scenes (``CRFRecognizer.recalibrate``), read
-    as it will read real scenes; other recognisers are returned as they are."""
+def calibrate_on(model: Recognizer, domain: DomainModel, batch: SceneBatch, *, group_by: str | None = None) -> Recognizer:
+    """A synthetic-trained CRF's temperature (and a stated co-occurrence bias's strength) refitted on labelled real
+    scenes (``CRFRecognizer.recalibrate``), read as it will read real scenes; ``group_by``: the scene metadata field
+    whose scenes are held out together while the strength is chosen (each scene alone without it). Other
+    recognisers are returned as they are."""
     if hasattr(model, "recalibrate"):
-        model.recalibrate(_screened_graphs(model, domain, batch)[0])
+        model.recalibrate(_screened_graphs(model, domain, batch)[0], groups=_group_keys(batch, group_by))
     return model
 
 
@@ -83,7 +85,8 @@ def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: in
     """Grouped K-fold cross-validation of refine -> synthesise -> train, and beside it (``real_trained``) the CRF
     trained directly on the same folds' real objects (``kbrec.evaluation.cross_validate``, same folds).
     ``calibrate``: the synthetic-trained CRF's temperature is refitted on the training folds' real objects, the
-    ones refinement fitted the ontology to (see :func:`calibrate_on`)."""
+    ones refinement fitted the ontology to (see :func:`calibrate_on`), and with ``cooccurrence='stated'`` the
+    strength of the neighbour affinities refinement wrote, each group of the training folds held out in turn."""
     from sklearn.model_selection import GroupKFold
 
     batch, report = labelled_scenes(domain, scenes, label_map=label_map, skip_invalid=skip_invalid, feature_map=feature_map)
@@ -105,7 +108,7 @@ def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: in
                                               prior_weight=prior_weight, data_file=scenes, feature_set=feature_set,
                                               representation=representation, **params)
             if calibrate:
-                calibrate_on(model, refined, training)
+                calibrate_on(model, refined, training, group_by=group_by)
             labels, probs, screened = _recognise(model, refined, SceneBatch.concatenate([batch], select=test_scenes.tolist()))
             nodes = np.isin(node_scene, test_scenes)
             predicted[nodes], probabilities[nodes] = labels, probs
@@ -115,14 +118,16 @@ def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: in
                 refitted = f"; refitted on the training folds' real objects: {model.temperature_:.2f}" if calibrate else ""
                 notes.append(model.selection_.summary() + refitted)
             set_aside += [f"fold {k + 1}: {line}" for line in screened]
+    stated = params.get("cooccurrence") == "stated"
     context: dict[str, Any] = {"evaluated": f"CRF trained on {n_synthetic} synthetic scenes of the ontology refined on "
-                                            f"the training folds (seed {random_state})",
+                                            f"the training folds (seed {random_state})"
+                                            + ("; its co-occurrence bias the refined neighbour affinities" if stated else ""),
                                "refinement_prior_weight": prior_weight,
                                "calibrated_on": "the training folds' real objects" if calibrate else "synthetic scenes"}
-    if real_trained:
+    if real_trained:  # the published comparison: its co-occurrence learned from the real objects themselves
         real = cross_validate(domain, scenes, folds=folds, group_by=group_by, feature_set=feature_set, label_map=label_map,
                               skip_invalid=skip_invalid, random_state=random_state, representation=representation,
-                              feature_map=feature_map, **params)
+                              feature_map=feature_map, **(params | {"cooccurrence": "learned"}))
         context["baselines"] = {"kbrec CRF trained on the same folds' real objects": round(real.micro_recall, 6)}
     return evaluate_labels(truth, predicted, domain.class_names, probabilities=probabilities, ontology=domain.ontology_iri,
                            ontology_version=domain.version_iri, feature_set=domain.feature_set(feature_set).notation,

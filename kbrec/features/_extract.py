@@ -49,6 +49,10 @@ class GraphFeatures:
     class_feature_names : tuple of str
     representation : {'ontology', 'raw'}
         How the features were shaped (see ``kbrec.features._shaping``).
+    class_affinity : ndarray of shape (n_classes, n_classes) or None
+        The domain's stated neighbour affinities (``kbrec:neighbourAffinity``: log ratios of how often two classes
+        are neighbours to chance), which a CRF with ``cooccurrence='stated'`` takes as its co-occurrence bias; None
+        when the ontology states none.
     reverse_edge_features : ndarray of shape (n_edges, n_pairwise) or None
         The same pairwise features read from each edge's other end, (j, i): a vertical distance's sign, a ratio's
         direction. The order of a scene's objects says nothing about the world (a file may list the walls last),
@@ -69,6 +73,7 @@ class GraphFeatures:
     class_feature_names: tuple[str, ...] = ()
     representation: str = "raw"
     reverse_edge_features: NDArray[np.float64] | None = None
+    class_affinity: NDArray[np.float64] | None = None
 
     @property
     def n_scenes(self) -> int:
@@ -95,7 +100,15 @@ class GraphFeatures:
             None if self.confidence is None else self.confidence[node_keep], self.unary_names, self.pairwise_names,
             self.class_names, None if self.class_features is None else self.class_features[node_keep],
             self.class_feature_names, self.representation,
-            None if self.reverse_edge_features is None else self.reverse_edge_features[edge_keep])
+            None if self.reverse_edge_features is None else self.reverse_edge_features[edge_keep], self.class_affinity)
+
+
+def scene_edges(domain: DomainModel, batch: SceneBatch) -> NDArray[np.int64]:
+    """The scene graphs' edges: the batch's own, or the pairs within the domain's context range (at most its
+    ``context_neighbours`` nearest per object)."""
+    if batch.edges is not None:
+        return batch.edges
+    return context_edges(batch.node_ptr, batch.primitives, domain.context_range, max_neighbours=domain.context_neighbours)
 
 
 class FeatureExtractor:
@@ -140,11 +153,8 @@ class FeatureExtractor:
         return FeatureContext(batch.primitives, batch.scene_of, batch.supports, self.domain.contact_tolerance)
 
     def edges(self, batch: SceneBatch) -> NDArray[np.int64]:
-        """The batch's own edges, or those within the domain's context range."""
-        if batch.edges is not None:
-            return batch.edges
-        return context_edges(batch.node_ptr, batch.primitives, self.domain.context_range,
-                             max_neighbours=self.domain.context_neighbours)
+        """The batch's own edges, or those within the domain's context range (:func:`scene_edges`)."""
+        return scene_edges(self.domain, batch)
 
     def unary(self, batch: SceneBatch, context: FeatureContext | None = None) -> NDArray[np.float64]:
         """Node feature matrix, shape (n_nodes, n_unary)."""
@@ -175,4 +185,4 @@ class FeatureExtractor:
         return GraphFeatures(unary, edges, pairwise, batch.node_ptr, batch.labels, batch.confidence, self.unary_names,
                              self.pairwise_names, batch.class_names, class_features,
                              self.class_values.names if self.class_values is not None else (), self.representation,
-                             reverse)
+                             reverse, self.domain.affinity_matrix() if self.domain.affinities else None)

@@ -63,6 +63,7 @@ class KBREC(DefinedNamespace):
     standardDeviation: URIRef
     geometricStandardDeviation: URIRef
     valueCorrelation: URIRef
+    neighbourAffinity: URIRef
     quantiles: URIRef
     probabilityOfRelation: URIRef
     probabilityOfOccurrence: URIRef

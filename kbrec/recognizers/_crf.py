@@ -8,6 +8,12 @@ edge (i, j) in classes (l, m) is ``psi_ij(l, m) = theta_lm . h(x_i, x_j) + theta
 scene lists its objects (a file that lists walls last would otherwise teach the model that order).
 The energy is minus their sum and ``P(y | x) = exp(sum phi + sum psi) / Z``, so MAP maximises the scores.
 
+With ``cooccurrence="stated"`` B is not learned: ``B_lm + B_ml = s * A_lm``, the ontology's neighbour affinities A
+(``kbrec:neighbourAffinity``, log ratios of how often two classes are neighbours to chance, which ``kbrec refine``
+estimates from labelled scenes) at a strength s chosen on held-out scenes, or on labelled scenes of the data the
+model will meet (``recalibrate``). A CRF trained on synthetic scenes then takes which classes stand together from
+the knowledge base rather than from the synthetic rooms' layout.
+
 With local-recogniser confidences ``c_i``, ``confidence="multiply"`` is the published Eq. 6:
 ``phi_i(l) = (w_l . f(x_i) + ... + b_l) * c_i(l)``; ``confidence="log"`` adds ``log c_i(l)`` as a weight-free term.
 """
@@ -15,6 +21,7 @@ With local-recogniser confidences ``c_i``, ``confidence="multiply"`` is the publ
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -23,9 +30,9 @@ from threadpoolctl import threadpool_limits
 
 from kbrec._errors import ModelFileError
 from kbrec._random import RandomState, check_random_state
-from kbrec.features import GraphFeatures
-from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selection, fit_temperature, lbfgs,
-                                        validation_folds, warn_lbfgs)
+from kbrec.features import UNSTATED_WEIGHT, GraphFeatures, expected_counts, neighbour_counts, pooled_affinity
+from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selection, choose_strength, fit_temperature,
+                                        lbfgs, validation_folds, warn_lbfgs)
 from kbrec.recognizers._crf_objectives import Design, Layout, pairwise_table, pseudo_likelihood, unary_scores
 from kbrec.recognizers._inference import exact_map, exact_marginals, icm, loopy_bp
 from kbrec.recognizers._estimator import ModelFileEstimator
@@ -82,6 +89,12 @@ class CRFRecognizer(ModelFileEstimator):
     context : {'auto', 'always', 'none'}, default='auto'
         Staged training: 'auto' keeps the pairwise part only when it beats the unary part alone on held-out scenes
         (``selection_`` says which way it went), 'always' keeps it, 'none' trains the unary part only.
+    cooccurrence : {'learned', 'stated'}, default='learned'
+        Where the co-occurrence bias B comes from: 'learned' from the training scenes (the published method);
+        'stated' from the ontology's neighbour affinities (``GraphFeatures.class_affinity``), at a strength
+        chosen on held-out training scenes and refitted by ``recalibrate`` on labelled scenes of the data the
+        model will meet (staged training only; the pairwise features' weights are still learned, without a bias,
+        and ``recalibrate`` keeps them only where the labelled scenes find them worth it).
     l2_unary, l2_pairwise : float or 'auto', default='auto'
         L2 strengths on the unary weights and on the pairwise weights and biases (the loss is the mean over nodes).
         'auto' chooses them on held-out scenes (staged training; the published 1e-3 with joint training).
@@ -115,6 +128,10 @@ class CRFRecognizer(ModelFileEstimator):
     pairwise_weights_ : ndarray of shape (n_classes, n_classes, n_pairwise_columns)
     pairwise_bias_ : ndarray of shape (n_classes, n_classes)
     temperature_ : float
+    affinity_ : ndarray of shape (n_classes, n_classes)
+        The stated neighbour affinities the model was trained with (zeros with ``cooccurrence='learned'``).
+    affinity_strength_ : float
+        Their strength s (``pairwise_bias_ = s * affinity_ / 2``; 0 with ``cooccurrence='learned'``).
     atypicality_scale_ : ndarray of shape (n_classes, n_properties)
         How far each class's training objects stray from its typical values (see ``atypicality``).
     selection_ : Selection
@@ -128,7 +145,7 @@ class CRFRecognizer(ModelFileEstimator):
     _constraints = {
         "inference": {"bp", "icm", "exact"},
         "training": {"staged", "joint"},
-        "context": {"auto", "always", "none"},
+        "context": {"auto", "always", "none"}, "cooccurrence": {"learned", "stated"},
         "tying": {"full", "symmetric", "diagonal"},
         "confidence": {"multiply", "log", "features", "ignore"},
         "l2_unary": [{"auto"}, (0.0, None)], "l2_pairwise": [{"auto"}, (0.0, None)], "max_iter": (1, None),
@@ -138,16 +155,18 @@ class CRFRecognizer(ModelFileEstimator):
     _kind, _what, _domain_check = "crf", "a CRF", "features"
     _fitted = ("classes_", "unary_names_", "pairwise_names_", "class_feature_names_", "representation_",
                "unary_scaler_", "pairwise_scaler_", "unary_weights_", "class_weights_", "unary_bias_",
-               "pairwise_weights_", "pairwise_bias_", "temperature_", "atypicality_scale_")
+               "pairwise_weights_", "pairwise_bias_", "temperature_", "atypicality_scale_", "affinity_",
+               "affinity_strength_")
 
-    def __init__(self, inference: str = "bp", *, training: str = "staged", context: str = "auto", tying: str = "full",
-                 confidence: str = "multiply", l2_unary: float | str = "auto", l2_pairwise: float | str = "auto",
+    def __init__(self, inference: str = "bp", *, training: str = "staged", context: str = "auto",
+                 cooccurrence: str = "learned", tying: str = "full", confidence: str = "multiply", l2_unary: float | str = "auto", l2_pairwise: float | str = "auto",
                  max_iter: int = 300, calibrate: bool = True, reject: bool = False, reject_quantile: float = 0.995,
                  icm_restarts: int = 0, bp_damping: float = 0.25, bp_tol: float = 1e-3, bp_max_iter: int = 100,
                  random_state: RandomState = None) -> None:
         self.inference = inference
         self.training = training
         self.context = context
+        self.cooccurrence = cooccurrence
         self.tying = tying
         self.confidence = confidence
         self.l2_unary = l2_unary
@@ -301,6 +320,17 @@ class CRFRecognizer(ModelFileEstimator):
         if groups is not None and len(groups) != graphs.n_scenes:
             raise ValueError(f"groups has {len(groups)} entries, but the graphs have {graphs.n_scenes} scenes")
         check_reverse_features(graphs)
+        if self.cooccurrence == "stated":
+            if self.training != "staged":
+                raise ValueError("cooccurrence='stated' takes the co-occurrence bias from the ontology and fits only "
+                                 "its strength, which staged training does; use training='staged'")
+            if graphs.class_affinity is None:
+                raise ValueError("cooccurrence='stated' needs the ontology's neighbour affinities "
+                                 "(kbrec:neighbourAffinity), and these graphs carry none: refine the ontology on "
+                                 "labelled scenes (kbrec refine) or state them, or use cooccurrence='learned'")
+        self.affinity_ = (np.array(graphs.class_affinity, dtype=np.float64) if self.cooccurrence == "stated"
+                          else np.zeros((k, k)))
+        self.affinity_strength_ = 0.0
         self.classes_ = tuple(graphs.class_names)
         self.unary_names_ = tuple(graphs.unary_names)
         self.pairwise_names_ = tuple(graphs.pairwise_names)
@@ -328,6 +358,9 @@ class CRFRecognizer(ModelFileEstimator):
         self.unary_weights_, self.class_weights_, self.unary_bias_ = layout.unary(unary_x)
         t, bb = layout.pairwise(pairwise_x)
         self.pairwise_weights_, self.pairwise_bias_ = self._tie(t), self._tie(bb)
+        if selection.strength is not None:
+            self.affinity_strength_ = selection.strength
+            self.pairwise_bias_ = self._stated_bias(selection.strength)
         self.temperature_ = selection.temperature
         self.selection_ = selection
         self.atypicality_scale_ = (self._atypicality_scale(graphs, y) if self.class_feature_names_
@@ -353,8 +386,14 @@ class CRFRecognizer(ModelFileEstimator):
         layout = self._layout()
         objective = pseudo_likelihood(d, y, layout, free="pairwise", tie=self._tie, l2_unary=0.0, l2_pairwise=l2,
                                       fixed_unary=unary_x)
+        bounds = None
+        if self.cooccurrence == "stated":  # the bias is the ontology's, not learned: held at 0 while theta is fitted
+            n_theta = layout.n_pairwise - layout.k * layout.k
+            if n_theta == 0:  # no pairwise features: nothing to learn
+                return np.zeros(layout.n_pairwise)
+            bounds = [(None, None)] * n_theta + [(0.0, 0.0)] * (layout.k * layout.k)
         x, n_iter = lbfgs(objective, np.zeros(layout.n_pairwise) if x0 is None else x0, self.max_iter,
-                          f"pairwise part, L2 {l2:g}", notes)
+                          f"pairwise part, L2 {l2:g}", notes, bounds)
         self.n_iter_ += n_iter
         return x
 
@@ -376,7 +415,11 @@ class CRFRecognizer(ModelFileEstimator):
             unary_x = self._fit_unary(d, y, l2u, None, notes)
             l2p = fixed_p if fixed_p is not None else _PUBLISHED_L2
             pairwise_x = self._fit_pairwise(d, y, unary_x, l2p, None, notes) if has_context else zero_pairwise
-            return unary_x, pairwise_x, Selection(l2u, l2p if has_context else None)
+            selection = Selection(l2u, l2p if has_context else None)
+            if self.cooccurrence == "stated":
+                selection.strength = 0.0
+                selection.strength_chosen_on = "not chosen: no held-out scenes; recalibrate on labelled scenes"
+            return unary_x, pairwise_x, selection
         u_grid = (fixed_u,) if fixed_u is not None else L2_UNARY_GRID
         p_grid = (fixed_p,) if fixed_p is not None else L2_PAIRWISE_GRID
         u_hits = {l2: 0 for l2 in u_grid}
@@ -404,24 +447,49 @@ class CRFRecognizer(ModelFileEstimator):
                     x = self._fit_pairwise(train, y_train, chain[l2u], l2, x, notes)
                     labels, log_beliefs = self._predict_design(test, chain[l2u], x)
                     p_hits[l2] += int(np.sum(labels == y_test))
-                    results[l2] = log_beliefs
+                    results[l2] = (log_beliefs, x)
                 per_fold.append(results)
             context_accuracy = {l2: hits / held_total for l2, hits in p_hits.items()}
             selection.context_accuracy = context_accuracy
             best = max(p_grid, key=lambda l2: (context_accuracy[l2], l2))
             if fixed_p is not None or self.context == "always" or context_accuracy[best] > unary_accuracy[l2u]:
                 selection.l2_pairwise = best
-                held_logits = [results[best] for results in per_fold]
+                held_logits = [results[best][0] for results in per_fold]
         if not held_logits:  # no context: the unary scores are the model's log-marginals
             held_logits = [unary_scores(test, *layout.unary(chain[l2u])) for _, test, _, _, chain in fold_unary]
         held_labels = [y_test for _, _, _, y_test, _ in fold_unary]
         if self.calibrate:
             selection.temperature = fit_temperature(np.concatenate(held_logits), np.concatenate(held_labels))
+        if self.cooccurrence == "stated":
+            fold_pairwise = [results[selection.l2_pairwise][1] if selection.context_pays else zero_pairwise
+                             for results in per_fold] if has_context else [zero_pairwise] * len(fold_unary)
+
+            def held_out(strength: float) -> tuple[NDArray, NDArray]:
+                runs = [self._predict_design(test, chain[l2u], self._with_bias(x, strength))
+                        for (_, test, _, _, chain), x in zip(fold_unary, fold_pairwise)]
+                return np.concatenate([r[0] for r in runs]), np.concatenate([r[1] for r in runs])
+
+            strength, temperature, accuracy, losses = choose_strength(held_out, np.concatenate(held_labels))
+            selection.strength, selection.strength_accuracy, selection.strength_loss = strength, accuracy, losses
+            selection.strength_chosen_on = "chosen on held-out training scenes"
+            if self.calibrate:
+                selection.temperature = temperature
         unary_x = self._fit_unary(d, y, l2u, fold_unary[0][4][l2u], notes)
         pairwise_x = zero_pairwise
         if selection.context_pays:
             pairwise_x = self._fit_pairwise(d, y, unary_x, selection.l2_pairwise, None, notes)
         return unary_x, pairwise_x, selection
+
+    def _stated_bias(self, strength: float) -> NDArray[np.float64]:
+        """B with ``B_lm + B_ml = strength * A_lm`` (A the stated affinities, symmetric)."""
+        return 0.5 * strength * self.affinity_
+
+    def _with_bias(self, pairwise_x: NDArray, strength: float) -> NDArray:
+        """Pairwise weights with their bias replaced by the stated one at ``strength``."""
+        k = len(self.classes_)
+        out = pairwise_x.copy()
+        out[len(out) - k * k:] = self._stated_bias(strength).ravel()
+        return out
 
     def _fit_joint(self, d: Design, y: NDArray, folds: list, notes: list[str]) -> tuple[NDArray, NDArray, Selection]:
         layout = self._layout()
@@ -512,9 +580,11 @@ class CRFRecognizer(ModelFileEstimator):
                                                       minlength=graphs.n_scenes))) if len(graphs.edges) else 0
         return Inference(labels.astype(np.int64), probabilities, per_class, unconverged, with_edges)
 
-    def recalibrate(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None) -> CRFRecognizer:
+    def recalibrate(self, graphs: GraphFeatures, labels: NDArray[np.int64] | None = None, *,
+                    groups: NDArray | None = None) -> CRFRecognizer:
         """Refit the temperature on labelled scenes of the data the model will meet (``labels`` default to
-        ``graphs.labels``; unlabelled nodes are left out), and return the model.
+        ``graphs.labels``; unlabelled nodes are left out), and return the model; with ``cooccurrence='stated'``,
+        the stated co-occurrence bias's strength first.
 
         A model trained on synthetic scenes fits its temperature on held-out synthetic scenes, where it is right
         far more often than on a real sensor's: its probabilities then over-state its confidence there. A few
@@ -522,12 +592,24 @@ class CRFRecognizer(ModelFileEstimator):
         number: it changes how confident the model is, never which class it prefers. ``selection_`` keeps the
         training's own record (its temperature included).
 
+        With ``cooccurrence='stated'`` the affinities were most likely estimated from these very scenes (``kbrec
+        refine`` on them), and scored on the edges they were counted from they would look better than they are.
+        So the strength is chosen group by group: each group's scenes (``groups``, one key per scene, e.g. the
+        room; each scene its own group by default) are scored with affinities estimated from the other groups'
+        edges alone (``kbrec.features.pooled_affinity`` at chance with weight ``UNSTATED_WEIGHT``); the strength
+        is the one under which these held-out predictions are right most often (``choose_strength``), and the
+        temperature the one that calibrates them. The pairwise features' weights, learned from the training
+        scenes, are kept only where the held-out predictions are as good with them as without (dropped for good
+        otherwise). That changes which class the model prefers, as context does.
+
         Parameters
         ----------
         graphs : GraphFeatures
             Labelled scene graphs, extracted as the model reads the data it will meet.
         labels : ndarray of int, shape (n_nodes,), optional
             Class indices; -1 leaves a node out.
+        groups : array-like, shape (n_scenes,), optional
+            Scenes that belong together (``cooccurrence='stated'``): held out together while the strength is chosen.
 
         Returns
         -------
@@ -537,7 +619,8 @@ class CRFRecognizer(ModelFileEstimator):
         Raises
         ------
         ValueError
-            ``labels`` of another length than the nodes, or no labelled node.
+            ``labels`` of another length than the nodes, ``groups`` of another length than the scenes, or no
+            labelled node.
         """
         self._check_fitted()
         check_graphs(self, graphs)
@@ -547,10 +630,66 @@ class CRFRecognizer(ModelFileEstimator):
         known = y >= 0
         if not known.any():
             raise ValueError("recalibrate needs labelled nodes; none of the graphs' nodes has a label")
+        if groups is not None and len(groups) != graphs.n_scenes:
+            raise ValueError(f"groups has {len(groups)} entries, but the graphs have {graphs.n_scenes} scenes")
+        if self.cooccurrence == "stated":
+            return self._recalibrate_stated(graphs, y, groups)
         unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
         log_beliefs, per_class, _ = self._log_beliefs(graphs, unary, pairwise)
         softened = log_beliefs / self._distance_temperature(per_class.min(axis=1))[:, None]
         self.temperature_ = fit_temperature(softened[known], y[known])
+        return self
+
+    def _recalibrate_stated(self, graphs: GraphFeatures, y: NDArray[np.int64], groups: NDArray | None) -> CRFRecognizer:
+        """``recalibrate`` with a stated co-occurrence bias: strength and temperature chosen group by group on
+        affinities estimated without the group (see ``recalibrate``)."""
+        k = len(self.classes_)
+        keys = (np.arange(graphs.n_scenes) if groups is None
+                else np.unique(np.asarray(groups).astype(str), return_inverse=True)[1])
+        scene_of_node = np.repeat(np.arange(graphs.n_scenes), np.diff(graphs.node_ptr))
+        edge_group = keys[scene_of_node[graphs.edges[:, 0]]] if len(graphs.edges) else np.zeros(0, np.int64)
+        observed = neighbour_counts(graphs.edges, y, k)
+        held_out = np.zeros((int(keys.max()) + 1 if len(keys) else 0, k, k))
+        for g in np.unique(edge_group):
+            rest = observed - neighbour_counts(graphs.edges[edge_group == g], y, k)
+            held_out[g] = pooled_affinity(rest, expected_counts(rest), np.zeros((k, k)), np.full((k, k), UNSTATED_WEIGHT))
+        dtype = np.float64 if self.inference == "exact" else np.float32
+        unary = self._fast_unary(graphs).astype(dtype, copy=False)
+        no_bias = self._pairwise_table(*self._edge_design(graphs), self._with_bias(self._pairwise_x, 0.0), np.float64)
+        per_edge = held_out[edge_group]
+        softening = self._distance_temperature(self.class_atypicality(graphs).min(axis=1))[:, None]
+        known = y >= 0
+
+        def scores_with(features: float) -> Callable[[float], tuple[NDArray, NDArray]]:
+            def scores(strength: float) -> tuple[NDArray, NDArray]:
+                table = (features * no_bias + strength * per_edge).astype(dtype)
+                labels = self._map(unary, table, graphs.edges, graphs.node_ptr)
+                return labels[known], (self._log_beliefs(graphs, unary, table)[0] / softening)[known]
+            return scores
+
+        # the pairwise features' weights were learned from the training scenes (synthetic rooms' geometry): kept
+        # only where the labelled scenes, held out group by group, find them worth it (as strengths are chosen)
+        choices = {kept: choose_strength(scores_with(float(kept)), y[known])
+                   for kept in ((True, False) if self.pairwise_weights_.size and np.any(self.pairwise_weights_) else (False,))}
+
+        def merit(kept: bool) -> tuple[float, float, bool]:
+            s, _, accuracy, losses = choices[kept]
+            return -round(accuracy[s], 12), round(losses[s], 12), not kept
+
+        kept = min(choices, key=merit)
+        strength, temperature, accuracy, losses = choices[kept]
+        if not kept:
+            self.pairwise_weights_ = np.zeros_like(self.pairwise_weights_)
+        self.affinity_strength_ = strength
+        self.pairwise_bias_ = self._stated_bias(strength)
+        self.temperature_ = temperature
+        self.selection_.strength, self.selection_.strength_accuracy = strength, accuracy
+        self.selection_.strength_loss = losses
+        dropped = "" if kept or len(choices) == 1 else (
+            "; the pairwise features' weights from the training scenes dropped (held-out accuracy "
+            f"{100 * max(choices[True][2].values()):.1f} % with them, {100 * accuracy[strength]:.1f} % without)")
+        self.selection_.strength_chosen_on = (f"chosen on {int(known.sum())} labelled objects of "
+                                              f"{len(np.unique(keys))} groups of scenes, each group held out{dropped}")
         return self
 
     def _log_beliefs(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
@@ -601,6 +740,7 @@ class CRFRecognizer(ModelFileEstimator):
                   "unary_bias": self.unary_bias_, "pairwise_weights": self.pairwise_weights_,
                   "pairwise_bias": self.pairwise_bias_,
                   "calibration": np.array([self.temperature_]), "atypicality_scale": self.atypicality_scale_,
+                  "affinity": self.affinity_, "affinity_strength": np.array([self.affinity_strength_]),
                   **self.unary_scaler_.to_arrays("unary"), **self.pairwise_scaler_.to_arrays("pairwise")}
         return meta, arrays
 
@@ -626,13 +766,28 @@ class CRFRecognizer(ModelFileEstimator):
         self.selection_ = Selection(
             float(chosen.get("l2_unary", _PUBLISHED_L2)), chosen.get("l2_pairwise"), float(chosen.get("temperature", 1.0)),
             int(chosen.get("folds", 0)), {float(k): float(v) for k, v in chosen.get("unary_accuracy", {}).items()},
-            {float(k): float(v) for k, v in chosen.get("context_accuracy", {}).items()})
+            {float(k): float(v) for k, v in chosen.get("context_accuracy", {}).items()},
+            strength=None if chosen.get("strength") is None else float(chosen["strength"]),
+            strength_accuracy={float(k): float(v) for k, v in chosen.get("strength_accuracy", {}).items()},
+            strength_loss={float(k): float(v) for k, v in chosen.get("strength_loss", {}).items()},
+            strength_chosen_on=str(chosen.get("strength_chosen_on", "")))
+        if "affinity" in arrays:
+            affinity = float_array(arrays, "affinity", 2)
+            strength = np.asarray(arrays["affinity_strength"], dtype=np.float64)
+        elif self.cooccurrence == "stated":
+            raise ModelFileError("a CRF with cooccurrence='stated' but no affinities in the file; the file is corrupt: "
+                                 "train it again")
+        else:  # files before stated affinities: learned co-occurrence, nothing stated
+            affinity, strength = np.zeros((k, k)), np.zeros(1)
         layout = self._layout()
         if (w.shape != (k, layout.fu) or v.shape != (k, layout.fc)
                 or b.shape != (k,) or t.shape != (k, k, self.pairwise_scaler_.n_out) or bb.shape != (k, k)
                 or calibration.shape != (1,) or not (np.isfinite(calibration[0]) and calibration[0] > 0)
-                or scale.shape != (k, len(self.class_feature_names_) // 2) or np.isnan(scale).any()):
+                or scale.shape != (k, len(self.class_feature_names_) // 2) or np.isnan(scale).any()
+                or affinity.shape != (k, k) or not np.isfinite(affinity).all()
+                or strength.shape != (1,) or not (np.isfinite(strength[0]) and strength[0] >= 0)):
             raise ModelFileError("CRF arrays have inconsistent shapes or values; the file is corrupt: train it again")
         self.unary_weights_, self.class_weights_, self.unary_bias_ = w, v, b
         self.pairwise_weights_, self.pairwise_bias_ = t, bb
         self.temperature_, self.atypicality_scale_ = float(calibration[0]), scale
+        self.affinity_, self.affinity_strength_ = affinity, float(strength[0])

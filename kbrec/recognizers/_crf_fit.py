@@ -23,12 +23,17 @@ from scipy.special import log_softmax
 
 from kbrec._errors import ConvergenceWarning
 
-__all__ = ["L2_PAIRWISE_GRID", "L2_UNARY_GRID", "Selection", "fit_temperature", "lbfgs", "validation_folds"]
+__all__ = ["L2_PAIRWISE_GRID", "L2_UNARY_GRID", "STRENGTH_GRID", "Selection", "choose_strength", "fit_temperature",
+           "lbfgs", "validation_folds"]
 
 L2_UNARY_GRID = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3)
 """L2 strengths tried for the unary part, strongest first (each run starts from the previous one's weights)."""
 L2_PAIRWISE_GRID = (1.0, 0.3, 0.1, 0.03, 0.01)
 """L2 strengths tried for the pairwise part, strongest first."""
+STRENGTH_GRID = (0.0, 0.125, 0.25, 0.375, 0.5, 0.75, 1.0, 1.5, 2.0)
+"""Strengths tried for a stated co-occurrence bias (``cooccurrence='stated'``): the factor on the ontology's
+neighbour affinities. Below 1 because an object's neighbours are not independent witnesses of its class (a bottle
+next to five bottles is not five times the evidence)."""
 _LARGE = 200        # training sets of at least this many scenes validate on one held-out fifth, smaller ones 3-fold
 _MIN_GROUPS = 4     # fewer groups than this cannot be split into training and validation: defaults are used
 _GTOL = 1e-4       # the loss is a mean log-loss (about 1): gradients below this change no prediction
@@ -46,6 +51,10 @@ class Selection:
     unary_accuracy: dict[float, float] = field(default_factory=dict)
     context_accuracy: dict[float, float] = field(default_factory=dict)
     lbfgs_warnings: list[str] = field(default_factory=list)
+    strength: float | None = None      # the stated co-occurrence bias's strength (cooccurrence='stated'), else None
+    strength_accuracy: dict[float, float] = field(default_factory=dict)
+    strength_loss: dict[float, float] = field(default_factory=dict)
+    strength_chosen_on: str = ""
 
     @property
     def context_pays(self) -> bool:
@@ -54,7 +63,11 @@ class Selection:
     def to_json(self) -> dict:
         return {"l2_unary": self.l2_unary, "l2_pairwise": self.l2_pairwise, "temperature": self.temperature,
                 "folds": self.folds, "unary_accuracy": {repr(k): v for k, v in self.unary_accuracy.items()},
-                "context_accuracy": {repr(k): v for k, v in self.context_accuracy.items()}}
+                "context_accuracy": {repr(k): v for k, v in self.context_accuracy.items()},
+                "strength": self.strength,
+                "strength_accuracy": {repr(k): v for k, v in self.strength_accuracy.items()},
+                "strength_loss": {repr(k): v for k, v in self.strength_loss.items()},
+                "strength_chosen_on": self.strength_chosen_on}
 
     def summary(self) -> str:
         if not self.folds:
@@ -69,6 +82,9 @@ class Selection:
             else:
                 text += (f"; context does not pay on held-out scenes (best {100 * best[1]:.1f} % at L2 {best[0]:g}), so "
                          "the model has none")
+        if self.strength is not None:
+            text += f"; stated co-occurrence at strength {self.strength:g}" + (
+                f" ({self.strength_chosen_on})" if self.strength_chosen_on else "")
         return text + f"; temperature {self.temperature:.2f}"
 
 
@@ -93,9 +109,11 @@ def validation_folds(node_ptr: NDArray[np.int64], groups: NDArray | None,
 
 
 def lbfgs(objective: Callable, x0: NDArray[np.float64], max_iter: int, what: str,
-          notes: list[str]) -> tuple[NDArray[np.float64], int]:
-    """Minimise with L-BFGS-B; a run that stops before converging is noted (with the solver's reason), not hidden."""
-    res = minimize(objective, x0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter, "gtol": _GTOL})
+          notes: list[str], bounds: list[tuple[float | None, float | None]] | None = None) -> tuple[NDArray[np.float64], int]:
+    """Minimise with L-BFGS-B (``bounds`` per parameter, (0, 0) holding one at 0); a run that stops before
+    converging is noted (with the solver's reason), not hidden."""
+    res = minimize(objective, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": max_iter, "gtol": _GTOL})
     if res.status != 0:
         notes.append(f"{what}: L-BFGS-B stopped before converging after {res.nit} iterations ({res.message})")
     return res.x, int(res.nit)
@@ -119,3 +137,24 @@ def fit_temperature(log_beliefs: NDArray[np.float64], labels: NDArray[np.int64])
 
     res = minimize_scalar(loss, bounds=(np.log(0.05), np.log(20.0)), method="bounded")
     return float(np.exp(res.x))
+
+
+def choose_strength(evaluate: Callable[[float], tuple[NDArray[np.int64], NDArray[np.float64]]],
+                    labels: NDArray[np.int64]) -> tuple[float, float, dict[float, float], dict[float, float]]:
+    """The strength of :data:`STRENGTH_GRID` whose held-out predictions are right most often, as the context's
+    regularisation is chosen (``evaluate(strength)``: MAP labels and log-marginals of the held-out nodes); among
+    equally accurate ones the one whose marginals, calibrated by their own temperature, give ``labels`` the least
+    log-loss, then the weaker. The log-loss alone is no guide here: loopy belief propagation over-counts
+    neighbours that see each other, so the marginals of any real coupling are over-confident, and one
+    temperature cannot undo that scene by scene. Returns the strength, its temperature, and every candidate's
+    accuracy and loss."""
+    accuracy, losses, temperatures = {}, {}, {}
+    rows = np.arange(len(labels))
+    for s in STRENGTH_GRID:
+        predicted, z = evaluate(s)
+        t = fit_temperature(z, labels)
+        accuracy[s] = float(np.mean(predicted == labels)) if len(labels) else 0.0
+        losses[s] = float(-np.mean(log_softmax(z / t, axis=1)[rows, labels])) if len(labels) else 0.0
+        temperatures[s] = t
+    best = min(STRENGTH_GRID, key=lambda s: (-round(accuracy[s], 12), round(losses[s], 12), s))
+    return best, temperatures[best], accuracy, losses

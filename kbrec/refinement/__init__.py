@@ -1,4 +1,4 @@
-"""Refinement: an ontology's typical values, relation frequencies and occurrences re-estimated from labelled scenes,
+"""Refinement: an ontology's typical values, relation frequencies, occurrences and neighbour affinities re-estimated from labelled scenes,
 written as a separate, reviewable ontology with provenance (``kbrec refine``).
 
 Only the statistics load with the package (the command line reads ``DEFAULT_PRIOR_WEIGHT`` for its help); the
@@ -8,7 +8,7 @@ import importlib
 
 from kbrec.refinement._statistics import DEFAULT_PRIOR_WEIGHT
 
-_LAZY = {"CorrelationChange": "_correlations", "OccurrenceChange": "_estimate", "Refinement": "_estimate", "RelationChange": "_estimate",
+_LAZY = {"AffinityChange": "_affinities", "CorrelationChange": "_correlations", "OccurrenceChange": "_estimate", "Refinement": "_estimate", "RelationChange": "_estimate",
          "ValueChange": "_estimate", "estimate_refinement": "_estimate", "refined_graph": "_write",
          "write_refined": "_write", "refinement_table": "_report", "write_report": "_report"}
 

@@ -1,4 +1,5 @@
-"""What labelled scenes say about a domain: every typical value, relation frequency and occurrence, re-estimated.
+"""What labelled scenes say about a domain: every typical value, relation frequency, occurrence, value correlation
+and neighbour affinity, re-estimated.
 
 Values are measured the way recognition measures them: a unary feature that corresponds to a typical-value property
 (``kbrec:correspondsToProperty``) gives that property's value per object, a value the scene file carries under the
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 from kbrec.domain import DomainModel, QualitativeValue, TypicalProperty, TypicalValue, local_name
 from kbrec.features import FeatureContext, unary_values
 from kbrec.geometry import radius_along
+from kbrec.refinement._affinities import AffinityChange, refine_affinities
 from kbrec.refinement._correlations import CorrelationChange, refine_correlations
 from kbrec.refinement._statistics import (DEFAULT_PRIOR_WEIGHT, conflict_weight, pool_normal, pool_probability,
                                           probability_conflict_weight, robust_location_spread)
@@ -135,6 +137,7 @@ class Refinement:
     relations: tuple[RelationChange, ...]
     occurrences: tuple[OccurrenceChange, ...]
     correlations: tuple[CorrelationChange, ...] = ()
+    affinities: tuple[AffinityChange, ...] = ()
 
     def largest(self, k: int = 10) -> list[ValueChange]:
         """The ``k`` typical values that moved most, in their old deviations."""
@@ -277,9 +280,10 @@ def estimate_refinement(domain: DomainModel, batch: SceneBatch, *, prior_weight:
     scene_of = batch.scene_of
     relations = _refine_relations(domain, batch, labels, scene_of, prior_weight) if labelled.any() else []
     occurrences = _refine_occurrences(domain, batch, labels, scene_of, prior_weight) if labelled.any() else []
+    affinities = refine_affinities(domain, batch, labels, prior_weight) if labelled.any() else []
     return Refinement(domain=domain, prior_weight=prior_weight, n_scenes=batch.n_scenes, n_objects=int(labelled.sum()),
                       values=tuple(values), relations=tuple(relations), occurrences=tuple(occurrences),
-                      correlations=tuple(correlations))
+                      correlations=tuple(correlations), affinities=tuple(affinities))
 
 
 def _members(domain: DomainModel, labels: NDArray[np.int64], class_iri: str) -> NDArray[np.bool_]:

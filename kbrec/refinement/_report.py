@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 from kbrec._atomic import atomic_write  # noqa: E402
 from kbrec._errors import KbrecError  # noqa: E402
 from kbrec.domain import local_name  # noqa: E402
+from kbrec.refinement._affinities import AFFINITY_WRITTEN  # noqa: E402
 from kbrec.refinement._correlations import CORRELATION_WRITTEN  # noqa: E402
 from kbrec.refinement._estimate import Refinement, ValueChange  # noqa: E402
 
@@ -55,10 +56,14 @@ def refinement_table(refinement: Refinement) -> dict[str, Any]:
     correlations = [{"class": c.class_name, "first": local_name(c.first_iri), "second": local_name(c.second_iri),
                      "samples": c.n, "data": c.data, "old": c.old, "new": c.coefficient}
                     for c in sorted(refinement.correlations, key=lambda c: -abs(c.coefficient))]
+    affinities = [{"first": a.first_name, "second": a.second_name, "observed_edges": a.observed,
+                   "expected_edges": round(a.expected, 3), "old": a.old, "new": round(a.affinity, 6),
+                   "ratio": round(a.ratio, 4)}
+                  for a in sorted(refinement.affinities, key=lambda a: -abs(a.affinity))]
     return {"ontology": refinement.domain.ontology_iri, "version": refinement.domain.version_iri,
             "scenes": refinement.n_scenes, "labelled_objects": refinement.n_objects,
             "prior_weight": refinement.prior_weight, "typical_values": values, "relations": relations,
-            "occurrences": occurrences, "correlations": correlations}
+            "occurrences": occurrences, "correlations": correlations, "neighbour_affinities": affinities}
 
 
 def _markdown(refinement: Refinement, table: dict[str, Any]) -> str:
@@ -94,6 +99,16 @@ def _markdown(refinement: Refinement, table: dict[str, Any]) -> str:
     for c in table["correlations"]:
         lines.append(f"| {c['class']} | {c['first']}, {c['second']} | {c['samples']} | {c['data']:.2f} | "
                      f"{c['old']:.2f} → {c['new']:.2f} |")
+    lines += ["", "## Neighbour affinities (furthest from chance first)", "",
+              "Which classes stand next to which (context edges), as the log ratio of observed to expected edges "
+              "(0: chance; +0.69: twice as often; −0.69: half as often), pooled with the ontology's statement (none: "
+              f"chance); written from |affinity| >= {AFFINITY_WRITTEN:g}. A CRF trained with `--cooccurrence stated` "
+              "takes them as its co-occurrence bias; check the strong ones against what you know of the rooms.", "",
+              "| classes | edges observed | expected | old → new | × chance |", "|---|---:|---:|---|---:|"]
+    for a in table["neighbour_affinities"]:
+        old = "none" if a["old"] is None else f"{a['old']:.2f}"
+        lines.append(f"| {a['first']}, {a['second']} | {a['observed_edges']:g} | {a['expected_edges']:.1f} | "
+                     f"{old} → {a['new']:.2f} | {a['ratio']:.2f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -4,7 +4,8 @@ The output is the original document (same IRIs, the same imports) in RDF/XML, wh
 differ. Each changed axiom carries, as axiom annotations, how many labelled samples it rests on
 (``kbrec:sampleCount``) and its value before (``kbrec:previousValue``); an exact deviation or probability is written
 beside the qualitative value where that scale is too coarse; typical values that vary together get a
-``kbrec:valueCorrelation`` on their class. The header gets a new version IRI and PROV-O
+``kbrec:valueCorrelation`` on their class, and pairs of classes that are neighbours more or less often than chance a
+``kbrec:neighbourAffinity`` on the first of the two (by name). The header gets a new version IRI and PROV-O
 provenance (derived from the original's version IRI and the data file, generated at). A ``catalog-v001.xml`` beside
 the output resolves the imports offline, for kbrec and for Protégé.
 """
@@ -24,6 +25,7 @@ from kbrec._atomic import atomic_write
 from kbrec._errors import KbrecError
 from kbrec.domain import local_name
 from kbrec.kb import CATALOG_NAME, KBREC, KBREC_NS, load_ontology, read_catalog
+from kbrec.refinement._affinities import AffinityChange
 from kbrec.refinement._correlations import CorrelationChange
 from kbrec.refinement._estimate import OccurrenceChange, Refinement, RelationChange, ValueChange
 
@@ -153,6 +155,20 @@ def _apply_correlation(g: Graph, c: CorrelationChange) -> None:
     _annotate(g, _assertion_axiom(g, cls, K.valueCorrelation, value), c.samples, f"{c.old:.3f}" if c.old else "none (drawn independently)", c.weight)
 
 
+def _apply_affinity(g: Graph, c: AffinityChange) -> None:
+    """Replace the pair's statement (on either class) by the pooled one on the first class, with its provenance."""
+    for cls, other in ((c.first_iri, c.second_name), (c.second_iri, c.first_name)):
+        for old in list(g.objects(URIRef(cls), K.neighbourAffinity)):
+            if str(old).split()[:1] == [other]:
+                for a in _axioms_about(g, URIRef(cls), K.neighbourAffinity):
+                    if str(g.value(a, OWL.annotatedTarget)) == str(old):
+                        g.remove((a, None, None))
+                g.remove((URIRef(cls), K.neighbourAffinity, old))
+    value = Literal(f"{c.second_name} {c.affinity:.3f}")
+    previous = f"{c.old:.3f}" if c.old is not None else "none (chance)"
+    _annotate(g, _assertion_axiom(g, URIRef(c.first_iri), K.neighbourAffinity, value), c.samples, previous, c.weight)
+
+
 def refined_graph(refinement: Refinement, *, data_file: str | Path | None = None, when: datetime | None = None) -> Graph:
     """The original ontology document of ``refinement.domain`` with the refined values and provenance."""
     domain = refinement.domain
@@ -166,6 +182,8 @@ def refined_graph(refinement: Refinement, *, data_file: str | Path | None = None
         _apply_occurrence(g, c)
     for c in refinement.correlations:
         _apply_correlation(g, c)
+    for c in refinement.affinities:
+        _apply_affinity(g, c)
     ontology = next(iter(g.subjects(RDF.type, OWL.Ontology)), None)
     if ontology is None:
         raise KbrecError(f"{domain.source}: no owl:Ontology header to refine")
@@ -182,8 +200,8 @@ def refined_graph(refinement: Refinement, *, data_file: str | Path | None = None
         f"refined by kbrec refine on {when.date().isoformat()} from {refinement.n_objects} labelled objects in "
         f"{refinement.n_scenes} scenes" + (f" ({Path(data_file).name})" if data_file else "")
         + f"; {len(refinement.values)} typical values, {len(refinement.relations)} relations, "
-        f"{len(refinement.occurrences)} occurrences and {len(refinement.correlations)} value correlations "
-        "re-estimated", lang="en")))
+        f"{len(refinement.occurrences)} occurrences, {len(refinement.correlations)} value correlations and "
+        f"{len(refinement.affinities)} neighbour affinities re-estimated", lang="en")))
     return g
 
 

@@ -54,5 +54,6 @@ class ValidationReport:
         if self.domain is not None:
             d = self.domain
             lines.append(f"  domain model: {len(d.recognisable_classes)} classes, {len(d.typical_values)} typical values, "
-                         f"{len(d.relations)} relations, {len(d.features)} features, {len(d.feature_sets)} feature sets")
+                         f"{len(d.relations)} relations, {len(d.features)} features, {len(d.feature_sets)} feature sets"
+                         + (f", {len(d.affinities)} neighbour affinities" if d.affinities else ""))
         return "\n".join(lines)

@@ -97,6 +97,7 @@ def test_pseudo_likelihood_recovers_the_generating_model(rng) -> None:
     true.pairwise_weights_ = rng.normal(size=(k, k, 2)) * 1.0
     true.pairwise_bias_ = rng.normal(size=(k, k)) * 1.0
     true.temperature_, true.atypicality_scale_ = 1.0, np.zeros((k, 0))  # a complete model: _check_fitted asks for all
+    true.affinity_, true.affinity_strength_ = np.zeros((k, k)), 0.0  # co-occurrence learned, nothing stated
     from kbrec.recognizers._preprocess import Standardizer
 
     true.unary_scaler_ = Standardizer(np.zeros(3), np.ones(3), np.zeros(0, dtype=np.int64))

@@ -89,10 +89,11 @@ def test_refinement_finds_the_sensors_definition(home, sensor_scenes) -> None:
 def test_zero_scenes_give_an_equal_ontology(home, tmp_path) -> None:
     empty = generate_scenes(home, 0)
     r = estimate_refinement(home, empty)
-    assert (r.values, r.relations, r.occurrences, r.correlations) == ((), (), (), ())
+    assert (r.values, r.relations, r.occurrences, r.correlations, r.affinities) == ((), (), (), (), ())
     refined = load_domain(write_refined(r, tmp_path / "same.owl"))
     assert refined.typical_values == home.typical_values and refined.correlations == home.correlations == ()
     assert refined.relations == home.relations and refined.classes == home.classes
+    assert refined.affinities == home.affinities == ()
     assert refined.version_iri != home.version_iri  # a new version, derived from the old one
 
 
@@ -106,6 +107,8 @@ def test_a_class_absent_from_the_data_is_untouched(home, sensor_scenes, tmp_path
     assert refined.typical_values_of(iri) == home.typical_values_of(iri)
     assert refined.resolve_class("Bed") == home.resolve_class("Bed")
     assert [x for x in refined.relations if x.subject_iri == iri] == [x for x in home.relations if x.subject_iri == iri]
+    assert r.affinities and not [a for a in r.affinities if "Bed" in (a.first_name, a.second_name)]
+    assert not [a for a in refined.affinities if iri in (a.first_iri, a.second_iri)]
 
 
 def test_refining_twice_equals_once_with_twice_the_weight(home, sensor_scenes, tmp_path) -> None:
@@ -144,6 +147,42 @@ def test_refining_twice_equals_once_with_twice_the_weight(home, sensor_scenes, t
         assert abs(c[key].coefficient - d[key].coefficient) < 2e-3 and c[key].samples == d[key].samples, key
     for key in c.keys() ^ d.keys():
         assert abs((c.get(key) or d[key]).coefficient) < 0.2, key
+    # neighbour affinities: counts add (3 decimals written); a pair only one writes was near chance in the other
+    e = {(x.first_iri, x.second_iri): x for x in twice.affinities}
+    f = {(x.first_iri, x.second_iri): x for x in double.affinities}
+    assert len(e.keys() & f.keys()) > 20
+    for key in e.keys() & f.keys():
+        assert abs(e[key].affinity - f[key].affinity) < 2e-3 and e[key].samples == f[key].samples, key
+    for key in e.keys() ^ f.keys():
+        assert abs((e.get(key) or f[key]).affinity) < 0.2, key
+
+
+def test_neighbour_affinities_are_written_with_their_counts(home, sensor_scenes, tmp_path) -> None:
+    """Each pair's log ratio of observed to expected context edges, pooled with chance worth one expected edge, on
+    the first class of the pair with its edges observed and the weight it carries forward; read back the same."""
+    from kbrec.features import FeatureExtractor, expected_counts, neighbour_counts
+
+    r = estimate_refinement(home, sensor_scenes)
+    observed = neighbour_counts(FeatureExtractor(home).edges(sensor_scenes), sensor_scenes.labels, len(home.class_names))
+    expected = expected_counts(observed)
+    names = home.class_names
+    assert len(r.affinities) > 20 and all(abs(a.affinity) >= 0.1 for a in r.affinities)
+    for a in r.affinities:
+        i, j = names.index(a.first_name), names.index(a.second_name)
+        assert i <= j and a.observed == observed[i, j] and a.expected == pytest.approx(expected[i, j])
+        assert a.affinity == pytest.approx(math.log((a.observed + 1) / (a.expected + 1)))
+        assert a.weight == pytest.approx(a.expected + 1) and a.old is None
+    out = write_refined(r, tmp_path / "affine.owl")
+    refined = load_domain(out)
+    matrix = refined.affinity_matrix()
+    for a in r.affinities:
+        assert matrix[names.index(a.first_name), names.index(a.second_name)] == pytest.approx(a.affinity, abs=5e-4)
+    assert {x.samples for x in refined.affinities} == {a.samples for a in r.affinities}
+    g = Graph().parse(out, format="xml")
+    stated = list(g.subject_objects(URIRef(K + "neighbourAffinity")))
+    assert len(stated) == len(r.affinities)
+    # the graph features of the refined domain carry the matrix, for a CRF with cooccurrence='stated'
+    assert np.allclose(FeatureExtractor(refined).transform(sensor_scenes).class_affinity, matrix)
 
 
 def test_values_that_vary_together_are_found_and_drawn_together(home, tmp_path) -> None:
@@ -206,6 +245,9 @@ def test_the_file_is_reviewable_with_provenance(home, sensor_scenes, tmp_path) -
     strengths = [abs(c["new"]) for c in report["correlations"]]
     assert strengths == sorted(strengths, reverse=True) and len(strengths) == len(refined.correlations)
     assert "## Values that vary together" in (tmp_path / "report" / "refinement.md").read_text()
+    affinities = [abs(a["new"]) for a in report["neighbour_affinities"]]
+    assert affinities == sorted(affinities, reverse=True) and len(affinities) == len(refined.affinities)
+    assert "## Neighbour affinities" in (tmp_path / "report" / "refinement.md").read_text()
     assert (tmp_path / "report" / "Wall.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
