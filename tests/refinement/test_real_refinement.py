@@ -30,3 +30,10 @@ def test_refining_home_on_real_rooms_validates_and_reports(tmp_path, capsys) -> 
     assert ("Wall", "hasPlanarity") in top  # the sensor's definition (an eigenvalue ratio): about 0.2, not 0.95
     wall = load_domain(out).typical_values_of("https://w3id.org/kbrec/ontologies/home#Wall")
     assert wall["https://w3id.org/kbrec/ontologies/core#hasPlanarity"].mean < 0.4
+    # which classes stand together in real homes: a night table next to a pillow, a faucet next to a sink, far more
+    # often than chance; a bottle next to a cushion far less
+    refined = load_domain(out)
+    a, names = refined.affinity_matrix(), refined.class_names
+    assert a[names.index("NightTable"), names.index("Pillow")] > 1.0 and a[names.index("Faucet"), names.index("Sink")] > 1.0
+    assert a[names.index("Bottle"), names.index("Cushion")] < -1.0
+    assert any(row["first"] == "NightTable" and row["second"] == "Pillow" for row in table["neighbour_affinities"][:40])

@@ -375,3 +375,29 @@ def test_train_calibrates_a_synthetic_model_on_labelled_scenes(home, sensor_scen
     assert main(["train", "home", "-n", "80", "--recognizer", "local", "--calibrate-on", str(dev),
                  "-o", str(tmp_path / "local.npz")]) == 2
     assert "does not apply" in capsys.readouterr().err and not (tmp_path / "local.npz").exists()
+
+
+@pytest.mark.slow
+def test_a_stated_co_occurrence_trains_from_the_refined_ontology_and_calibrates_on_labelled_scenes(home, sensor_scenes, tmp_path, capsys) -> None:
+    """``kbrec train REFINED --cooccurrence stated --calibrate-on LABELLED``: the refined ontology's affinities are
+    the model's co-occurrence bias, at the strength the labelled scenes choose; an ontology that states none is
+    refused with what to do, and no model file is written."""
+    from kbrec.recognizers import load_model
+
+    dev = tmp_path / "dev.jsonl"
+    write_scenes(dev, [sensor_scenes], make_header(home.ontology_iri, home.class_names))
+    refined_path = write_refined(estimate_refinement(home, sensor_scenes), tmp_path / "refined.owl")
+    refined = load_domain(refined_path)
+    model = tmp_path / "stated.npz"
+    assert main(["train", str(refined_path), "-n", "80", "--cooccurrence", "stated", "--calibrate-on", str(dev),
+                 "-o", str(model)]) == 0
+    assert "stated co-occurrence at strength" in capsys.readouterr().out
+    crf = load_model(model, domain=refined)
+    assert crf.cooccurrence == "stated" and np.allclose(crf.affinity_, refined.affinity_matrix())
+    assert np.allclose(crf.pairwise_bias_ + crf.pairwise_bias_.T, crf.affinity_strength_ * crf.affinity_)
+    assert main(["train", "home", "-n", "20", "--cooccurrence", "stated", "-o", str(tmp_path / "none.npz")]) == 2
+    assert "kbrec:neighbourAffinity" in capsys.readouterr().err and not (tmp_path / "none.npz").exists()
+    assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60",
+                 "--cooccurrence", "stated"]) == 0
+    out = capsys.readouterr().out
+    assert "stated co-occurrence at strength" in out and "kbrec CRF trained on the same folds' real objects" in out
