@@ -20,9 +20,13 @@ def _feature_map(args: argparse.Namespace):
     return load_feature_map(args.feature_map) if getattr(args, "feature_map", None) else None
 
 
-def _crf_params(args: argparse.Namespace) -> dict:
+def _crf_params(args: argparse.Namespace, *, calibrated: bool = False) -> dict:
+    """The CRF's parameters from the options. ``--cooccurrence auto`` is 'stated' where the model's strength will be
+    refitted on labelled scenes (``calibrated``: --calibrate-on with an ontology that states affinities, --refine,
+    --refine-on) and 'learned' otherwise: on synthetic held-out scenes alone a stated bias gets no strength."""
+    cooccurrence = args.cooccurrence if args.cooccurrence != "auto" else "stated" if calibrated else "learned"
     params = {"inference": args.inference, "tying": args.tying, "training": args.training, "context": args.context,
-              "cooccurrence": args.cooccurrence}
+              "cooccurrence": cooccurrence}
     if args.training == "joint":
         params["calibrate"] = False
     return params
@@ -47,9 +51,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
             print("kbrec train: --local trains a CRF on synthetic scenes; drop --recognizer / --scenes", file=sys.stderr)
             return EXIT_BAD_INPUT
         return train_with_confidences(args, load_domain(args.ontology))
-    params = _crf_params(args) if args.recognizer == "crf" else {}
     try:
         domain = load_domain(args.ontology)
+        params = (_crf_params(args, calibrated=bool(args.calibrate_on and domain.affinities))
+                  if args.recognizer == "crf" else {})
         model, report, _ = train(domain, scenes=args.scenes, n_scenes=args.n, random_state=args.seed,
                                  feature_set=args.features, recognizer=args.recognizer,
                                  representation=args.representation, missing_rate=args.missing_rate,
@@ -169,12 +174,12 @@ def _eval_refined(args: argparse.Namespace, domain, label_map, feature_map) -> i
         model, refined = refine_and_train(domain, dev, tmp, n_synthetic=args.train_synthetic, random_state=args.seed,
                                           prior_weight=args.prior_weight, data_file=args.refine_on,
                                           feature_set=args.features, representation=args.representation,
-                                          **_crf_params(args))
+                                          **_crf_params(args, calibrated=not args.synthetic_temperature))
         print(f"  refined on {args.refine_on}; synthetic training: {model.selection_.summary()}", file=sys.stderr)
         if not args.synthetic_temperature:
             calibrate_on(model, refined, dev, group_by=args.group_by)
             strength = (f"stated co-occurrence at strength {model.affinity_strength_:g}, "
-                        if args.cooccurrence == "stated" else "")
+                        if model.cooccurrence == "stated" else "")
             print(f"  refitted on {args.refine_on}: {strength}temperature {model.temperature_:.2f}", file=sys.stderr)
         context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes of the ontology refined on "
                                 f"{args.refine_on} (seed {args.seed})", "protocol": "refine, synthesise, train, test on the file"}
@@ -204,7 +209,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
                                         label_map=label_map, skip_invalid=args.skip_invalid,
                                         feature_map=_feature_map(args), representation=args.representation,
                                         real_trained=not args.no_baselines, calibrate=not args.synthetic_temperature,
-                                        **_crf_params(args))
+                                        **_crf_params(args, calibrated=not args.synthetic_temperature))
     else:
         report = cross_validate(domain, args.scenes, folds=args.folds, group_by=args.group_by,
                                 feature_set=args.features, label_map=label_map, skip_invalid=args.skip_invalid,
@@ -230,11 +235,12 @@ def _add_crf_options(p: argparse.ArgumentParser) -> None:
                         "'joint': one pseudo-likelihood fit, as published")
     g.add_argument("--context", choices=["auto", "always", "none"], default="auto",
                    help="'auto' (default) keeps context only where it beats no context on held-out scenes")
-    g.add_argument("--cooccurrence", choices=["learned", "stated"], default="learned",
-                   help="where the co-occurrence bias comes from: 'learned' (default, as published) from the training "
-                        "scenes; 'stated' from the ontology's neighbour affinities (kbrec:neighbourAffinity, which "
-                        "kbrec refine writes), at a strength chosen on held-out scenes and refitted with --calibrate-on "
-                        "or --refine / --refine-on")
+    g.add_argument("--cooccurrence", choices=["auto", "learned", "stated"], default="auto",
+                   help="where the CRF's co-occurrence bias comes from: 'learned' from the training scenes (as "
+                        "published); 'stated' from the ontology's neighbour affinities (kbrec:neighbourAffinity, which "
+                        "kbrec refine writes), at a strength refitted on labelled scenes; 'auto' (default): stated where "
+                        "labelled scenes refit it (--refine, --refine-on, --calibrate-on with an ontology that states "
+                        "affinities), learned otherwise")
     g.add_argument("--inference", choices=["bp", "icm", "exact"], default="bp", help="CRF MAP inference (default: bp)")
     g.add_argument("--tying", choices=["full", "symmetric", "diagonal"], default="full", help="CRF pairwise weight tying")
 

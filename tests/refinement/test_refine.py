@@ -355,6 +355,10 @@ def test_the_protocol_commands_print_the_real_trained_crf_beside(home, sensor_sc
     assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60"]) == 0
     out = capsys.readouterr().out
     assert "kbrec CRF trained on the same folds' real objects" in out and "micro precision/recall" in out
+    assert "stated co-occurrence at strength" in out  # --cooccurrence auto: the refined affinities, refitted
+    assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60",
+                 "--synthetic-temperature"]) == 0
+    assert "stated co-occurrence" not in capsys.readouterr().out  # nothing labelled refits it: learned
 
 
 @pytest.mark.slow
@@ -397,7 +401,5 @@ def test_a_stated_co_occurrence_trains_from_the_refined_ontology_and_calibrates_
     assert np.allclose(crf.pairwise_bias_ + crf.pairwise_bias_.T, crf.affinity_strength_ * crf.affinity_)
     assert main(["train", "home", "-n", "20", "--cooccurrence", "stated", "-o", str(tmp_path / "none.npz")]) == 2
     assert "kbrec:neighbourAffinity" in capsys.readouterr().err and not (tmp_path / "none.npz").exists()
-    assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60",
-                 "--cooccurrence", "stated"]) == 0
-    out = capsys.readouterr().out
-    assert "stated co-occurrence at strength" in out and "kbrec CRF trained on the same folds' real objects" in out
+    assert main(["train", str(refined_path), "-n", "40", "-o", str(tmp_path / "auto.npz")]) == 0  # no labelled scenes
+    assert load_model(tmp_path / "auto.npz", domain=refined).cooccurrence == "learned"
