@@ -66,7 +66,10 @@ def _cmd_refine(args: argparse.Namespace) -> int:
         except KbrecError as exc:
             print(f"kbrec refine: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        print(f"wrote the report: {written[0].parent}/refinement.md, refinement.json and {len(written) - 2} class plots")
+        plots = [p.name for p in written[2:]]
+        affinities = " and the neighbour affinities' map (affinities.png)" if "affinities.png" in plots else ""
+        print(f"wrote the report: {written[0].parent}/refinement.md, refinement.json, "
+              f"{len([p for p in plots if p != 'affinities.png'])} class plots{affinities}")
     return EXIT_OK
 
 

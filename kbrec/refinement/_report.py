@@ -186,9 +186,37 @@ def _plot_class(name: str, changes: list[ValueChange], path: Path) -> None:
     plt.close(fig)
 
 
+def _plot_affinities(refinement: Refinement, path: Path) -> None:
+    """The refined neighbour affinities as a class-by-class map (red: more often neighbours than chance, blue:
+    less; blank: near chance, not written), each cell with its observed edges."""
+    names = refinement.domain.class_names
+    k = len(names)
+    grid = np.full((k, k), np.nan)
+    edges = np.zeros((k, k))
+    for a in refinement.affinities:
+        i, j = names.index(a.first_name), names.index(a.second_name)
+        grid[i, j] = grid[j, i] = a.affinity
+        edges[i, j] = edges[j, i] = a.observed
+    limit = max(1.0, float(np.nanmax(np.abs(grid)))) if np.isfinite(grid).any() else 1.0
+    fig, ax = plt.subplots(figsize=(0.42 * k + 2.5, 0.42 * k + 1.5))
+    image = ax.imshow(grid, cmap="RdBu_r", vmin=-limit, vmax=limit)
+    for i in range(k):
+        for j in range(k):
+            if np.isfinite(grid[i, j]) and edges[i, j]:
+                ax.text(j, i, f"{edges[i, j]:g}", ha="center", va="center", fontsize=6)
+    ax.set_xticks(range(k), names, rotation=90, fontsize=7)
+    ax.set_yticks(range(k), names, fontsize=7)
+    fig.colorbar(image, ax=ax, fraction=0.046, label="log(observed / expected neighbours)")
+    ax.set_title("neighbour affinities (numbers: edges observed)", fontsize=9)
+    fig.tight_layout()
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=80)
+    plt.close(fig)
+
+
 def write_report(refinement: Refinement, folder: str | Path, *, plots: bool = True) -> list[Path]:
-    """Write ``refinement.md``, ``refinement.json`` and, with ``plots``, ``<Class>.png`` per refined class into
-    ``folder``; the paths written."""
+    """Write ``refinement.md``, ``refinement.json`` and, with ``plots``, ``<Class>.png`` per refined class and
+    ``affinities.png`` (the neighbour affinities, where there are any) into ``folder``; the paths written."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise KbrecError(f"{folder}: exists and is not a folder; give --report a folder to write the report into")
@@ -206,4 +234,7 @@ def write_report(refinement: Refinement, folder: str | Path, *, plots: bool = Tr
         for name, changes in sorted(by_class.items()):
             written.append(folder / f"{name}.png")
             _plot_class(name, changes, written[-1])
+        if refinement.affinities:
+            written.append(folder / "affinities.png")
+            _plot_affinities(refinement, written[-1])
     return written

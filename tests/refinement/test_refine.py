@@ -249,6 +249,7 @@ def test_the_file_is_reviewable_with_provenance(home, sensor_scenes, tmp_path) -
     assert affinities == sorted(affinities, reverse=True) and len(affinities) == len(refined.affinities)
     assert "## Neighbour affinities" in (tmp_path / "report" / "refinement.md").read_text()
     assert (tmp_path / "report" / "Wall.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "report" / "affinities.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_owlready2_reads_the_refined_file(home, sensor_scenes, tmp_path) -> None:
