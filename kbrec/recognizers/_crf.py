@@ -20,8 +20,8 @@ With local-recogniser confidences ``c_i``, ``confidence="multiply"`` is the publ
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -159,8 +159,9 @@ class CRFRecognizer(ModelFileEstimator):
                "affinity_strength_")
 
     def __init__(self, inference: str = "bp", *, training: str = "staged", context: str = "auto",
-                 cooccurrence: str = "learned", tying: str = "full", confidence: str = "multiply", l2_unary: float | str = "auto", l2_pairwise: float | str = "auto",
-                 max_iter: int = 300, calibrate: bool = True, reject: bool = False, reject_quantile: float = 0.995,
+                 cooccurrence: str = "learned", tying: str = "full", confidence: str = "multiply",
+                 l2_unary: float | str = "auto", l2_pairwise: float | str = "auto", max_iter: int = 300,
+                 calibrate: bool = True, reject: bool = False, reject_quantile: float = 0.995,
                  icm_restarts: int = 0, bp_damping: float = 0.25, bp_tol: float = 1e-3, bp_max_iter: int = 100,
                  random_state: RandomState = None) -> None:
         self.inference = inference
