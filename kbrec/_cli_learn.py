@@ -21,10 +21,12 @@ def _feature_map(args: argparse.Namespace):
 
 
 def _crf_params(args: argparse.Namespace, *, calibrated: bool = False) -> dict:
-    """The CRF's parameters from the options. ``--cooccurrence auto`` is 'stated' where the model's strength will be
-    refitted on labelled scenes (``calibrated``: --calibrate-on with an ontology that states affinities, --refine,
-    --refine-on) and 'learned' otherwise: on synthetic held-out scenes alone a stated bias gets no strength."""
-    cooccurrence = args.cooccurrence if args.cooccurrence != "auto" else "stated" if calibrated else "learned"
+    """The CRF's parameters from the options. ``--cooccurrence auto`` stays 'auto' where the model's strength will be
+    refitted on labelled scenes (``calibrated``: --calibrate-on, --refine, --refine-on; the training then takes
+    'stated' if the ontology states affinities, see ``kbrec.evaluation.resolve_cooccurrence``) and is 'learned'
+    otherwise: on synthetic held-out scenes alone a stated bias gets no strength."""
+    auto = args.cooccurrence == "auto"
+    cooccurrence = args.cooccurrence if not auto else "auto" if calibrated and args.training == "staged" else "learned"
     params = {"inference": args.inference, "tying": args.tying, "training": args.training, "context": args.context,
               "cooccurrence": cooccurrence}
     if args.training == "joint":
@@ -34,12 +36,17 @@ def _crf_params(args: argparse.Namespace, *, calibrated: bool = False) -> dict:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from kbrec.domain import load_domain
+    from kbrec.evaluation import resolve_cooccurrence
     from kbrec.recognizers import train
 
     if args.recognizer == "points":
         from kbrec._cli_perception import train_points
 
         return train_points(args, load_domain(args.ontology))
+    if args.group_by and not args.calibrate_on:
+        print("kbrec train: --group-by says which labelled scenes --calibrate-on holds out together; give "
+              "--calibrate-on LABELLED.jsonl too, or drop --group-by", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.calibrate_on and (args.local or args.recognizer != "crf"):
         print("kbrec train: --calibrate-on refits a CRF's temperature; it does not apply to "
               + ("--local" if args.local else f"the {args.recognizer} recogniser"), file=sys.stderr)
@@ -53,8 +60,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         return train_with_confidences(args, load_domain(args.ontology))
     try:
         domain = load_domain(args.ontology)
-        params = (_crf_params(args, calibrated=bool(args.calibrate_on and domain.affinities))
-                  if args.recognizer == "crf" else {})
+        params = resolve_cooccurrence(_crf_params(args, calibrated=bool(args.calibrate_on)), domain) \
+            if args.recognizer == "crf" else {}
         model, report, _ = train(domain, scenes=args.scenes, n_scenes=args.n, random_state=args.seed,
                                  feature_set=args.features, recognizer=args.recognizer,
                                  representation=args.representation, missing_rate=args.missing_rate,
@@ -74,6 +81,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _strength(model) -> str:
+    """What a CRF with a stated co-occurrence bias counts it at, to print; empty for any other model."""
+    if getattr(model, "cooccurrence", "learned") != "stated":
+        return ""
+    return f"stated co-occurrence at strength {model.affinity_strength_:g}"
+
+
 def _calibrate(args: argparse.Namespace, model, domain, scenes: str) -> str:
     """Refit a synthetic-trained CRF's temperature on the labelled scenes ``scenes``; what was done, to print."""
     from kbrec.evaluation import calibrate_on, labelled_scenes
@@ -84,8 +98,7 @@ def _calibrate(args: argparse.Namespace, model, domain, scenes: str) -> str:
     if labelled == 0:
         raise KbrecError(f"{scenes}: none of its objects has a label; --calibrate-on needs labelled scenes")
     calibrate_on(model, domain, batch, group_by=args.group_by)
-    strength = (f"; stated co-occurrence at strength {model.affinity_strength_:g}"
-                if getattr(model, "cooccurrence", "learned") == "stated" else "")
+    strength = f"; {_strength(model)}" if _strength(model) else ""
     return (f"temperature {before:.2f} -> {model.temperature_:.2f}{strength}, refitted on {scenes}'s {labelled} "
             "labelled objects")
 
@@ -130,6 +143,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from kbrec.recognizers import load_model, train
     from kbrec.recognizers.model_file import read_model_metadata  # it names the ontology to load
 
+    if args.group_by and not args.refine_on:
+        print("kbrec eval: --group-by says which of --refine-on's scenes are held out together; give --refine-on "
+              "DEV.jsonl too, or drop --group-by", file=sys.stderr)
+        return EXIT_BAD_INPUT
     label_map = load_label_map(args.label_map) if args.label_map else None
     feature_map = _feature_map(args)
     if args.target.endswith(".npz"):
@@ -178,8 +195,7 @@ def _eval_refined(args: argparse.Namespace, domain, label_map, feature_map) -> i
         print(f"  refined on {args.refine_on}; synthetic training: {model.selection_.summary()}", file=sys.stderr)
         if not args.synthetic_temperature:
             calibrate_on(model, refined, dev, group_by=args.group_by)
-            strength = (f"stated co-occurrence at strength {model.affinity_strength_:g}, "
-                        if model.cooccurrence == "stated" else "")
+            strength = f"{_strength(model)}, " if _strength(model) else ""
             print(f"  refitted on {args.refine_on}: {strength}temperature {model.temperature_:.2f}", file=sys.stderr)
         context = {"evaluated": f"CRF trained on {args.train_synthetic} synthetic scenes of the ontology refined on "
                                 f"{args.refine_on} (seed {args.seed})", "protocol": "refine, synthesise, train, test on the file"}

@@ -356,12 +356,17 @@ class _Builder:
         """The classes' ``kbrec:neighbourAffinity`` annotations: each on a recognisable class, naming another (or the
         same) recognisable class and a finite log ratio, each pair stated once."""
         by_name = {c.name: c.iri for c in classes if c.recognisable}
+        others = {c.iri for c in classes if not c.recognisable}
         out, seen = [], set()
         for row in self.kb.query("neighbour_affinities"):
             cls, text = str(row["class"]), str(row["text"])
+            what = f"class {self.where(cls)}: kbrec:neighbourAffinity {text!r}"
+            if cls in others:
+                self.problem(f"{what}: affinities hold between the classes the domain recognises (its leaf classes), "
+                             f"and {local_name(cls)} is not one; state it on each recognised subclass")
+                continue
             if cls not in by_name.values():
                 continue
-            what = f"class {self.where(cls)}: kbrec:neighbourAffinity {text!r}"
             parts, affinity = _names_and_number(text, 1)
             if not math.isfinite(affinity):
                 self.problem(f"{what} must read 'Class affinity' (another class's local name and a finite log ratio), "

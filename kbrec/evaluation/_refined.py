@@ -24,7 +24,16 @@ from kbrec.recognizers import Recognizer, train
 from kbrec.refinement import DEFAULT_PRIOR_WEIGHT, estimate_refinement, write_refined
 from kbrec.scenes import FeatureMap, ReadReport, SceneBatch
 
-__all__ = ["labelled_scenes", "refine_and_train", "calibrate_on", "cross_validate_refined"]
+__all__ = ["labelled_scenes", "refine_and_train", "calibrate_on", "cross_validate_refined", "resolve_cooccurrence"]
+
+
+def resolve_cooccurrence(params: dict[str, Any], domain: DomainModel) -> dict[str, Any]:
+    """CRF parameters with ``cooccurrence='auto'`` made concrete for ``domain``: 'stated' where it states neighbour
+    affinities (a refined ontology) and training is staged, 'learned' otherwise; other values as they are."""
+    if params.get("cooccurrence") != "auto":
+        return params
+    stated = bool(domain.affinities) and params.get("training", "staged") == "staged"
+    return params | {"cooccurrence": "stated" if stated else "learned"}
 
 
 def labelled_scenes(domain: DomainModel, scenes: str | Path, *, label_map: dict[str, str | None] | None = None,
@@ -42,12 +51,13 @@ def refine_and_train(domain: DomainModel, batch: SceneBatch, folder: str | Path,
                      feature_set: str | None = None, representation: str = "ontology",
                      **params: Any) -> tuple[Recognizer, DomainModel]:
     """Refine ``domain`` on ``batch``, write the refined ontology into ``folder``, load it, and train a CRF on
-    ``n_synthetic`` synthetic scenes of it: the model and the refined domain model."""
+    ``n_synthetic`` synthetic scenes of it: the model and the refined domain model. ``cooccurrence='auto'`` is
+    resolved against the refined ontology (:func:`resolve_cooccurrence`)."""
     refinement = estimate_refinement(domain, batch, prior_weight=prior_weight)
     path = write_refined(refinement, Path(folder) / f"{domain.name}-refined.owl", data_file=data_file)
     refined = load_domain(path)
     model, _, _ = train(refined, n_scenes=n_synthetic, random_state=random_state, feature_set=feature_set,
-                        representation=representation, **params)
+                        representation=representation, **resolve_cooccurrence(params, refined))
     return model, refined
 
 
@@ -118,7 +128,7 @@ def cross_validate_refined(domain: DomainModel, scenes: str | Path, *, folds: in
                 refitted = f"; refitted on the training folds' real objects: {model.temperature_:.2f}" if calibrate else ""
                 notes.append(model.selection_.summary() + refitted)
             set_aside += [f"fold {k + 1}: {line}" for line in screened]
-    stated = params.get("cooccurrence") == "stated"
+    stated = getattr(model, "cooccurrence", "learned") == "stated"  # as the (last) fold's training resolved it
     context: dict[str, Any] = {"evaluated": f"CRF trained on {n_synthetic} synthetic scenes of the ontology refined on "
                                             f"the training folds (seed {random_state})"
                                             + ("; its co-occurrence bias the refined neighbour affinities" if stated else ""),

@@ -20,8 +20,21 @@ never seen in a few scenes gets a finite, modest log ratio rather than minus inf
 
 
 def neighbour_counts(edges: NDArray[np.int64], labels: NDArray[np.int64], n_classes: int) -> NDArray[np.float64]:
-    """Unordered edges per pair of classes, shape (n_classes, n_classes), symmetric; edges with an unlabelled end
-    (label -1) are left out."""
+    """Unordered edges per pair of classes.
+
+    Parameters
+    ----------
+    edges : ndarray of int, shape (n_edges, 2)
+        Node pairs (scene-graph edges).
+    labels : ndarray of int, shape (n_nodes,)
+        Class index per node; -1 leaves a node's edges out.
+    n_classes : int
+
+    Returns
+    -------
+    ndarray of shape (n_classes, n_classes)
+        Symmetric; ``[l, l]`` counts each same-class edge once.
+    """
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     a, b = labels[edges[:, 0]], labels[edges[:, 1]]
     keep = (a >= 0) & (b >= 0)
@@ -33,7 +46,18 @@ def neighbour_counts(edges: NDArray[np.int64], labels: NDArray[np.int64], n_clas
 
 
 def expected_counts(observed: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The edges per pair of classes if the same edge ends met at random (see the module docstring)."""
+    """The edges per pair of classes if the same edge ends met at random (see the module docstring).
+
+    Parameters
+    ----------
+    observed : ndarray of shape (n_classes, n_classes)
+        ``neighbour_counts``.
+
+    Returns
+    -------
+    ndarray of shape (n_classes, n_classes)
+        Symmetric, summing (upper triangle) to the same number of edges; zeros without edges.
+    """
     n_edges = np.triu(observed).sum()
     if n_edges == 0:
         return np.zeros_like(observed)
@@ -48,5 +72,12 @@ def pooled_affinity(observed: NDArray[np.float64], expected: NDArray[np.float64]
                     prior_weight: NDArray[np.float64]) -> NDArray[np.float64]:
     """``log((observed + w r) / (expected + w))``: the data's log ratio of observed to expected edges, pooled with
     a prior log ratio ``log r`` (``prior``) that counts as ``w`` expected edges (``prior_weight``), elementwise.
-    Counts add, so refining on two sets of scenes one after the other equals refining on both at once."""
+
+    Counts add: the result carried forward as the next prior with weight ``expected + w`` and pooled with the same
+    counts again equals pooling twice the counts once. ``prior_weight`` must be positive where ``observed`` is 0.
+
+    Returns
+    -------
+    ndarray, the shape of the inputs
+    """
     return np.log((observed + prior_weight * np.exp(prior)) / (expected + prior_weight))

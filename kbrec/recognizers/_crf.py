@@ -325,10 +325,18 @@ class CRFRecognizer(ModelFileEstimator):
             if self.training != "staged":
                 raise ValueError("cooccurrence='stated' takes the co-occurrence bias from the ontology and fits only "
                                  "its strength, which staged training does; use training='staged'")
+            if self.context == "none" or self.tying == "diagonal":
+                raise ValueError(f"cooccurrence='stated' is context between classes, which "
+                                 f"{'context' if self.context == 'none' else 'tying'}={getattr(self, 'context' if self.context == 'none' else 'tying')!r} "
+                                 "leaves out; use context='auto' and tying='full' or 'symmetric'")
             if graphs.class_affinity is None:
                 raise ValueError("cooccurrence='stated' needs the ontology's neighbour affinities "
                                  "(kbrec:neighbourAffinity), and these graphs carry none: refine the ontology on "
                                  "labelled scenes (kbrec refine) or state them, or use cooccurrence='learned'")
+            a = np.asarray(graphs.class_affinity, dtype=np.float64)
+            if a.shape != (k, k) or not np.isfinite(a).all() or not np.allclose(a, a.T):
+                raise ValueError(f"class_affinity must be a finite symmetric ({k}, {k}) matrix, one row and column per "
+                                 f"class; got shape {a.shape}")
         self.affinity_ = (np.array(graphs.class_affinity, dtype=np.float64) if self.cooccurrence == "stated"
                           else np.zeros((k, k)))
         self.affinity_strength_ = 0.0
@@ -599,7 +607,8 @@ class CRFRecognizer(ModelFileEstimator):
         room; each scene its own group by default) are scored with affinities estimated from the other groups'
         edges alone (``kbrec.features.pooled_affinity`` at chance with weight ``UNSTATED_WEIGHT``); the strength
         is the one under which these held-out predictions are right most often (``choose_strength``), and the
-        temperature the one that calibrates them. The pairwise features' weights, learned from the training
+        temperature the one that calibrates them; the model then applies that strength to the affinities it was
+        trained with (the ontology's, which may pool an engineer's statements and are written to 3 decimals). The pairwise features' weights, learned from the training
         scenes, are kept only where the held-out predictions are as good with them as without (dropped for good
         otherwise). That changes which class the model prefers, as context does.
 
@@ -635,10 +644,14 @@ class CRFRecognizer(ModelFileEstimator):
             raise ValueError(f"groups has {len(groups)} entries, but the graphs have {graphs.n_scenes} scenes")
         if self.cooccurrence == "stated":
             return self._recalibrate_stated(graphs, y, groups)
+        return self._refit_temperature(graphs, y)
+
+    def _refit_temperature(self, graphs: GraphFeatures, y: NDArray[np.int64]) -> CRFRecognizer:
+        """The temperature under which the model's marginals best predict the labelled nodes."""
         unary, pairwise = self.potentials(graphs, np.float64 if self.inference == "exact" else np.float32)
         log_beliefs, per_class, _ = self._log_beliefs(graphs, unary, pairwise)
         softened = log_beliefs / self._distance_temperature(per_class.min(axis=1))[:, None]
-        self.temperature_ = fit_temperature(softened[known], y[known])
+        self.temperature_ = fit_temperature(softened[y >= 0], y[y >= 0])
         return self
 
     def _recalibrate_stated(self, graphs: GraphFeatures, y: NDArray[np.int64], groups: NDArray | None) -> CRFRecognizer:
@@ -649,13 +662,17 @@ class CRFRecognizer(ModelFileEstimator):
                 else np.unique(np.asarray(groups).astype(str), return_inverse=True)[1])
         scene_of_node = np.repeat(np.arange(graphs.n_scenes), np.diff(graphs.node_ptr))
         edge_group = keys[scene_of_node[graphs.edges[:, 0]]] if len(graphs.edges) else np.zeros(0, np.int64)
+        if len(np.unique(edge_group)) < 2:  # nothing to hold out from: the affinities would all be estimated from nothing
+            self.selection_.strength_chosen_on += ("; not re-chosen on the labelled scenes: their edges lie in fewer "
+                                                   "than two groups, so none can be held out")
+            return self._refit_temperature(graphs, y)
         observed = neighbour_counts(graphs.edges, y, k)
         held_out = np.zeros((int(keys.max()) + 1 if len(keys) else 0, k, k))
         for g in np.unique(edge_group):
             rest = observed - neighbour_counts(graphs.edges[edge_group == g], y, k)
             held_out[g] = pooled_affinity(rest, expected_counts(rest), np.zeros((k, k)), np.full((k, k), UNSTATED_WEIGHT))
         dtype = np.float64 if self.inference == "exact" else np.float32
-        unary = self._fast_unary(graphs).astype(dtype, copy=False)
+        unary = self.potentials(graphs, dtype)[0]
         no_bias = self._pairwise_table(*self._edge_design(graphs), self._with_bias(self._pairwise_x, 0.0), np.float64)
         per_edge = held_out[edge_group]
         softening = self._distance_temperature(self.class_atypicality(graphs).min(axis=1))[:, None]

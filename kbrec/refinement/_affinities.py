@@ -52,7 +52,11 @@ def refine_affinities(domain: DomainModel, batch: SceneBatch, labels: NDArray[np
     with the ontology's statement: one stated by hand counts as ``prior_weight`` expected edges, one refined
     before as the expected edges it was pooled from (kbrec:weight), an unstated one as chance worth
     :data:`~kbrec.features.UNSTATED_WEIGHT` expected edges. Written where at least :data:`AFFINITY_WRITTEN` from
-    chance or already stated."""
+    chance or already stated.
+
+    The rule: refining twice on the same scenes equals refining once on them counted twice (counts add). On two
+    different sets of scenes it holds only roughly: the expected edges are shared out by each set's own class
+    mix, and a pair left unwritten (near chance) starts afresh next time."""
     classes = domain.recognisable_classes
     k = len(classes)
     observed = neighbour_counts(scene_edges(domain, batch), labels, k)
@@ -67,8 +71,9 @@ def refine_affinities(domain: DomainModel, batch: SceneBatch, labels: NDArray[np
             if stated is None:
                 old, w = 0.0, UNSTATED_WEIGHT
             else:
-                # refined before: the expected edges it was pooled from (kbrec:weight); stated by hand: the prior weight
-                old, w = stated.affinity, stated.weight or prior_weight
+                # refined before: the expected edges it was pooled from (kbrec:weight); stated by hand: the prior
+                # weight, and at least what an unstated pair counts as (a weight of 0 and no edge: log 0)
+                old, w = stated.affinity, stated.weight or max(prior_weight, UNSTATED_WEIGHT)
             pooled = float(pooled_affinity(np.array(n), np.array(e), np.array(old), np.array(w)))
             if abs(pooled) < AFFINITY_WRITTEN and stated is None:
                 continue

@@ -78,3 +78,24 @@ def test_refinement_pools_a_stated_affinity_and_leaves_an_absent_class_alone(mut
     bed = domain.class_names.index("Bed")
     absent = estimate_refinement(domain, dataclasses.replace(batch, labels=np.where(batch.labels == bed, -1, batch.labels)))
     assert not [a for a in absent.affinities if "Bed" in (a.first_name, a.second_name)]
+
+
+def test_an_affinity_on_a_class_the_domain_does_not_recognise_is_refused(mutated) -> None:
+    furniture = '<owl:Class rdf:about="https://w3id.org/kbrec/ontologies/home#Furniture">'
+    with pytest.raises(OntologyLoadError, match="Furniture is not one; state it on each recognised subclass"):
+        load_domain(_stating(mutated, "Pillow 1.0", on=furniture))
+
+
+def test_a_hand_stated_pair_the_data_never_shows_together_stays_finite_with_no_prior_weight(mutated, tmp_path) -> None:
+    """--prior-weight 0 and a stated pair with no edge between them: at least chance's one expected edge, so the
+    written file loads back (log 0 would not)."""
+    from kbrec.refinement import estimate_refinement, write_refined
+    from kbrec.synth import generate_scenes
+
+    floor = '<owl:Class rdf:about="https://w3id.org/kbrec/ontologies/home#Floor">'
+    domain = load_domain(_stating(mutated, "Ceiling 0.5", on=floor))
+    r = estimate_refinement(domain, generate_scenes(domain, 40, random_state=3), prior_weight=0)
+    pair = next(a for a in r.affinities if {a.first_name, a.second_name} == {"Ceiling", "Floor"})
+    assert pair.observed == 0 and pair.expected > 0 and math.isfinite(pair.affinity) and pair.affinity < 0.5
+    refined = load_domain(write_refined(r, tmp_path / "refined.owl"))
+    assert refined.affinity_of(pair.first_iri, pair.second_iri).affinity == pytest.approx(pair.affinity, abs=1e-3)

@@ -36,7 +36,8 @@ def test_expected_counts_share_the_edges_by_the_classes_ends() -> None:
 
 
 def test_pooling_adds_counts() -> None:
-    """Refining on the data twice (the first result carried forward as ratio and weight) equals once on both."""
+    """Pooling the same counts twice (the first result carried forward as ratio and weight) equals pooling them
+    counted twice once."""
     n, e = np.array([[12.0, 3.0], [3.0, 0.0]]), np.array([[5.0, 8.0], [8.0, 1.0]])
     once = pooled_affinity(n, e, np.zeros((2, 2)), np.ones((2, 2)))
     twice = pooled_affinity(n, e, once, e + 1.0)

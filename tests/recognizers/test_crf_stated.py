@@ -147,3 +147,64 @@ def test_recalibrating_keeps_the_pairwise_features_only_where_the_labelled_scene
     model.recalibrate(with_affinity(labelled, affinity), groups=np.arange(40) // 2)
     assert bool(np.any(model.pairwise_weights_)) is clear
     assert ("pairwise features' weights from the training scenes dropped" in model.selection_.summary()) is not clear
+
+
+@pytest.mark.parametrize("params, says", [({"context": "none"}, "context='none'"), ({"tying": "diagonal"}, "tying='diagonal'")])
+def test_stated_is_refused_where_the_model_has_no_context_between_classes(params, says) -> None:
+    graphs = rooms(np.random.default_rng(7), 20)
+    with pytest.raises(ValueError, match=says):
+        CRFRecognizer(cooccurrence="stated", **params).fit(with_affinity(graphs, data_affinity(graphs)))
+
+
+def test_a_malformed_affinity_matrix_is_refused_with_its_shape() -> None:
+    graphs = rooms(np.random.default_rng(8), 20)
+    with pytest.raises(ValueError, match=r"finite symmetric \(4, 4\) matrix.*got shape \(3, 3\)"):
+        CRFRecognizer(cooccurrence="stated").fit(with_affinity(graphs, np.zeros((3, 3))))
+    lopsided = np.zeros((4, 4))
+    lopsided[0, 1] = 1.0
+    with pytest.raises(ValueError, match="symmetric"):
+        CRFRecognizer(cooccurrence="stated").fit(with_affinity(graphs, lopsided))
+
+
+def test_one_group_of_labelled_scenes_cannot_choose_a_strength() -> None:
+    rng = np.random.default_rng(9)
+    train, labelled = rooms(rng, 120), rooms(rng, 10)
+    affinity = data_affinity(train)
+    model = CRFRecognizer(cooccurrence="stated", random_state=0).fit(with_affinity(train, affinity))
+    fitted = model.affinity_strength_
+    model.recalibrate(with_affinity(labelled, affinity), groups=np.zeros(10))
+    assert model.affinity_strength_ == fitted and "none can be held out" in model.selection_.summary()
+
+
+def test_a_recalibrated_model_file_keeps_what_recalibration_chose(tmp_path) -> None:
+    rng = np.random.default_rng(6)
+    train = _pairs_telling(rooms(rng, 120), True, rng)
+    labelled, test = _pairs_telling(rooms(rng, 40), False, rng), _pairs_telling(rooms(rng, 20), False, rng)
+    affinity = data_affinity(labelled)
+    model = CRFRecognizer(cooccurrence="stated", context="always", random_state=0).fit(with_affinity(train, affinity))
+    model.recalibrate(with_affinity(labelled, affinity), groups=np.arange(40) // 2)
+    loaded = CRFRecognizer.load(model.save(tmp_path / "recalibrated.npz"))
+    assert not loaded.pairwise_weights_.any() and loaded.affinity_strength_ == model.affinity_strength_
+    assert loaded.temperature_ == model.temperature_ and loaded.selection_.summary() == model.selection_.summary()
+    assert np.array_equal(loaded.predict_proba(test), model.predict_proba(test))
+
+
+def test_a_model_file_from_before_stated_affinities_loads_as_learned(tmp_path) -> None:
+    from kbrec._errors import ModelFileError
+    from kbrec.recognizers.model_file import load_model_file, save_model_file
+
+    rng = np.random.default_rng(10)
+    train, test = rooms(rng, 40), rooms(rng, 10)
+    for cooccurrence, graphs in (("learned", train), ("stated", with_affinity(train, data_affinity(train)))):
+        model = CRFRecognizer(cooccurrence=cooccurrence, random_state=0).fit(graphs)
+        meta, arrays = load_model_file(model.save(tmp_path / f"{cooccurrence}.npz"))
+        del arrays["affinity"], arrays["affinity_strength"]  # as files written before 2026-12-22
+        old = save_model_file(tmp_path / f"old-{cooccurrence}.npz",
+                              {k: v for k, v in meta.items() if k not in ("format", "version")}, arrays)
+        if cooccurrence == "learned":
+            loaded = CRFRecognizer.load(old)
+            assert not loaded.affinity_.any() and loaded.affinity_strength_ == 0.0
+            assert np.array_equal(loaded.predict(test), model.predict(test))
+        else:
+            with pytest.raises(ModelFileError, match="no affinities"):
+                CRFRecognizer.load(old)

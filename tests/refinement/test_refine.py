@@ -402,5 +402,7 @@ def test_a_stated_co_occurrence_trains_from_the_refined_ontology_and_calibrates_
     assert np.allclose(crf.pairwise_bias_ + crf.pairwise_bias_.T, crf.affinity_strength_ * crf.affinity_)
     assert main(["train", "home", "-n", "20", "--cooccurrence", "stated", "-o", str(tmp_path / "none.npz")]) == 2
     assert "kbrec:neighbourAffinity" in capsys.readouterr().err and not (tmp_path / "none.npz").exists()
+    assert main(["train", str(refined_path), "-n", "20", "--group-by", "room", "-o", str(tmp_path / "g.npz")]) == 2
+    assert "give --calibrate-on" in capsys.readouterr().err and not (tmp_path / "g.npz").exists()
     assert main(["train", str(refined_path), "-n", "40", "-o", str(tmp_path / "auto.npz")]) == 0  # no labelled scenes
     assert load_model(tmp_path / "auto.npz", domain=refined).cooccurrence == "learned"
