@@ -357,9 +357,18 @@ def test_the_protocol_commands_print_the_real_trained_crf_beside(home, sensor_sc
     out = capsys.readouterr().out
     assert "kbrec CRF trained on the same folds' real objects" in out and "micro precision/recall" in out
     assert "stated co-occurrence at strength" in out  # --cooccurrence auto: the refined affinities, refitted
-    assert main(["cv", "--scenes", str(dev), "--folds", "2", "--refine", "--train-synthetic", "60",
-                 "--synthetic-temperature"]) == 0
-    assert "stated co-occurrence" not in capsys.readouterr().out  # nothing labelled refits it: learned
+
+
+def test_auto_cooccurrence_is_stated_only_where_the_ontology_states_affinities(home) -> None:
+    from kbrec.domain import NeighbourAffinity
+    from kbrec.evaluation import resolve_cooccurrence
+
+    refined = dataclasses.replace(home, affinities=(NeighbourAffinity(home.resolve_class("Bed").iri,
+                                                                      home.resolve_class("Pillow").iri, 1.0),))
+    assert resolve_cooccurrence({"cooccurrence": "auto"}, refined)["cooccurrence"] == "stated"
+    assert resolve_cooccurrence({"cooccurrence": "auto"}, home)["cooccurrence"] == "learned"
+    assert resolve_cooccurrence({"cooccurrence": "auto", "training": "joint"}, refined)["cooccurrence"] == "learned"
+    assert resolve_cooccurrence({"cooccurrence": "learned"}, refined)["cooccurrence"] == "learned"
 
 
 @pytest.mark.slow
