@@ -7,6 +7,7 @@ property, what is wrong and how to fix it in Protégé.
 from __future__ import annotations
 
 import math
+import re
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -56,14 +57,17 @@ def _is_number(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and abs(value) <= sys.float_info.max
 
 
+_PLAIN_NUMBER = re.compile(r"-?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
+"""A number as the shapes accept it (no '+1', '1_0' or 'inf', which Python's float() would take)."""
+
+
 def _names_and_number(text: str, n_names: int) -> tuple[list[str], float]:
     """An annotation that reads ``name ... number`` (``n_names`` names): its words and the number, NaN where it
     does not read so."""
     parts = text.split()
-    try:
-        return parts, float(parts[n_names]) if len(parts) == n_names + 1 else math.nan
-    except ValueError:
+    if len(parts) != n_names + 1 or not _PLAIN_NUMBER.fullmatch(parts[n_names]):
         return parts, math.nan
+    return parts, float(parts[n_names])
 
 
 class _Builder:

@@ -35,6 +35,8 @@ def test_a_stated_affinity_loads_symmetric(mutated) -> None:
     (("Pillow",), "must read 'Class affinity'"),
     (("Pillow many",), "must read 'Class affinity'"),
     (("Pillow inf",), "finite log ratio"),
+    (("Pillow +1",), "must read 'Class affinity'"),
+    (("Pillow 1_0",), "must read 'Class affinity'"),
     (("Unicorn 1.0",), "names 'Unicorn', which is not a class the domain recognises"),
     (("Pillow 1.0", "Pillow 0.5"), "stated twice"),
 ])
