@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["neighbour_counts", "expected_counts", "pooled_affinity", "UNSTATED_WEIGHT"]
+__all__ = ["neighbour_counts", "expected_counts", "pooled_affinity", "data_affinity", "UNSTATED_WEIGHT"]
 
 UNSTATED_WEIGHT = 1.0
 """Expected edges a pair the ontology states no affinity for counts as (at ratio 1, chance): just enough that a pair
@@ -81,3 +81,11 @@ def pooled_affinity(observed: NDArray[np.float64], expected: NDArray[np.float64]
     ndarray, the shape of the inputs
     """
     return np.log((observed + prior_weight * np.exp(prior)) / (expected + prior_weight))
+
+
+def data_affinity(observed: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The affinities edge counts say with nothing stated before: ``pooled_affinity`` at chance, every pair
+    counting :data:`UNSTATED_WEIGHT` expected edges (what ``kbrec refine`` writes for an ontology that states none,
+    before its threshold and rounding)."""
+    shape = observed.shape
+    return pooled_affinity(observed, expected_counts(observed), np.zeros(shape), np.full(shape, UNSTATED_WEIGHT))

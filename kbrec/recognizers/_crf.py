@@ -30,7 +30,7 @@ from threadpoolctl import threadpool_limits
 
 from kbrec._errors import ModelFileError
 from kbrec._random import RandomState, check_random_state
-from kbrec.features import UNSTATED_WEIGHT, GraphFeatures, expected_counts, neighbour_counts, pooled_affinity
+from kbrec.features import GraphFeatures, data_affinity, neighbour_counts
 from kbrec.recognizers._crf_fit import (L2_PAIRWISE_GRID, L2_UNARY_GRID, Selection, choose_strength, fit_temperature,
                                         lbfgs, validation_folds, warn_lbfgs)
 from kbrec.recognizers._crf_objectives import Design, Layout, pairwise_table, pseudo_likelihood, unary_scores
@@ -408,11 +408,20 @@ class CRFRecognizer(ModelFileEstimator):
 
     def _predict_design(self, d: Design, unary_x: NDArray, pairwise_x: NDArray) -> tuple[NDArray, NDArray]:
         """MAP labels and log-marginals of a design with the given weights (for validation)."""
-        unary, pairwise = self._tables(d, unary_x, pairwise_x, np.float32)
-        labels = self._map(unary, pairwise, d.edges, d.node_ptr)
-        beliefs = loopy_bp(unary, pairwise, d.edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
-                           max_iter=self.bp_max_iter, node_ptr=d.node_ptr, warn=False).beliefs
+        return self._predict_tables(*self._tables(d, unary_x, pairwise_x, np.float32), d.edges, d.node_ptr)
+
+    def _predict_tables(self, unary: NDArray, pairwise: NDArray, edges: NDArray,
+                        node_ptr: NDArray) -> tuple[NDArray, NDArray]:
+        """MAP labels and BP's log-marginals of given potentials."""
+        labels = self._map(unary, pairwise, edges, node_ptr)
+        beliefs = loopy_bp(unary, pairwise, edges, mode="sum", damping=self.bp_damping, tol=self.bp_tol,
+                           max_iter=self.bp_max_iter, node_ptr=node_ptr, warn=False).beliefs
         return labels, np.log(np.maximum(beliefs.astype(np.float64), 1e-300))
+
+    def _plus_stated(self, pairwise: NDArray, strength: float) -> NDArray:
+        """A pairwise table without bias plus the stated bias at ``strength``, as ``pairwise_table`` adds a bias."""
+        bias = self._stated_bias(strength)
+        return pairwise + (bias + bias.T).astype(pairwise.dtype)
 
     def _fit_staged(self, d: Design, y: NDArray, folds: list, notes: list[str]) -> tuple[NDArray, NDArray, Selection]:
         layout = self._layout()
@@ -473,9 +482,12 @@ class CRFRecognizer(ModelFileEstimator):
             fold_pairwise = [results[selection.l2_pairwise][1] if selection.context_pays else zero_pairwise
                              for results in per_fold] if has_context else [zero_pairwise] * len(fold_unary)
 
+            tables = [(test, self._tables(test, chain[l2u], self._with_bias(x, 0.0), np.float32))
+                      for (_, test, _, _, chain), x in zip(fold_unary, fold_pairwise)]  # once: only the bias varies
+
             def held_out(strength: float) -> tuple[NDArray, NDArray]:
-                runs = [self._predict_design(test, chain[l2u], self._with_bias(x, strength))
-                        for (_, test, _, _, chain), x in zip(fold_unary, fold_pairwise)]
+                runs = [self._predict_tables(unary, self._plus_stated(pairwise, strength), test.edges, test.node_ptr)
+                        for test, (unary, pairwise) in tables]
                 return np.concatenate([r[0] for r in runs]), np.concatenate([r[1] for r in runs])
 
             strength, temperature, accuracy, losses = choose_strength(held_out, np.concatenate(held_labels))
@@ -670,7 +682,7 @@ class CRFRecognizer(ModelFileEstimator):
         held_out = np.zeros((int(keys.max()) + 1 if len(keys) else 0, k, k))
         for g in np.unique(edge_group):
             rest = observed - neighbour_counts(graphs.edges[edge_group == g], y, k)
-            held_out[g] = pooled_affinity(rest, expected_counts(rest), np.zeros((k, k)), np.full((k, k), UNSTATED_WEIGHT))
+            held_out[g] = data_affinity(rest)
         dtype = np.float64 if self.inference == "exact" else np.float32
         unary = self.potentials(graphs, dtype)[0]
         no_bias = self._pairwise_table(*self._edge_design(graphs), self._with_bias(self._pairwise_x, 0.0), np.float64)
@@ -682,7 +694,7 @@ class CRFRecognizer(ModelFileEstimator):
             def scores(strength: float) -> tuple[NDArray, NDArray]:
                 table = (features * no_bias + strength * per_edge).astype(dtype)
                 labels = self._map(unary, table, graphs.edges, graphs.node_ptr)
-                return labels[known], (self._log_beliefs(graphs, unary, table)[0] / softening)[known]
+                return labels[known], (self._log_marginals(graphs, unary, table)[0] / softening)[known]
             return scores
 
         # the pairwise features' weights were learned from the training scenes (synthetic rooms' geometry): kept
@@ -712,6 +724,12 @@ class CRFRecognizer(ModelFileEstimator):
 
     def _log_beliefs(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
         """Log marginals before calibration, the per-class atypicality and the scenes BP did not converge on."""
+        log_beliefs, unconverged = self._log_marginals(graphs, unary, pairwise)
+        return log_beliefs, self.class_atypicality(graphs), unconverged
+
+    def _log_marginals(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, int]:
+        """Log marginals before calibration (exact or by BP, as ``inference`` says), and the scenes BP did not
+        converge on."""
         unconverged = 0
         if self.inference == "exact":
             log_beliefs = np.log(np.maximum(exact_marginals(unary, pairwise, graphs.edges, node_ptr=graphs.node_ptr), 1e-300))
@@ -720,7 +738,7 @@ class CRFRecognizer(ModelFileEstimator):
                               max_iter=self.bp_max_iter, node_ptr=graphs.node_ptr, warn=False)
             log_beliefs = np.log(np.maximum(result.beliefs.astype(np.float64), 1e-300))
             unconverged = result.unconverged_scenes
-        return log_beliefs, self.class_atypicality(graphs), unconverged
+        return log_beliefs, unconverged
 
     def _marginals(self, graphs: GraphFeatures, unary: NDArray, pairwise: NDArray) -> tuple[NDArray, NDArray, int]:
         """Calibrated marginals, the per-class atypicality and the scenes BP did not converge on."""

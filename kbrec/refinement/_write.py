@@ -141,16 +141,21 @@ def _apply_occurrence(g: Graph, c: OccurrenceChange) -> None:
             g.add((cls, K.probabilityOfRepetition, decimal_literal(c.exact_repetition)))
 
 
+def _drop_statements(g: Graph, cls: URIRef, prop: URIRef, names: set[str]) -> None:
+    """Remove the class's ``prop`` annotations whose leading words are ``names`` (in any order), with their axiom
+    annotations."""
+    for old in list(g.objects(cls, prop)):
+        if set(str(old).split()[:len(names)]) == names:
+            for a in _axioms_about(g, cls, prop):
+                if str(g.value(a, OWL.annotatedTarget)) == str(old):
+                    g.remove((a, None, None))
+            g.remove((cls, prop, old))
+
+
 def _apply_correlation(g: Graph, c: CorrelationChange) -> None:
     """Replace the class's statement of this pair (in either order) by the pooled one, with its provenance."""
     cls = URIRef(c.class_iri)
-    pair = {local_name(c.first_iri), local_name(c.second_iri)}
-    for old in list(g.objects(cls, K.valueCorrelation)):
-        if set(str(old).split()[:2]) == pair:
-            for a in _axioms_about(g, cls, K.valueCorrelation):
-                if str(g.value(a, OWL.annotatedTarget)) == str(old):
-                    g.remove((a, None, None))
-            g.remove((cls, K.valueCorrelation, old))
+    _drop_statements(g, cls, K.valueCorrelation, {local_name(c.first_iri), local_name(c.second_iri)})
     value = Literal(f"{local_name(c.first_iri)} {local_name(c.second_iri)} {c.coefficient:.3f}")
     _annotate(g, _assertion_axiom(g, cls, K.valueCorrelation, value), c.samples, f"{c.old:.3f}" if c.old else "none (drawn independently)", c.weight)
 
@@ -158,12 +163,7 @@ def _apply_correlation(g: Graph, c: CorrelationChange) -> None:
 def _apply_affinity(g: Graph, c: AffinityChange) -> None:
     """Replace the pair's statement (on either class) by the pooled one on the first class, with its provenance."""
     for cls, other in ((c.first_iri, c.second_name), (c.second_iri, c.first_name)):
-        for old in list(g.objects(URIRef(cls), K.neighbourAffinity)):
-            if str(old).split()[:1] == [other]:
-                for a in _axioms_about(g, URIRef(cls), K.neighbourAffinity):
-                    if str(g.value(a, OWL.annotatedTarget)) == str(old):
-                        g.remove((a, None, None))
-                g.remove((URIRef(cls), K.neighbourAffinity, old))
+        _drop_statements(g, URIRef(cls), K.neighbourAffinity, {other})
     value = Literal(f"{c.second_name} {c.affinity:.3f}")
     previous = f"{c.old:.3f}" if c.old is not None else "none (chance)"
     _annotate(g, _assertion_axiom(g, URIRef(c.first_iri), K.neighbourAffinity, value), c.samples, previous, c.weight)

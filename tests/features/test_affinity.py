@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kbrec.features import expected_counts, neighbour_counts, pooled_affinity
+from kbrec.features import data_affinity, expected_counts, neighbour_counts, pooled_affinity
 
 
 def test_counts_are_unordered_and_skip_unlabelled_ends() -> None:
@@ -28,6 +28,7 @@ def test_expected_counts_share_the_edges_by_the_classes_ends() -> None:
     assert np.isclose(np.triu(e).sum(), np.triu(n).sum())  # the same number of edges, only shared out by chance
     # ends placed at random: observed and expected agree to sampling noise, so every affinity is near 0
     a = pooled_affinity(n, e, np.zeros((4, 4)), np.ones((4, 4)))
+    assert np.array_equal(data_affinity(n), a)  # the same, as one call
     assert np.abs(a).max() < 0.15
     # by hand: 2 edges whose ends are of class 0 three times and of class 1 once: 2 E q0 q1 = 0.75 expected 0-1
     # edges, E q0^2 = 1.125 of 0-0 and E q1^2 = 0.125 of 1-1

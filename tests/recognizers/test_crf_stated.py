@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from sklearn.base import clone
 
-from kbrec.features import GraphFeatures, expected_counts, neighbour_counts, pooled_affinity
+from kbrec.features import GraphFeatures, neighbour_counts
+from kbrec.features import data_affinity as affinity_of_counts
 from kbrec.recognizers import CRFRecognizer
 
 
@@ -44,8 +45,7 @@ def with_affinity(graphs: GraphFeatures, affinity: np.ndarray) -> GraphFeatures:
 
 
 def data_affinity(graphs: GraphFeatures) -> np.ndarray:
-    n = neighbour_counts(graphs.edges, graphs.labels, 4)
-    return pooled_affinity(n, expected_counts(n), np.zeros((4, 4)), np.ones((4, 4)))
+    return affinity_of_counts(neighbour_counts(graphs.edges, graphs.labels, 4))
 
 
 def accuracy(model: CRFRecognizer, graphs: GraphFeatures) -> float:
