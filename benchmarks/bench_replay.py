@@ -7,18 +7,23 @@ on /tf_static, 15 frames/s of bag time. It is replayed through the online world 
 map from tf, segmentation, optionally the local point recogniser, anchoring and the CRF) into an output bag of
 Detection3DArray and MarkerArray, median of --repeats runs per configuration:
 
-1. clouds, CRF only, sqlite3 in and out;
-2. the peer, in the same run: the same clouds without their pixel grid (height 1, the holes left out, as some
+1. clouds, CRF only, sqlite3 in and out (perception processes as ``kbrec replay`` starts them: one per core);
+2. the same in one process (``--workers 0``: reading, segmentation and the world model take turns);
+3. the peer, in the same run: the same clouds without their pixel grid (height 1, the holes left out, as some
    drivers send them), so segmentation clusters with a k-d tree instead of along the image;
-3. clouds, CRF + point recogniser confidences (the full system), sqlite3;
-4. the same in MCAP;
-5. a detector's Detection3DArray of the same table instead of clouds (the world model and the bag I/O alone).
+4. clouds, CRF + point recogniser confidences (the full system), sqlite3;
+5. the same in MCAP;
+6. a detector's Detection3DArray of the same table instead of clouds (the world model and the bag I/O alone).
 
 The runs go round by round (each configuration once per round), so that the machine's changing speed (it is
 shared) affects every line alike, and the ratio to the peer holds within one benchmark run.
 
 Each line gives frames/s and where the time goes per frame: decoding (reading the bag, CDR, PointCloud2 to
-arrays), segmentation, local recognition, world model (anchoring + CRF), writing (the output messages).
+arrays), segmentation, local recognition (these three in the perception processes, side by side, where there are
+any), world model (anchoring + CRF), writing (the output messages), other, and the replay loop's waiting for the
+perception processes. The first replay starts the server the perception processes are forked from: its imports
+(about 3 s) come before that replay's clock starts (``kbrec replay`` starts it first thing, so that they overlap
+the loading of its models).
 
     .venv/bin/python benchmarks/bench_replay.py [--frames 30] [--repeats 3] [--point-scenes 12]
 """
@@ -149,25 +154,28 @@ def main() -> None:
         print(f"replay, median of {args.repeats} runs (target: 15 frames/s; freed memory "
               f"{'retained for reuse, as kbrec replay asks' if retained else 'returned to the system (not glibc)'}); "
               "per frame in ms:")
-        print(f"  {'configuration':<40} {'frames/s':>8} " + " ".join(f"{s:>12}" for s in STAGES) + f" {'anchors':>8}")
-        configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3"),
-                   ("the same clouds unorganised (peer)", bags["unorganised"], None, "sqlite3"),
-                   ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3"),
-                   ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap"),
-                   ("detections (Detection3DArray), CRF", detector, None, "sqlite3")]
+        print(f"  {'configuration':<40} {'frames/s':>8} " + " ".join(f"{s:>12}" for s in STAGES)
+              + f" {'waiting':>8} {'workers':>8} {'anchors':>8}")
+        configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3", None),
+                   ("the same in one process (--workers 0)", bags["sqlite3"], None, "sqlite3", 0),
+                   ("the same clouds unorganised (peer)", bags["unorganised"], None, "sqlite3", None),
+                   ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3", None),
+                   ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap", None),
+                   ("detections (Detection3DArray), CRF", detector, None, "sqlite3", None)]
         runs: dict[str, list] = {name: [] for name, *_ in configs}
         for r in range(args.repeats):  # round by round, so that the machine's changing speed hits every line alike
-            for name, bag, local, storage in configs:
+            for name, bag, local, storage, workers in configs:
                 out = folder / f"out-{r}"
                 runs[name].append(replay_bag(bag, domain, crf, local=local, output=out, storage=storage,
-                                             tf=bag != detector, matcher=matcher))
+                                             tf=bag != detector, matcher=matcher, workers=workers))
                 shutil.rmtree(out)
         for name, *_ in configs:
             reports = runs[name]
             report = sorted(reports, key=lambda x: x.seconds)[len(reports) // 2]
             fps = statistics.median(x.frames_per_second for x in reports)
             stages = " ".join(f"{1000 * report.stages[s] / report.frames:>12.1f}" for s in STAGES)
-            print(f"  {name:<40} {fps:>8.2f} {stages} {len(report.anchors):>8}")
+            print(f"  {name:<40} {fps:>8.2f} {stages} {1000 * report.waiting / report.frames:>8.1f} "
+                  f"{report.workers:>8} {len(report.anchors):>8}")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

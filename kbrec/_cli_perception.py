@@ -101,7 +101,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- segment
 def _cmd_segment(args: argparse.Namespace) -> int:
-    from kbrec._pipeline import measured_quantities
     from kbrec.domain import load_domain
     from kbrec.perception import match_truth, segment
     from kbrec.scenes import make_header, write_scene_dicts
@@ -111,7 +110,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     cloud = _load_cloud(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        seg = segment(cloud, params, transform=_transform(args.transform), measured=measured_quantities(domain),
+        seg = segment(cloud, params, transform=_transform(args.transform), measured=domain.measured_quantities,
                       scene_id=Path(args.cloud).stem, class_names=domain.class_names, keep_small=True)
     for w in caught:
         print(f"kbrec segment: warning: {w.message}", file=sys.stderr)

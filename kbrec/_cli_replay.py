@@ -19,6 +19,10 @@ _NOTES_SHOWN = 10
 def _cmd_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from kbrec._processes import start_server
+
+    if args.workers != 0:  # first thing: the perception processes' server imports kbrec while this process does
+        start_server("kbrec.ros")
     from kbrec.perception import retain_freed_memory
     from kbrec.ros import replay_bag
 
@@ -32,7 +36,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         report = replay_bag(args.bag, domain, model, local=local, output=args.output, storage=args.storage,
                             cloud_topic=args.cloud_topic, detections_topic=args.detections_topic, tf=args.tf,
                             world_frame=args.world_frame, up=tuple(args.up) if args.up else None,
-                            progress=bar.update, on_total=total)
+                            progress=bar.update, on_total=total, workers=args.workers)
     notes = sorted(report.notes.items(), key=lambda kv: -kv[1])
     for text, n in notes[:_NOTES_SHOWN]:
         print(f"kbrec replay: note ({n} frame{'s' if n > 1 else ''}): {text}", file=sys.stderr)
@@ -103,5 +107,18 @@ def add_replay_command(sub: argparse._SubParsersAction) -> None:
     add_store_options(p, verify=True, help="also write the final anchors into this store (a directory, or a SPARQL "
                       "1.1 server's URL)")
     p.add_argument("--robot", default="robot", help="the robot's name: its named graph in the store (default: robot)")
+    p.add_argument("--workers", type=_workers, metavar="N",
+                   help="processes that read and segment the clouds side by side, each every N-th frame, while this "
+                        "one anchors and recognises (default: one per core; 0: all in this process)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_replay)
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"not a number of processes (0 or more): {text!r}")
+    return value

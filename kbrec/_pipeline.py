@@ -31,7 +31,7 @@ from kbrec.perception import (
 from kbrec.recognizers import Recognizer
 from kbrec.scenes import SceneBatch, make_header, scene_dicts, write_scene_dicts
 
-__all__ = ["Recognition", "recognize_scenes", "recognize_cloud", "measured_quantities", "write_recognition",
+__all__ = ["Recognition", "recognize_scenes", "recognize_cloud", "write_recognition",
            "recognition_anchors"]
 
 
@@ -90,11 +90,6 @@ class Recognition:
                     self.segmentation.annotate(offset, obj)
                 offset += 1
             yield scene
-
-
-def measured_quantities(domain: DomainModel) -> dict[str, str]:
-    """The domain's measured features as feature name -> measured quantity (the property's local name)."""
-    return {f.name: local_name(f.property_iri) for f in domain.features if f.measured and f.property_iri}
 
 
 def _check_classes(model: Any, domain: DomainModel, what: str) -> None:
@@ -182,7 +177,7 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
         scene as ``SceneBatch.undersized``), which without ``reject`` get their best class like the others.
     """
     params = default_params(domain) if params is None else params
-    seg = segment(cloud, params, transform=transform, measured=measured_quantities(domain), scene_id=scene_id,
+    seg = segment(cloud, params, transform=transform, measured=domain.measured_quantities, scene_id=scene_id,
                   class_names=domain.class_names, random_state=random_state, keep_small=True)
     scene = seg.scene
     points_model = model if isinstance(model, PointCloudRecognizer) else local

@@ -339,6 +339,12 @@ class DomainModel:
         return tuple(c.name for c in self.recognisable_classes)
 
     @property
+    def measured_quantities(self) -> dict[str, str]:
+        """The measured features as feature name -> measured quantity (the property's local name, such as
+        ``hasPlanarity``): what :func:`kbrec.perception.segment` computes per segment."""
+        return {f.name: local_name(f.property_iri) for f in self.features if f.measured and f.property_iri}
+
+    @property
     def small_class_names(self) -> tuple[str, ...]:
         """The recognised classes that are small objects (``kbrec:smallObject`` on them or an ancestor)."""
         by_iri = {c.iri: c for c in self.classes}

@@ -5,6 +5,7 @@ from kbrec.ros._bag import STORAGES, InputBag, OutputBag
 from kbrec.ros._errors import BagError, MessageError
 from kbrec.ros._frames import Perceived, blind_camera, perceive_cloud, perceive_detections, sensor_camera
 from kbrec.ros._markers import BOX_NAMESPACE, LABEL_NAMESPACE, anchor_markers, marker_id
+from kbrec.ros._perception import PerceptionJob, Seen, perceive_frames
 from kbrec.ros._pointcloud import CloudArrays, cloud_from_msg, cloud_to_msg
 from kbrec.ros._replay import DETECTIONS_TOPIC, LEVEL_FRAME, MARKERS_TOPIC, STAGES, ReplayReport, replay_bag
 from kbrec.ros._tf import WORLD_FRAMES, TransformBuffer, pose_matrix, transform_matrix, transforms_from_msg
@@ -35,8 +36,10 @@ __all__ = [
     "MessageError",
     "OutputBag",
     "POINTCLOUD2",
+    "PerceptionJob",
     "Perceived",
     "ReplayReport",
+    "Seen",
     "STAGES",
     "STORAGES",
     "TF_MESSAGE",
@@ -56,6 +59,7 @@ __all__ = [
     "marker_id",
     "perceive_cloud",
     "perceive_detections",
+    "perceive_frames",
     "pose_matrix",
     "replay_bag",
     "sensor_camera",

@@ -12,7 +12,7 @@ import secrets
 import shutil
 import sqlite3
 import struct
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -123,17 +123,23 @@ class InputBag:
             raise BagError(f"{self.path}: {which} {msgtype} topics; give {option} (its topics: {self._listing()})")
         return found[0]
 
-    def messages(self, topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:
+    def messages(self, topics: Sequence[str], *,
+                 wanted: Callable[[str, int], bool] | None = None) -> Iterator[tuple[str, int, Any]]:
         """(topic, bag time in ns, decoded message) for every message of ``topics``, in recorded order.
+
+        ``wanted(topic, index)`` (``index``: the message's number on its topic) says which messages to decode; the
+        others come with None in place of the message, read but not deserialised (a reader that takes every
+        other frame of a topic skips the cost of the rest).
 
         Raises
         ------
         BagError
             A message that does not decode: names the topic and the message's number on it.
         """
-        wanted = [c for c in self.reader.connections if c.topic in set(topics)]
+        selected = set(topics)
+        connections = [c for c in self.reader.connections if c.topic in selected]
         seen: dict[str, int] = {}
-        stream = self.reader.messages(connections=wanted)
+        stream = self.reader.messages(connections=connections)
         while True:
             try:
                 conn, timestamp, raw = next(stream)
@@ -144,6 +150,9 @@ class InputBag:
                                "truncated (ros2 bag reindex may recover it)") from None
             index = seen.get(conn.topic, 0)
             seen[conn.topic] = index + 1
+            if wanted is not None and not wanted(conn.topic, index):
+                yield conn.topic, int(timestamp), None
+                continue
             try:
                 msg = self._store.deserialize_cdr(raw, conn.msgtype)
             except _READ_ERRORS as exc:

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kbrec._pipeline import measured_quantities
 from kbrec.anchoring import Detections
 from kbrec.domain import DomainModel
 from kbrec.geometry import Camera
@@ -119,7 +118,7 @@ def perceive_cloud(cloud: CloudArrays, domain: DomainModel, params: Segmentation
     points = cloud.points[:: max(1, len(cloud.points) // _CAMERA_SAMPLE)]  # a regular sample sets the camera's view
     points = points[np.isfinite(points[:, 0])]
     try:
-        seg = segment(given, params, transform=transform, measured=measured_quantities(domain), scene_id=source,
+        seg = segment(given, params, transform=transform, measured=domain.measured_quantities, scene_id=source,
                       class_names=domain.class_names, previous_support=previous_support)
     except CloudError as exc:
         camera = blind_camera() if transform is None else sensor_camera(transform, points, cloud.shape)

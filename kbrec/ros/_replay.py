@@ -6,39 +6,38 @@ anchored in turn, with the camera pose from tf or from levelling, and the anchor
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from kbrec._errors import KbrecError
+from kbrec._processes import InTurn, start_server
 from kbrec.anchoring import Anchor, AnchorMatcher, DetectionError, World, WorldParams
 from kbrec.domain import DomainModel
 from kbrec.geometry import Supports
 from kbrec.perception import PointCloudRecognizer, SegmentationParams, default_params
 from kbrec.ros._bag import InputBag, OutputBag
-from kbrec.ros._errors import BagError, MessageError
-from kbrec.ros._frames import Perceived, perceive_cloud, perceive_detections
+from kbrec.ros._errors import BagError
 from kbrec.ros._markers import anchor_markers
-from kbrec.ros._pointcloud import cloud_from_msg
-from kbrec.ros._tf import WORLD_FRAMES, TransformBuffer
-from kbrec.ros._typestore import DETECTION3D_ARRAY, MARKER_ARRAY, POINTCLOUD2, TF_MESSAGE, header_ns
+from kbrec.ros._perception import LEVEL_FRAME, PerceptionJob, Seen, perceive_frames, perceive_share
+from kbrec.ros._typestore import DETECTION3D_ARRAY, MARKER_ARRAY, POINTCLOUD2, TF_MESSAGE
 from kbrec.ros._vision import anchors_to_detections
 
-__all__ = ["replay_bag", "ReplayReport", "DETECTIONS_TOPIC", "MARKERS_TOPIC", "LEVEL_FRAME", "STAGES"]
+__all__ = ["replay_bag", "ReplayReport", "DETECTIONS_TOPIC", "MARKERS_TOPIC", "LEVEL_FRAME", "STAGES", "MAX_WORKERS"]
 
 DETECTIONS_TOPIC, MARKERS_TOPIC = "/kbrec/detections", "/kbrec/markers"
-LEVEL_FRAME = "kbrec_level"
-"""The world frame of clouds levelled without tf: z up, the floor (or support) found in each frame below."""
 STAGES = ("decoding", "segmentation", "local recognition", "world model", "writing", "other")
-"""Where a replay's time goes: reading the bag and converting messages; segmenting clouds; the point recogniser;
-anchoring and the CRF; the output messages; and the rest (the camera pose, tf, progress, closing the output bag)."""
+"""Where a replay's time goes: reading the bag and converting messages; segmenting clouds; the point recogniser
+(these three in the perception processes, when there are any); anchoring and the CRF; the output messages; and
+the rest of the replay loop (tf and the camera pose when perceiving here, progress, closing the output bag)."""
 TF_TOPICS = ("/tf", "/tf_static")
+MAX_WORKERS = 8
+"""Perception processes at most, by default: beyond that the world model (about 10 ms a frame) sets the pace."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -57,7 +56,12 @@ class ReplayReport:
     seconds : float
         Wall time of the replay loop, reading and writing included (not loading models or training the matcher).
     stages : dict of str to float
-        Seconds per stage of :data:`STAGES`.
+        Seconds per stage of :data:`STAGES`, summed over the frames wherever they ran: with perception processes
+        the first three ran side by side in them, and add up to more than their share of ``seconds``.
+    waiting : float
+        Seconds the replay loop waited for the perception processes' next frame (0 without them: see ``workers``).
+    workers : int
+        Perception processes (0: the clouds were perceived in the replaying process).
     anchors : tuple of Anchor
         What the world holds at the end.
     support : Supports
@@ -83,6 +87,8 @@ class ReplayReport:
     anchors: tuple[Anchor, ...]
     support: Supports
     world_frame: str
+    waiting: float = 0.0
+    workers: int = 0
     output: Path | None = None
     written: dict[str, int] = field(default_factory=dict)
     notes: dict[str, int] = field(default_factory=dict)
@@ -100,6 +106,9 @@ class ReplayReport:
                  f"{self.seconds:.2f} s: {self.frames_per_second:.2f} frames/s"]
         if self.frames:
             per = ", ".join(f"{s} {1000 * self.stages[s] / self.frames:.0f} ms" for s in STAGES if self.stages.get(s))
+            if self.workers:
+                per += (f"; waiting {1000 * self.waiting / self.frames:.0f} ms (decoding, segmentation and local "
+                        f"recognition ran in {self.workers} processes side by side)")
             lines.append(f"  per frame: {per}")
         counts = Counter(a.class_name for a in self.anchors)
         listed = ", ".join(f"{n} {c}" for c, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
@@ -136,35 +145,17 @@ def _check_models(domain: DomainModel, model: Any, local: Any) -> tuple[Any, Any
     return model, local
 
 
-class _Frames:
-    """The replay's per-frame state: the tf buffer, the world frame once chosen, the counts and notes."""
+class _Tally:
+    """What the replay loop counts: frames fed and passed over, notes, seconds per stage, the last retired."""
 
-    def __init__(self, bag: Path, topic: str, *, tf: bool, world_frame: str | None) -> None:
-        self.bag, self.topic, self.tf = bag, topic, tf
-        self.buffer = TransformBuffer()
+    def __init__(self, where: str, world_frame: str | None) -> None:
         self.world_frame = world_frame
-        self.index = self.frames = self.skipped = 0
+        self.frames = self.skipped = 0
         self.notes: Counter[str] = Counter()
         self.stages = dict.fromkeys(STAGES, 0.0)
+        self.waiting = 0.0  # for the perception processes
         self.retired: tuple[str, ...] = ()  # anchors the last frame retired
-        self.support_plane: np.ndarray | None = None  # the table top the last cloud was segmented on (tracked)
-
-    def where(self) -> str:
-        return f"{self.bag}: topic {self.topic}, message {self.index}"
-
-    def transform(self, frame_id: str) -> tuple[np.ndarray | None, bool]:
-        """(sensor-to-world transform or None, whether the frame can be used)."""
-        if not self.tf:
-            return None, True
-        world = self.world_frame or self.buffer.world_frame()
-        matrix = self.buffer.lookup(world, frame_id) if world else None
-        if matrix is None:
-            self.skipped += 1
-            self.notes[f"passed over: no transform yet from {frame_id} to "
-                        f"{world or ' or '.join(WORLD_FRAMES)}"] += 1
-            return None, False
-        self.world_frame = world  # kept from the first frame that has one
-        return matrix, True
+        self.where = where  # "BAG: topic T", for errors
 
 
 def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local: Any = None,
@@ -172,7 +163,8 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
                detections_topic: str | None = None, tf: bool = False, world_frame: str | None = None,
                up: tuple[float, float, float] | None = None, params: SegmentationParams | None = None,
                matcher: AnchorMatcher | None = None, world_params: WorldParams | None = None,
-               progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None) -> ReplayReport:
+               progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None,
+               workers: int | None = None) -> ReplayReport:
     """Run the online world model over a bag's frames and write the anchors after each frame into ``output``.
 
     Parameters
@@ -209,6 +201,12 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         Called with 1 after each frame.
     on_total : callable, optional
         Called once with the number of frames the topic holds, before the first.
+    workers : int, optional
+        Processes that read, segment and describe the clouds, each every ``workers``-th frame, while this one
+        runs the world model: by default one per core this process may use (at most 8; none on one core); 0 does
+        everything here.
+        The anchors are the same either way, except that each process tracks the table over its own frames (see
+        :func:`kbrec.ros.perceive_frames`). Detections are always read here (there is nothing to share out).
 
     Returns
     -------
@@ -227,6 +225,7 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         raise ValueError("give a cloud topic or a detections topic, not both")
     if tf and up is not None:
         raise ValueError("up levels clouds without tf; with tf the transforms say where up is")
+    processes = _processes(workers)
     bag = Path(bag)
     model, local = _check_models(domain, model, local)
     out = OutputBag(output, storage=storage) if output is not None else None  # refuses an existing bag now
@@ -242,113 +241,100 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         total = src.count(topic)
         if total == 0:
             raise BagError(f"{bag}: topic {topic} holds no messages; nothing to replay")
-        world = (World.for_domain(domain, model, params=world_params) if matcher is None  # after the bag's checks
-                 else World(domain, model, matcher=matcher, params=world_params))
+        start_time = src.start_time
+    job = PerceptionJob(bag=bag, topic=topic, kind=kind, tf_topics=tuple(tf_topics), domain=domain, params=params,
+                        local=local, tf=tf, world_frame=world_frame)
+    processes = processes if kind == "cloud" else 0
+    if processes:
+        start_server(perceive_share.__module__)  # its imports overlap the world's set-up (at the first replay)
+    world = (World.for_domain(domain, model, params=world_params) if matcher is None
+             else World(domain, model, matcher=matcher, params=world_params))
+    frames = perceive_frames(job) if processes == 0 else InTurn(perceive_share, job, processes)
+    with contextlib.closing(frames):
         if on_total is not None:
             on_total(total)
-        state = _Frames(bag, topic, tf=tf, world_frame=world_frame)
+        tally = _Tally(f"{bag}: topic {topic}", world_frame)
         start = time.perf_counter()
         with out if out is not None else contextlib.nullcontext():
             if out is not None:
                 out.declare(DETECTIONS_TOPIC, DETECTION3D_ARRAY)
                 out.declare(MARKERS_TOPIC, MARKER_ARRAY)
-            _loop(src, [topic, *(tf_topics if tf else [])], kind, state, world, domain, params, local, out, progress)
-            if state.frames == 0:
-                raise BagError(f"{bag}: none of the {state.skipped} frames on {topic} could be placed in the world: "
-                               f"{next(iter(state.notes), 'no transform')}. Check that /tf connects the sensor's frame "
+            _loop(frames, start_time, processes == 0, tally, world, domain, out, progress)
+            if tally.frames == 0:
+                raise BagError(f"{bag}: none of the {tally.skipped} frames on {topic} could be placed in the world: "
+                               f"{next(iter(tally.notes), 'no transform')}. Check that /tf connects the sensor's frame "
                                "to the world frame (give it with --world-frame), or level the clouds with --up")
         seconds = time.perf_counter() - start
-        state.stages["other"] = max(0.0, seconds - sum(state.stages.values()))
-        epoch = datetime.fromtimestamp(src.start_time / 1e9, tz=timezone.utc)
-    frame = state.world_frame or LEVEL_FRAME
-    return ReplayReport(bag=bag, topic=topic, kind=kind, frames=state.frames, skipped=state.skipped, seconds=seconds,
-                        stages=state.stages, anchors=tuple(world.anchors()), support=world.support, world_frame=frame,
+    here = ("world model", "writing") if processes else STAGES[:-1]
+    tally.stages["other"] = max(0.0, seconds - tally.waiting - sum(tally.stages[s] for s in here))
+    epoch = datetime.fromtimestamp(start_time / 1e9, tz=timezone.utc)
+    return ReplayReport(bag=bag, topic=topic, kind=kind, frames=tally.frames, skipped=tally.skipped, seconds=seconds,
+                        stages=tally.stages, waiting=tally.waiting, workers=processes, anchors=tuple(world.anchors()),
+                        support=world.support, world_frame=tally.world_frame or LEVEL_FRAME,
                         output=None if out is None else out.path, written=dict(out.counts) if out is not None else {},
-                        notes=dict(state.notes), epoch=epoch)
+                        notes=dict(tally.notes), epoch=epoch)
 
 
-def _loop(src: InputBag, topics: list[str], kind: str, state: _Frames, world: World, domain: DomainModel,
-          params: SegmentationParams, local: Any, out: OutputBag | None, progress: Callable[[int], None] | None) -> None:
-    """Feed every frame of ``topics[0]`` to the world (the others are tf), writing the anchors after each."""
-    stream = src.messages(topics)
+def _processes(workers: int | None) -> int:
+    """Perception processes: as asked, or one per core this process may use (none on a single core, where they
+    would only take turns with this one)."""
+    if workers is None:
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # pragma: no cover - platforms without affinity
+            cores = os.cpu_count() or 1
+        return min(cores, MAX_WORKERS) if cores > 1 else 0
+    if workers < 0:
+        raise ValueError(f"workers must be 0 (all in this process) or more; got {workers}")
+    return int(workers)
+
+
+def _loop(frames: Iterator[Seen], start_time: int, in_process: bool, tally: _Tally, world: World,
+          domain: DomainModel, out: OutputBag | None, progress: Callable[[int], None] | None) -> None:
+    """Feed every perceived frame to the world, writing the anchors after each."""
     while True:
         tick = time.perf_counter()
-        item = next(stream, None)
-        state.stages["decoding"] += time.perf_counter() - tick
-        if item is None:
+        seen = next(frames, None)
+        waited = time.perf_counter() - tick
+        if seen is None:
             return
-        topic, stamp, msg = item
-        if topic != state.topic:
-            try:
-                state.buffer.add(msg)
-            except MessageError as exc:
-                raise BagError(f"{src.path}: topic {topic}: {exc}; the tf data is damaged") from None
-            continue
-        perceived, frame_id, header_stamp = _perceive(msg, kind, state, domain, params, local)
-        if perceived is not None:
-            _observe(perceived, stamp - src.start_time, state, world)
-            if state.world_frame is None:
-                state.world_frame = frame_id
+        for stage, seconds in seen.seconds.items():
+            tally.stages[stage] += seconds
+        if not in_process:  # here, the wait was the perceiving: its stages say where it went
+            tally.waiting += waited
+        if seen.perceived is None:
+            tally.skipped += 1
+            tally.notes[seen.note] += 1
+        else:
+            _observe(seen, start_time, tally, world)
+            if tally.world_frame is None:
+                tally.world_frame = seen.frame
             tick = time.perf_counter()
             if out is not None:
-                _write(out, world, state, domain, header_stamp or stamp, stamp)
-            state.stages["writing"] += time.perf_counter() - tick
-        state.index += 1
+                _write(out, world, tally, domain, seen.stamp or seen.bag_time, seen.bag_time)
+            tally.stages["writing"] += time.perf_counter() - tick
         if progress is not None:
             progress(1)
 
 
-def _perceive(msg: Any, kind: str, state: _Frames, domain: DomainModel, params: SegmentationParams,
-              local: Any) -> tuple[Perceived | None, str, int]:
-    """(what the frame gave, or None when passed over; the frame name for anchors without tf; its header stamp)."""
+def _observe(seen: Seen, start_time: int, tally: _Tally, world: World) -> None:
+    perceived = seen.perceived
+    assert perceived is not None
     tick = time.perf_counter()
     try:
-        if kind == "cloud":
-            cloud = cloud_from_msg(msg)
-            frame_id, header_stamp = cloud.frame_id, cloud.stamp
-        else:
-            frame_id, header_stamp = str(msg.header.frame_id).lstrip("/"), header_ns(msg.header)
-    except MessageError as exc:
-        raise BagError(f"{state.where()}: {exc}; the message is malformed (check the driver that wrote it)") from None
-    state.stages["decoding"] += time.perf_counter() - tick
-    transform, usable = state.transform(frame_id)
-    if not usable:
-        return None, frame_id, header_stamp
-    if kind == "cloud":
-        perceived = perceive_cloud(cloud, domain, params, transform=transform, local=local,
-                                   source=f"{state.bag.name}:{state.topic}#{state.index}",
-                                   previous_support=state.support_plane)
-        state.support_plane = perceived.support_plane
-        for stage, seconds in perceived.seconds.items():
-            state.stages[stage] += seconds
-        name = LEVEL_FRAME
-    else:
-        tick = time.perf_counter()
-        try:
-            perceived = perceive_detections(msg, domain, transform=transform)
-        except MessageError as exc:
-            raise BagError(f"{state.where()}: {exc}") from None
-        state.stages["decoding"] += time.perf_counter() - tick
-        name = frame_id
-    return perceived, name, header_stamp
-
-
-def _observe(perceived: Perceived, since_start: int, state: _Frames, world: World) -> None:
-    tick = time.perf_counter()
-    try:
-        result = world.observe(perceived.detections, perceived.camera, timestamp=since_start / 1e9)
+        result = world.observe(perceived.detections, perceived.camera, timestamp=(seen.bag_time - start_time) / 1e9)
     except DetectionError as exc:
-        raise BagError(f"{state.where()}: {exc}") from None
-    state.stages["world model"] += time.perf_counter() - tick
-    state.frames += 1
-    state.notes.update(set(perceived.notes) | set(result.notes))
-    state.retired = result.retired
+        raise BagError(f"{tally.where}, message {seen.index}: {exc}") from None
+    tally.stages["world model"] += time.perf_counter() - tick
+    tally.frames += 1
+    tally.notes.update(set(perceived.notes) | set(result.notes))
+    tally.retired = result.retired
 
 
-def _write(out: OutputBag, world: World, state: _Frames, domain: DomainModel, stamp: int, bag_time: int) -> None:
+def _write(out: OutputBag, world: World, tally: _Tally, domain: DomainModel, stamp: int, bag_time: int) -> None:
     """The world's anchors after a frame, as detections and as markers (the frame's retired anchors deleted)."""
     anchors = world.anchors()
-    frame = state.world_frame or LEVEL_FRAME
+    frame = tally.world_frame or LEVEL_FRAME
     out.write(DETECTIONS_TOPIC, DETECTION3D_ARRAY, anchors_to_detections(anchors, frame_id=frame, stamp=stamp), bag_time)
-    markers = anchor_markers(anchors, state.retired, class_names=domain.class_names, frame_id=frame, stamp=stamp)
+    markers = anchor_markers(anchors, tally.retired, class_names=domain.class_names, frame_id=frame, stamp=stamp)
     out.write(MARKERS_TOPIC, MARKER_ARRAY, markers, bag_time)

@@ -99,11 +99,9 @@ def test_patches_are_written_with_their_polygon_and_read_back(office, tmp_path) 
 
 
 def test_home_segments_carry_measured_planarity_and_hue_variation(home) -> None:
-    from kbrec._pipeline import measured_quantities
-
     batch = SceneGenerator(home, random_state=5).sample(2)
     frame = render_scene(batch, home, scene=1, random_state=0)
-    seg = segment(frame.cloud, default_params(home), transform=np.eye(4), measured=measured_quantities(home))
+    seg = segment(frame.cloud, default_params(home), transform=np.eye(4), measured=home.measured_quantities)
     assert seg.n_segments >= 3
     for name in ("planarity", "colorHueVariation"):
         values = seg.scene.measured[name]

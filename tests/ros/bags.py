@@ -109,6 +109,20 @@ def detection_array(batch: SceneBatch, objects: Iterable[int], stamp: int, *, fr
     return t["vision_msgs/msg/Detection3DArray"](header=header, detections=out)
 
 
+def robot_bag(path: Path, views, storage: str = "sqlite3", *, tf_from: int = 0) -> Path:
+    """The robot's bag: the camera mount on /tf_static, the robot's pose on /tf (from frame ``tf_from`` on),
+    organised colour clouds."""
+    messages = []
+    for f, frame in enumerate(views):
+        t = T0 + f * STEP
+        if f == tf_from:  # the tf tree begins here: the frames before it have no transform
+            messages.append(("/tf_static", TF_MESSAGE, static_tf(t), t))
+        if f >= tf_from:
+            messages.append(("/tf", TF_MESSAGE, robot_tf(frame.camera, t), t))
+        messages.append(("/camera/depth/points", POINTCLOUD2, cloud_message(frame, t), t + 5_000_000))
+    return write_bag(path, messages, storage=storage)
+
+
 def write_bag(path: Path, messages: Iterable[tuple[str, str, Any, int]], *, storage: str = "sqlite3") -> Path:
     """A bag of (topic, message type, message, bag time ns), written with rosbags' own writer."""
     store = typestore()

@@ -27,6 +27,7 @@ from tests.ros.bags import (
     cloud_message,
     detection_array,
     read_bag,
+    robot_bag,
     robot_tf,
     static_tf,
     tf_message,
@@ -205,16 +206,6 @@ def test_conflicting_options_are_refused_first(tmp_path, tabletop) -> None:
 
 
 # ---------------------------------------------------------------- rendered point clouds
-def robot_bag(path: Path, views, storage: str) -> Path:
-    """The robot's bag: the camera mount on /tf_static, the robot's pose on /tf, organised colour clouds."""
-    messages = [("/tf_static", TF_MESSAGE, static_tf(T0), T0)]
-    for f, frame in enumerate(views):
-        t = T0 + f * STEP
-        messages.append(("/tf", TF_MESSAGE, robot_tf(frame.camera, t), t))
-        messages.append(("/camera/depth/points", POINTCLOUD2, cloud_message(frame, t), t + 5_000_000))
-    return write_bag(path, messages, storage=storage)
-
-
 def centres(msg) -> np.ndarray:
     return np.array([[d.bbox.center.position.x, d.bbox.center.position.y, d.bbox.center.position.z]
                      for d in msg.detections])
@@ -308,3 +299,52 @@ def test_kbrec_replay_on_the_command_line(tmp_path, tabletop, table_views, crf, 
     # bad input on the command line: exit 2, the message on stderr, nothing written
     assert main(["replay", str(bag), str(model), "--cloud-topic", "/nope", "-o", str(tmp_path / "x.bag"), "-q"]) == 2
     assert "kbrec replay: " in capsys.readouterr().err and not (tmp_path / "x.bag").exists()
+
+
+# ---------------------------------------------------------------- perception processes
+def test_shares_of_the_frames_together_are_the_frames_of_one(tmp_path, tabletop, table_views) -> None:
+    """Perceived in two shares (every other frame each), the frames are those of one share, frame for frame: the
+    same frames passed over before tf begins, the world frame chosen at the same frame, the same detections
+    (the table tracked from two frames back instead of one moves a box by a millimetre at most)."""
+    from kbrec.perception import default_params
+    from kbrec.ros import PerceptionJob, perceive_frames
+
+    bag = robot_bag(tmp_path / "in", [*table_views, table_views[0]], tf_from=1)
+    job = PerceptionJob(bag=bag, topic="/camera/depth/points", kind="cloud", tf_topics=("/tf", "/tf_static"),
+                        domain=tabletop, params=default_params(tabletop), tf=True)
+    alone = list(perceive_frames(job))
+    shared = sorted([*perceive_frames(job, 0, 2), *perceive_frames(job, 1, 2)], key=lambda s: s.index)
+    assert [s.index for s in alone] == [s.index for s in shared] == [0, 1, 2, 3]
+    assert alone[0].perceived is None and shared[0].perceived is None and "no transform yet" in alone[0].note
+    for a, b in zip(alone[1:], shared[1:]):
+        assert (a.frame, b.frame) == ("map", "map") and (a.bag_time, a.stamp) == (b.bag_time, b.stamp)
+        da, db = a.perceived.detections, b.perceived.detections
+        assert len(da) == len(db) > 5
+        assert np.abs(da.centroid - db.centroid).max() < 1e-3
+
+
+@pytest.mark.slow
+def test_perception_processes_give_the_anchors_one_process_gives(tmp_path, tabletop, table_views, crf,
+                                                                   matcher) -> None:
+    bag = robot_bag(tmp_path / "in", [*table_views, *table_views[::-1]])
+    one = replay_bag(bag, tabletop, crf, output=tmp_path / "one", tf=True, matcher=matcher, workers=0)
+    two = replay_bag(bag, tabletop, crf, output=tmp_path / "two", tf=True, matcher=matcher, workers=2)
+    assert (one.workers, two.workers, one.frames, two.frames) == (0, 2, 6, 6)
+    assert one.waiting == 0 and two.waiting > 0 and two.stages["segmentation"] > 0
+    assert "side by side" in two.format() and "side by side" not in one.format()
+    assert [a.class_name for a in one.anchors] == [a.class_name for a in two.anchors]
+    assert np.abs(np.array([a.centroid for a in one.anchors]) - [a.centroid for a in two.anchors]).max() < 2e-3
+    a, b = read_bag(tmp_path / "one"), read_bag(tmp_path / "two")
+    assert [t for t, _ in a[DETECTIONS_TOPIC]] == [t for t, _ in b[DETECTIONS_TOPIC]]
+    assert [len(m.detections) for _, m in a[DETECTIONS_TOPIC]] == [len(m.detections) for _, m in b[DETECTIONS_TOPIC]]
+
+
+def test_workers_must_not_be_negative(tmp_path, tabletop, table_views, capsys) -> None:
+    from kbrec.cli import main
+
+    bag = robot_bag(tmp_path / "in", table_views[:1])
+    with pytest.raises(ValueError, match="workers must be 0"):
+        replay_bag(bag, tabletop, workers=-1)
+    with pytest.raises(SystemExit):
+        main(["replay", str(bag), "m.npz", "--workers", "-1"])
+    assert "not a number of processes" in capsys.readouterr().err
