@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -14,6 +15,26 @@ from kbrec._errors import KbrecError
 __all__ = ["add_replay_command"]
 
 _NOTES_SHOWN = 10
+_NUMBER = re.compile(r"\d+(?:\.\d+)?")
+
+
+def grouped_notes(notes: dict[str, int]) -> list[tuple[str, int]]:
+    """The replay's notes with those that differ only in their numbers as one, each number given as the range it
+    took ("dropped 123086-125027 of 307200 points ..."), with the frames of all; most frequent first."""
+    groups: dict[str, list[tuple[str, int]]] = {}
+    for text, n in notes.items():
+        groups.setdefault(_NUMBER.sub("#", text), []).append((text, n))
+    out = []
+    for template, members in groups.items():
+        columns = zip(*[_NUMBER.findall(text) for text, _ in members])
+        ranges = []
+        for column in columns:
+            lo, hi = min(column, key=float), max(column, key=float)
+            ranges.append(lo if float(lo) == float(hi) else f"{lo}-{hi}")
+        pieces = template.split("#")
+        text = pieces[0] + "".join(r + rest for r, rest in zip(ranges, pieces[1:]))
+        out.append((text, sum(n for _, n in members)))
+    return sorted(out, key=lambda kv: (-kv[1], kv[0]))
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -37,7 +58,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                             cloud_topic=args.cloud_topic, detections_topic=args.detections_topic, tf=args.tf,
                             world_frame=args.world_frame, up=tuple(args.up) if args.up else None,
                             progress=bar.update, on_total=total, workers=args.workers)
-    notes = sorted(report.notes.items(), key=lambda kv: -kv[1])
+    notes = grouped_notes(report.notes)
     for text, n in notes[:_NOTES_SHOWN]:
         print(f"kbrec replay: note ({n} frame{'s' if n > 1 else ''}): {text}", file=sys.stderr)
     if len(notes) > _NOTES_SHOWN:

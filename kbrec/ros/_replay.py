@@ -105,11 +105,15 @@ class ReplayReport:
         lines = [f"replayed {self.frames} frames{skipped} of {self.topic} ({kind}) from {self.bag} in "
                  f"{self.seconds:.2f} s: {self.frames_per_second:.2f} frames/s"]
         if self.frames:
-            per = ", ".join(f"{s} {1000 * self.stages[s] / self.frames:.0f} ms" for s in STAGES if self.stages.get(s))
+            def per(stages: tuple[str, ...]) -> str:
+                return ", ".join(f"{s} {1000 * self.stages[s] / self.frames:.0f} ms" for s in stages if self.stages.get(s))
+
             if self.workers:
-                per += (f"; waiting {1000 * self.waiting / self.frames:.0f} ms (decoding, segmentation and local "
-                        f"recognition ran in {self.workers} processes side by side)")
-            lines.append(f"  per frame: {per}")
+                lines.append(f"  per frame in {self.workers} perception processes side by side: {per(STAGES[:3])}")
+                lines.append(f"  per frame here: {per(STAGES[3:])}, waiting for perception "
+                             f"{1000 * self.waiting / self.frames:.0f} ms")
+            else:
+                lines.append(f"  per frame: {per(STAGES)}")
         counts = Counter(a.class_name for a in self.anchors)
         listed = ", ".join(f"{n} {c}" for c, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
         lines.append(f"  {len(self.anchors)} anchors in frame {self.world_frame}" + (f": {listed}" if listed else ""))

@@ -348,3 +348,12 @@ def test_workers_must_not_be_negative(tmp_path, tabletop, table_views, capsys) -
     with pytest.raises(SystemExit):
         main(["replay", str(bag), "m.npz", "--workers", "-1"])
     assert "not a number of processes" in capsys.readouterr().err
+
+
+def test_notes_that_differ_in_their_numbers_are_printed_as_one() -> None:
+    from kbrec._cli_replay import grouped_notes
+
+    notes = {"dropped 124621 of 307200 points": 1, "dropped 123086 of 307200 points": 2,
+             "dropped 2 parts smaller than 6.5 cm": 3, "levelled on the floor": 1}
+    assert grouped_notes(notes) == [("dropped 123086-124621 of 307200 points", 3),
+                                    ("dropped 2 parts smaller than 6.5 cm", 3), ("levelled on the floor", 1)]
