@@ -146,11 +146,11 @@ def perceive_frames(job: PerceptionJob, share: int = 0, shares: int = 1) -> Iter
 
     with InputBag(job.bag) as src:
         stream = src.messages(topics, wanted=wanted)
-        index = -1
+        index, decoding = -1, 0.0  # reading since the share's last frame: tf and the other shares' frames too
         while True:
             tick = time.perf_counter()
             item = next(stream, None)
-            decoding = time.perf_counter() - tick
+            decoding += time.perf_counter() - tick
             if item is None:
                 return
             topic, bag_time, msg = item
@@ -170,6 +170,7 @@ def perceive_frames(job: PerceptionJob, share: int = 0, shares: int = 1) -> Iter
                              source=f"{job.bag.name}:{job.topic}#{index}", decoding=decoding)
             if seen.perceived is not None:
                 support = seen.perceived.support_plane
+            decoding = 0.0
             yield seen
 
 
