@@ -15,23 +15,20 @@ from kbrec._errors import KbrecError
 __all__ = ["add_replay_command"]
 
 _NOTES_SHOWN = 10
-_NUMBER = re.compile(r"\d+(?:\.\d+)?")
+_NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?")  # a number standing alone (not part of a name)
 
 
 def grouped_notes(notes: dict[str, int]) -> list[tuple[str, int]]:
     """The replay's notes with those that differ only in their numbers as one, each number given as the range it
-    took ("dropped 123086-125027 of 307200 points ..."), with the frames of all; most frequent first."""
-    groups: dict[str, list[tuple[str, int]]] = {}
+    took ("dropped 123086 to 125027 of 307200 points ..."), with the frames of all; most frequent first."""
+    groups: dict[tuple[str, ...], list[tuple[str, int]]] = {}
     for text, n in notes.items():
-        groups.setdefault(_NUMBER.sub("#", text), []).append((text, n))
+        groups.setdefault(tuple(_NUMBER.split(text)), []).append((text, n))
     out = []
-    for template, members in groups.items():
+    for pieces, members in groups.items():
         columns = zip(*[_NUMBER.findall(text) for text, _ in members])
-        ranges = []
-        for column in columns:
-            lo, hi = min(column, key=float), max(column, key=float)
-            ranges.append(lo if float(lo) == float(hi) else f"{lo}-{hi}")
-        pieces = template.split("#")
+        ranges = [lo if float(lo) == float(hi) else f"{lo} to {hi}"
+                  for lo, hi in ((min(c, key=float), max(c, key=float)) for c in columns)]
         text = pieces[0] + "".join(r + rest for r, rest in zip(ranges, pieces[1:]))
         out.append((text, sum(n for _, n in members)))
     return sorted(out, key=lambda kv: (-kv[1], kv[0]))
@@ -40,10 +37,10 @@ def grouped_notes(notes: dict[str, int]) -> list[tuple[str, int]]:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from kbrec._processes import start_server
+    from kbrec._processes import processes_for, start_server
 
-    if args.workers != 0:  # first thing: the perception processes' server imports kbrec while this process does
-        start_server("kbrec.ros")
+    if processes_for(args.workers) and not args.detections_topic:  # first thing: the perception processes' server
+        start_server("kbrec.ros")                                   # imports kbrec while this process does
     from kbrec.perception import retain_freed_memory
     from kbrec.ros import replay_bag
 
@@ -128,7 +125,7 @@ def add_replay_command(sub: argparse._SubParsersAction) -> None:
     add_store_options(p, verify=True, help="also write the final anchors into this store (a directory, or a SPARQL "
                       "1.1 server's URL)")
     p.add_argument("--robot", default="robot", help="the robot's name: its named graph in the store (default: robot)")
-    p.add_argument("--workers", type=_workers, metavar="N",
+    p.add_argument("--workers", type=_workers, metavar="N", default=-1,
                    help="processes that read and segment the clouds side by side, each every N-th frame, while this "
                         "one anchors and recognises (default: one per core; 0: all in this process)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -34,6 +35,18 @@ class _Unpicklable(Exception):
 def unpicklable(job: int, share: int, shares: int) -> Iterator[int]:
     yield share
     raise _Unpicklable()
+
+
+class _NeedsTwo(Exception):
+    """Pickles, but does not unpickle: its constructor takes two arguments and ``args`` holds one."""
+
+    def __init__(self, what: str, problems: list[str]) -> None:
+        super().__init__(f"{what}: {problems}")
+
+
+def unloadable(job: int, share: int, shares: int) -> Iterator[int]:
+    yield share
+    raise _NeedsTwo("ontology.owl", ["a", "b"])
 
 
 def dying(job: int, share: int, shares: int) -> Iterator[int]:
@@ -76,10 +89,57 @@ def test_an_error_that_does_not_pickle_arrives_as_its_text() -> None:
             next(items)
 
 
+def test_an_error_carries_the_producers_traceback_and_one_that_does_not_unpickle_its_text() -> None:
+    with InTurn(failing, 1, 1) as items:
+        assert next(items) == 0
+        with pytest.raises(ValueError, match="no 1") as raised:
+            next(items)
+    notes = "".join(getattr(raised.value, "__notes__", []))
+    assert "raised in a producing process" in notes and "in failing" in notes  # the producer's own frame
+    with InTurn(unloadable, 0, 1) as items:
+        assert next(items) == 0
+        with pytest.raises(RuntimeError, match=r"_NeedsTwo: ontology.owl: \['a', 'b'\]"):
+            next(items)
+
+
+def test_a_producer_ends_when_its_consumer_dies(tmp_path) -> None:
+    """A consumer killed outright (no close, no exception) leaves no producer behind: the broken pipe ends them."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "consumer.py"
+    script.write_text(
+        "import os, sys\n"
+        "from kbrec._processes import InTurn\n"
+        "from tests.test_processes import forever\n"
+        "if __name__ == '__main__':\n"
+        "    items = InTurn(forever, 0, 2)\n"
+        "    next(items), next(items)\n"
+        "    print(' '.join(str(w.pid) for w in items._workers), flush=True)\n"
+        "    os._exit(9)\n")
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=root,
+                         env={**os.environ, "PYTHONPATH": str(root)})
+    pids = [int(p) for p in run.stdout.split()]
+    assert run.returncode == 9 and len(pids) == 2, run.stderr
+
+    def running(pid: int) -> bool:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            return False
+        return state not in ("Z", "X")  # a zombie has ended; only its exit status is left
+
+    deadline = time.monotonic() + 20
+    while any(running(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(running(p) for p in pids)
+
+
 def test_a_producer_that_dies_is_an_error_not_a_hang() -> None:
     with InTurn(dying, 0, 2) as items:
         assert next(items) == 0
-        with pytest.raises(ProducerDied, match="exit code 3"):
+        with pytest.raises(ProducerDied, match="exit code 3.*killed, or out of memory"):
             next(items)
 
 

@@ -11,8 +11,9 @@ alone, with one difference, said in :func:`perceive_frames`.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -126,7 +127,8 @@ def _frame_id(msg: Any) -> str:
 
 
 def perceive_frames(job: PerceptionJob, share: int = 0, shares: int = 1) -> Iterator[Seen]:
-    """The frames of ``job.topic`` numbered ``share``, ``share + shares``, ... perceived, in order.
+    """The frames of ``job.topic`` numbered ``share``, ``share + shares``, ... perceived, in order. What
+    perception warns of (a cloud thinned, say) comes as the frame's notes.
 
     The shares of one bag together give what a single share gives, frame for frame, except that a tabletop cloud's
     table is tracked from the share's previous frame (``shares`` frames back) rather than the previous one: the
@@ -166,8 +168,13 @@ def perceive_frames(job: PerceptionJob, share: int = 0, shares: int = 1) -> Iter
                 if placing.choosing:  # the world frame is the first connected frame's, whichever share has it
                     placing.transform(_frame_id(msg))
                 continue
-            seen = _perceive(msg, job, placing, support, index=index, bag_time=bag_time, where=where,
-                             source=f"{job.bag.name}:{job.topic}#{index}", decoding=decoding)
+            with warnings.catch_warnings(record=True) as caught:  # as notes, here or in a process of its own
+                warnings.simplefilter("always")
+                seen = _perceive(msg, job, placing, support, index=index, bag_time=bag_time, where=where,
+                                 source=f"{job.bag.name}:{job.topic}#{index}", decoding=decoding)
+            if caught and seen.perceived is not None:
+                told = tuple(dict.fromkeys(str(w.message) for w in caught))
+                seen = replace(seen, perceived=replace(seen.perceived, notes=seen.perceived.notes + told))
             if seen.perceived is not None:
                 support = seen.perceived.support_plane
             decoding = 0.0

@@ -6,7 +6,7 @@ anchored in turn, with the camera pose from tf or from levelling, and the anchor
 from __future__ import annotations
 
 import contextlib
-import os
+import pickle
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from kbrec._errors import KbrecError
-from kbrec._processes import InTurn, start_server
+from kbrec._processes import InTurn, processes_for, start_server
 from kbrec.anchoring import Anchor, AnchorMatcher, DetectionError, World, WorldParams
 from kbrec.domain import DomainModel
 from kbrec.geometry import Supports
@@ -28,7 +28,7 @@ from kbrec.ros._perception import LEVEL_FRAME, PerceptionJob, Seen, perceive_fra
 from kbrec.ros._typestore import DETECTION3D_ARRAY, MARKER_ARRAY, POINTCLOUD2, TF_MESSAGE
 from kbrec.ros._vision import anchors_to_detections
 
-__all__ = ["replay_bag", "ReplayReport", "DETECTIONS_TOPIC", "MARKERS_TOPIC", "LEVEL_FRAME", "STAGES", "MAX_WORKERS"]
+__all__ = ["replay_bag", "ReplayReport", "DETECTIONS_TOPIC", "MARKERS_TOPIC", "LEVEL_FRAME", "STAGES"]
 
 DETECTIONS_TOPIC, MARKERS_TOPIC = "/kbrec/detections", "/kbrec/markers"
 STAGES = ("decoding", "segmentation", "local recognition", "world model", "writing", "other")
@@ -36,8 +36,6 @@ STAGES = ("decoding", "segmentation", "local recognition", "world model", "writi
 (these three in the perception processes, when there are any); anchoring and the CRF; the output messages; and
 the rest of the replay loop (tf and the camera pose when perceiving here, progress, closing the output bag)."""
 TF_TOPICS = ("/tf", "/tf_static")
-MAX_WORKERS = 8
-"""Perception processes at most, by default: beyond that the world model (about 10 ms a frame) sets the pace."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,7 +57,9 @@ class ReplayReport:
         Seconds per stage of :data:`STAGES`, summed over the frames wherever they ran: with perception processes
         the first three ran side by side in them, and add up to more than their share of ``seconds``.
     waiting : float
-        Seconds the replay loop waited for the perception processes' next frame (0 without them: see ``workers``).
+        Seconds the replay loop waited for the perception processes' next frame (0 without them: see ``workers``):
+        their start, the first frames, and what they do besides the three stages they measure (tf, the camera's
+        view, sending each frame over).
     workers : int
         Perception processes (0: the clouds were perceived in the replaying process).
     anchors : tuple of Anchor
@@ -168,7 +168,7 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
                up: tuple[float, float, float] | None = None, params: SegmentationParams | None = None,
                matcher: AnchorMatcher | None = None, world_params: WorldParams | None = None,
                progress: Callable[[int], None] | None = None, on_total: Callable[[int], None] | None = None,
-               workers: int | None = None) -> ReplayReport:
+               workers: int = 0) -> ReplayReport:
     """Run the online world model over a bag's frames and write the anchors after each frame into ``output``.
 
     Parameters
@@ -205,12 +205,13 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         Called with 1 after each frame.
     on_total : callable, optional
         Called once with the number of frames the topic holds, before the first.
-    workers : int, optional
+    workers : int, default=0
         Processes that read, segment and describe the clouds, each every ``workers``-th frame, while this one
-        runs the world model: by default one per core this process may use (at most 8; none on one core); 0 does
-        everything here.
-        The anchors are the same either way, except that each process tracks the table over its own frames (see
-        :func:`kbrec.ros.perceive_frames`). Detections are always read here (there is nothing to share out).
+        runs the world model; -1: one per core this process may use (at most 8, none on a single core; ``kbrec
+        replay``'s default); 0: everything here. The anchors are the same either way, except that each process
+        tracks the table over its own frames (see :func:`kbrec.ros.perceive_frames`). The processes import the
+        calling script again, as any multiprocessing does: guard its work with ``if __name__ == "__main__":``.
+        Detections are always read here (there is nothing to share out).
 
     Returns
     -------
@@ -229,7 +230,7 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         raise ValueError("give a cloud topic or a detections topic, not both")
     if tf and up is not None:
         raise ValueError("up levels clouds without tf; with tf the transforms say where up is")
-    processes = _processes(workers)
+    processes = processes_for(workers)
     bag = Path(bag)
     model, local = _check_models(domain, model, local)
     out = OutputBag(output, storage=storage) if output is not None else None  # refuses an existing bag now
@@ -253,7 +254,7 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
         start_server(perceive_share.__module__)  # its imports overlap the world's set-up (at the first replay)
     world = (World.for_domain(domain, model, params=world_params) if matcher is None
              else World(domain, model, matcher=matcher, params=world_params))
-    frames = perceive_frames(job) if processes == 0 else InTurn(perceive_share, job, processes)
+    frames = perceive_frames(job) if processes == 0 else _in_processes(job, processes)
     with contextlib.closing(frames):
         if on_total is not None:
             on_total(total)
@@ -279,18 +280,13 @@ def replay_bag(bag: str | Path, domain: DomainModel, model: Any = None, *, local
                         notes=dict(tally.notes), epoch=epoch)
 
 
-def _processes(workers: int | None) -> int:
-    """Perception processes: as asked, or one per core this process may use (none on a single core, where they
-    would only take turns with this one)."""
-    if workers is None:
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except AttributeError:  # pragma: no cover - platforms without affinity
-            cores = os.cpu_count() or 1
-        return min(cores, MAX_WORKERS) if cores > 1 else 0
-    if workers < 0:
-        raise ValueError(f"workers must be 0 (all in this process) or more; got {workers}")
-    return int(workers)
+def _in_processes(job: PerceptionJob, processes: int) -> InTurn[Seen]:
+    try:
+        return InTurn(perceive_share, job, processes)
+    except (pickle.PicklingError, TypeError, AttributeError) as exc:  # what pickle raises on what it cannot send
+        raise KbrecError(f"the perception processes cannot be sent this replay's domain or point recogniser "
+                         f"({type(exc).__name__}: {exc}); replay in one process: workers=0 (kbrec replay "
+                         "--workers 0)") from None
 
 
 def _loop(frames: Iterator[Seen], start_time: int, in_process: bool, tally: _Tally, world: World,

@@ -57,6 +57,33 @@ def test_a_single_storage_file_reads_like_its_folder(cloud_bag) -> None:
     assert (topic, stamp, msg.width) == ("/points", T0, 3)
 
 
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_messages_not_wanted_come_undecoded_and_are_counted_per_topic(tmp_path, storage) -> None:
+    """A reader that takes every other frame gets None for the rest (read, not deserialised); a damaged message it
+    does not want is no error, one it wants is."""
+    from kbrec.ros import TF_MESSAGE
+    from tests.ros.bags import tf_message
+
+    messages = []
+    for i in range(4):
+        messages.append(("/points", POINTCLOUD2, cloud_to_msg(np.full((i + 1, 3), float(i)), stamp=T0 + i), T0 + 10 * i))
+        messages.append(("/tf", TF_MESSAGE, tf_message([("map", "cam", np.eye(4))], T0 + i), T0 + 10 * i + 1))
+    bag = write_bag(tmp_path / "in", messages, storage=storage)
+    asked = []
+
+    def wanted(topic: str, index: int) -> bool:
+        asked.append((topic, index))
+        return topic == "/tf" or index % 2 == 1
+
+    with InputBag(bag) as src:
+        got = list(src.messages(["/points", "/tf"], wanted=wanted))
+    assert asked == [(t, i) for i in range(4) for t in ("/points", "/tf")]
+    clouds = [m for t, _, m in got if t == "/points"]
+    assert clouds[0] is None and clouds[2] is None and (clouds[1].width, clouds[3].width) == (2, 4)
+    assert all(m is not None for t, _, m in got if t == "/tf")
+    assert [s for _, s, _ in got] == [T0 + 10 * i + k for i in range(4) for k in (0, 1)]
+
+
 def test_a_damaged_message_names_its_topic_and_number(tmp_path) -> None:
     from rosbags.rosbag2 import Writer
 
@@ -72,6 +99,8 @@ def test_a_damaged_message_names_its_topic_and_number(tmp_path) -> None:
         with pytest.raises(BagError, match="bad: topic /points, message 1: does not decode as "
                                            "sensor_msgs/msg/PointCloud2"):
             next(stream)
+    with InputBag(tmp_path / "bad") as bag:  # not wanted, it is not decoded, so not an error
+        assert [m is None for _, _, m in bag.messages(["/points"], wanted=lambda t, i: i == 0)] == [False, True]
 
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])

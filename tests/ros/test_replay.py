@@ -343,8 +343,8 @@ def test_workers_must_not_be_negative(tmp_path, tabletop, table_views, capsys) -
     from kbrec.cli import main
 
     bag = robot_bag(tmp_path / "in", table_views[:1])
-    with pytest.raises(ValueError, match="workers must be 0"):
-        replay_bag(bag, tabletop, workers=-1)
+    with pytest.raises(ValueError, match="workers must be 0 .* or -1"):
+        replay_bag(bag, tabletop, workers=-2)
     with pytest.raises(SystemExit):
         main(["replay", str(bag), "m.npz", "--workers", "-1"])
     assert "not a number of processes" in capsys.readouterr().err
@@ -354,6 +354,63 @@ def test_notes_that_differ_in_their_numbers_are_printed_as_one() -> None:
     from kbrec._cli_replay import grouped_notes
 
     notes = {"dropped 124621 of 307200 points": 1, "dropped 123086 of 307200 points": 2,
-             "dropped 2 parts smaller than 6.5 cm": 3, "levelled on the floor": 1}
-    assert grouped_notes(notes) == [("dropped 123086-124621 of 307200 points", 3),
-                                    ("dropped 2 parts smaller than 6.5 cm", 3), ("levelled on the floor", 1)]
+             "dropped 2 parts smaller than 6.5 cm": 3, "levelled on the floor": 1,
+             "in.bag:/points#3: thinned to 300000": 1, "in.bag:/points#12: thinned to 300000": 1,
+             "tilt -1.5 deg": 1, "tilt -0.5 deg": 1, "seg-2 cut": 1}
+    assert grouped_notes(notes) == [("dropped 123086 to 124621 of 307200 points", 3),
+                                    ("dropped 2 parts smaller than 6.5 cm", 3),
+                                    ("in.bag:/points#3 to 12: thinned to 300000", 2), ("tilt -1.5 to -0.5 deg", 2),
+                                    ("levelled on the floor", 1), ("seg-2 cut", 1)]
+
+
+def test_the_world_frame_is_chosen_at_the_same_frame_in_every_share(tmp_path, tabletop, table_views) -> None:
+    """odom is connected from the first frame, map only from the second: one process places every frame in odom
+    (the world frame is kept from the first frame that has one), and so does every share, although the second
+    share's first frame is one that map already reaches."""
+    from kbrec.perception import default_params
+    from kbrec.ros import PerceptionJob, perceive_frames
+    from tests.ros.bags import BASE_TO_CAMERA
+
+    messages = []
+    for f, view in enumerate(table_views):
+        t = T0 + f * STEP
+        if f == 0:
+            base = camera_pose(view.camera) @ np.linalg.inv(BASE_TO_CAMERA)
+            messages += [("/tf_static", TF_MESSAGE, static_tf(t), t), ("/tf", TF_MESSAGE, tf_message([("odom", "base_link", base)], t), t)]
+        else:
+            messages.append(("/tf", TF_MESSAGE, robot_tf(view.camera, t), t))
+        messages.append(("/camera/depth/points", POINTCLOUD2, cloud_message(view, t), t + 5_000_000))
+    bag = write_bag(tmp_path / "in", messages)
+    job = PerceptionJob(bag=bag, topic="/camera/depth/points", kind="cloud", tf_topics=("/tf", "/tf_static"),
+                        domain=tabletop, params=default_params(tabletop), tf=True)
+    assert [s.frame for s in perceive_frames(job)] == ["odom"] * 3
+    assert [s.frame for s in perceive_frames(job, 1, 2)] == ["odom"]
+
+
+def test_a_malformed_cloud_in_a_perception_process_stops_the_replay_at_its_frame(tmp_path, tabletop, table_views,
+                                                                                   matcher) -> None:
+    views = [*table_views, table_views[0]]
+    bag = robot_bag(tmp_path / "in", views)
+    messages = read_bag(bag)
+    clouds = messages["/camera/depth/points"]
+    bad = clouds[3][1]
+    bad.data = bad.data[:1000]  # frame 3: the second process's second frame
+    out = [("/tf_static", TF_MESSAGE, m, t) for t, m in messages["/tf_static"]]
+    out += [("/tf", TF_MESSAGE, m, t) for t, m in messages["/tf"]]
+    out += [("/camera/depth/points", POINTCLOUD2, m, t) for t, m in clouds]
+    damaged = write_bag(tmp_path / "damaged", sorted(out, key=lambda m: m[3]))
+    with pytest.raises(BagError, match=r"damaged: topic /camera/depth/points, message 3: PointCloud2 data holds 1000 "
+                                       r"bytes"):
+        replay_bag(damaged, tabletop, output=tmp_path / "out", tf=True, matcher=matcher, workers=2)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_with_perception_processes_the_replay_loops_time_adds_up(tmp_path, tabletop, table_views, crf,
+                                                                 matcher) -> None:
+    bag = robot_bag(tmp_path / "in", table_views)
+    report = replay_bag(bag, tabletop, crf, output=tmp_path / "out", tf=True, matcher=matcher, workers=2)
+    here = report.waiting + sum(report.stages[s] for s in ("world model", "writing", "other"))
+    assert report.stages["other"] >= 0 and here == pytest.approx(report.seconds, rel=1e-6)
+    perceiving = sum(report.stages[s] for s in ("decoding", "segmentation", "local recognition"))
+    assert 0 < perceiving and report.stages["segmentation"] > report.stages["decoding"] > 0
