@@ -156,12 +156,12 @@ def main() -> None:
               "per frame in ms:")
         print(f"  {'configuration':<40} {'frames/s':>8} " + " ".join(f"{s:>12}" for s in STAGES)
               + f" {'waiting':>8} {'workers':>8} {'anchors':>8}")
-        configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3", None),
+        configs = [("clouds, CRF, sqlite3", bags["sqlite3"], None, "sqlite3", -1),
                    ("the same in one process (--workers 0)", bags["sqlite3"], None, "sqlite3", 0),
-                   ("the same clouds unorganised (peer)", bags["unorganised"], None, "sqlite3", None),
-                   ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3", None),
-                   ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap", None),
-                   ("detections (Detection3DArray), CRF", detector, None, "sqlite3", None)]
+                   ("the same clouds unorganised (peer)", bags["unorganised"], None, "sqlite3", -1),
+                   ("clouds, CRF + point recogniser, sqlite3", bags["sqlite3"], points, "sqlite3", -1),
+                   ("clouds, CRF + point recogniser, MCAP", bags["mcap"], points, "mcap", -1),
+                   ("detections (Detection3DArray), CRF", detector, None, "sqlite3", -1)]
         runs: dict[str, list] = {name: [] for name, *_ in configs}
         for r in range(args.repeats):  # round by round, so that the machine's changing speed hits every line alike
             for name, bag, local, storage, workers in configs:
