@@ -8,7 +8,7 @@ from kbrec.ros._markers import BOX_NAMESPACE, LABEL_NAMESPACE, anchor_markers, m
 from kbrec.ros._perception import PerceptionJob, Seen, perceive_frames
 from kbrec.ros._pointcloud import CloudArrays, cloud_from_msg, cloud_to_msg
 from kbrec.ros._replay import DETECTIONS_TOPIC, LEVEL_FRAME, MARKERS_TOPIC, STAGES, ReplayReport, replay_bag
-from kbrec.ros._tf import WORLD_FRAMES, TransformBuffer, pose_matrix, transform_matrix, transforms_from_msg
+from kbrec.ros._tf import HISTORY_NS, WORLD_FRAMES, TransformBuffer, pose_matrix, transform_matrix, transforms_from_msg
 from kbrec.ros._typestore import (
     DETECTION3D_ARRAY,
     MARKER_ARRAY,
@@ -28,6 +28,7 @@ __all__ = [
     "CloudArrays",
     "DETECTION3D_ARRAY",
     "DETECTIONS_TOPIC",
+    "HISTORY_NS",
     "InputBag",
     "LABEL_NAMESPACE",
     "LEVEL_FRAME",

@@ -3,6 +3,7 @@ Detection3DArray and MarkerArray, in both storage formats; and the bad input tha
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -414,3 +415,28 @@ def test_with_perception_processes_the_replay_loops_time_adds_up(tmp_path, table
     assert report.stages["other"] >= 0 and here == pytest.approx(report.seconds, rel=1e-6)
     perceiving = sum(report.stages[s] for s in ("decoding", "segmentation", "local recognition"))
     assert 0 < perceiving and report.stages["segmentation"] > report.stages["decoding"] > 0
+
+
+def test_a_frame_between_two_transforms_is_placed_between_them(tmp_path, tabletop, table_views) -> None:
+    """tf at 2.5 frames/s, the cloud stamped half-way between two of its transforms and recorded before the
+    second: the frame waits for it and the camera is placed half-way, as tf2 would place it (with the latest
+    transform before it, it would be 10 cm off)."""
+    from kbrec.geometry import Camera
+    from kbrec.perception import default_params
+    from kbrec.ros import PerceptionJob, perceive_frames
+
+    cam = table_views[0].camera
+    shift = np.array([0.2, 0.0, 0.0])
+    moved = Camera(tuple(np.add(cam.position, shift)), tuple(np.add(cam.target, shift)), fov_deg=cam.fov_deg,
+                   width=cam.width, height=cam.height, max_range=cam.max_range)
+    messages = [("/tf_static", TF_MESSAGE, static_tf(T0), T0), ("/tf", TF_MESSAGE, robot_tf(cam, T0), T0),
+                ("/camera/depth/points", POINTCLOUD2, cloud_message(table_views[0], T0 + STEP), T0 + STEP),
+                ("/tf", TF_MESSAGE, robot_tf(moved, T0 + 2 * STEP), T0 + 2 * STEP + 1)]
+    bag = write_bag(tmp_path / "in", messages)
+    job = PerceptionJob(bag=bag, topic="/camera/depth/points", kind="cloud", tf_topics=("/tf", "/tf_static"),
+                        domain=tabletop, params=default_params(tabletop), tf=True)
+    (seen,) = perceive_frames(job)
+    np.testing.assert_allclose(seen.perceived.camera.position, np.add(cam.position, shift / 2), atol=1e-6)
+    # cut before the second transform, the bag places the frame with the one it has
+    (seen,) = perceive_frames(replace(job, bag=write_bag(tmp_path / "cut", messages[:3])))
+    np.testing.assert_allclose(seen.perceived.camera.position, cam.position, atol=1e-6)

@@ -63,3 +63,35 @@ def test_a_transform_that_is_not_a_pose_is_refused(rotation) -> None:
 def test_an_unnormalised_quaternion_is_normalised() -> None:
     m = transform_matrix((1.0, 2.0, 3.0), (0.0, 0.0, 2.0, 2.0))
     np.testing.assert_allclose(m[:3, :3], rotation_z(np.array([np.pi / 2]))[0], atol=1e-12)
+
+
+def test_a_lookup_at_a_time_interpolates_between_the_transforms_around_it() -> None:
+    buffer = TransformBuffer()
+    buffer.add(static_tf(0), static=True)
+    buffer.add(tf_message([("odom", "base_link", pose(0.0, (0.0, 0.0, 0.0)))], 1_000))
+    buffer.add(tf_message([("odom", "base_link", pose(np.pi / 2, (1.0, 2.0, 0.0)))], 3_000))
+    np.testing.assert_allclose(buffer.lookup("odom", "base_link", 2_000), pose(np.pi / 4, (0.5, 1.0, 0.0)), atol=1e-9)
+    np.testing.assert_allclose(buffer.lookup("odom", "base_link", 2_500), pose(3 * np.pi / 8, (0.75, 1.5, 0.0)),
+                               atol=1e-9)
+    # before the first and after the last, the nearest (tf2 would refuse to extrapolate); no time: the latest
+    np.testing.assert_allclose(buffer.lookup("odom", "base_link", 0), pose(0.0, (0, 0, 0)), atol=1e-9)
+    np.testing.assert_allclose(buffer.lookup("odom", "base_link", 9_000), pose(np.pi / 2, (1, 2, 0)), atol=1e-9)
+    np.testing.assert_allclose(buffer.lookup("odom", "base_link"), pose(np.pi / 2, (1, 2, 0)), atol=1e-9)
+    # a static edge holds at every time; the chain multiplies each edge at the time asked
+    np.testing.assert_allclose(buffer.lookup("odom", CAMERA_FRAME, 2_000), pose(np.pi / 4, (0.5, 1.0, 0.0)) @ BASE_TO_CAMERA,
+                               atol=1e-9)
+    assert buffer.latest == 3_000  # the static edge's stamp does not count
+
+
+def test_a_re_parented_frame_starts_its_history_again_and_old_transforms_are_forgotten() -> None:
+    from kbrec.ros import HISTORY_NS
+
+    buffer = TransformBuffer()
+    buffer.add(tf_message([("odom", "base_link", pose(0.0, (0.0, 0.0, 0.0)))], 0))
+    buffer.add(tf_message([("map", "base_link", pose(0.0, (5.0, 0.0, 0.0)))], 10))
+    assert buffer.lookup("odom", "base_link") is None  # base_link is under map now, and only there
+    np.testing.assert_allclose(buffer.lookup("map", "base_link", 0), pose(0.0, (5, 0, 0)), atol=1e-9)
+    for k in range(3):
+        buffer.add(tf_message([("map", "base_link", pose(0.0, (float(k), 0.0, 0.0)))], k * HISTORY_NS))
+    # the transforms older than the newest minus the history are dropped: at time 0 the oldest kept is the nearest
+    np.testing.assert_allclose(buffer.lookup("map", "base_link", 0), pose(0.0, (1, 0, 0)), atol=1e-9)
