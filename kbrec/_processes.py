@@ -102,14 +102,14 @@ def _produce(produce: Callable[[Any, int, int], Iterable[Any]], job: Any, share:
         try:
             for item in produce(job, share, shares):
                 out.send_bytes(pickle.dumps(("item", item), protocol=pickle.HIGHEST_PROTOCOL))
+            last = _DONE
         except (BrokenPipeError, ConnectionResetError):
-            raise
+            return  # the consumer has gone: nobody needs the rest
         except BaseException as exc:  # everything reaches the consumer, which raises it at its place
-            out.send_bytes(_raised(exc))
-            return
-        out.send_bytes(_DONE)
-    except (BrokenPipeError, ConnectionResetError):  # the consumer has gone: nobody needs the rest
-        return
+            last = _raised(exc)
+        out.send_bytes(last)
+    except (BrokenPipeError, ConnectionResetError):
+        pass
     finally:
         out.close()
 

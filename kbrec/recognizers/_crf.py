@@ -620,9 +620,10 @@ class CRFRecognizer(ModelFileEstimator):
         edges alone (``kbrec.features.pooled_affinity`` at chance with weight ``UNSTATED_WEIGHT``); the strength
         is the one under which these held-out predictions are right most often (``choose_strength``), and the
         temperature the one that calibrates them; the model then applies that strength to the affinities it was
-        trained with (the ontology's, which may pool an engineer's statements and are written to 3 decimals). The pairwise features' weights, learned from the training
-        scenes, are kept only where the held-out predictions are as good with them as without (dropped for good
-        otherwise). That changes which class the model prefers, as context does.
+        trained with (the ontology's, which may pool an engineer's statements and are written to 3 decimals). The
+        pairwise features' weights, learned from the training scenes, are kept only where the held-out predictions
+        are as good with them as without (dropped for good otherwise). That changes which class the model prefers,
+        as context does.
 
         Parameters
         ----------

@@ -174,7 +174,7 @@ def perceive_frames(job: PerceptionJob, share: int = 0, shares: int = 1) -> Iter
         A message that does not decode or convert, or damaged tf data; names the message.
     """
     placing = _Placing(job)
-    support: list[np.ndarray | None] = [None]  # the table top the share's last cloud was segmented on
+    support: np.ndarray | None = None  # the table top the share's last cloud was segmented on
     topics = [job.topic, *(job.tf_topics if job.tf else ())]
 
     def wanted(topic: str, index: int) -> bool:
@@ -182,17 +182,18 @@ def perceive_frames(job: PerceptionJob, share: int = 0, shares: int = 1) -> Iter
 
     def place(frame: _Frame) -> Iterator[Seen]:
         """Perceive a share's own frame; another share's only helps choose the world frame."""
+        nonlocal support
         if not frame.own:
             placing.transform(frame.frame_id, frame.stamp)
             return
         with warnings.catch_warnings(record=True) as caught:  # as notes, here or in a process of its own
             warnings.simplefilter("always")
-            seen = _perceive(frame, job, placing, support[0], source=f"{job.bag.name}:{job.topic}#{frame.index}")
+            seen = _perceive(frame, job, placing, support, source=f"{job.bag.name}:{job.topic}#{frame.index}")
         if seen.perceived is not None:
             if caught:
                 told = tuple(dict.fromkeys(str(w.message) for w in caught))
                 seen = replace(seen, perceived=replace(seen.perceived, notes=seen.perceived.notes + told))
-            support[0] = seen.perceived.support_plane
+            support = seen.perceived.support_plane
         yield seen
 
     with InputBag(job.bag) as src:
