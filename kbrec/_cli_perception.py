@@ -47,7 +47,7 @@ def _params(args: argparse.Namespace, domain: Any) -> Any:
     overrides = {"voxel_size": args.voxel_size, "ransac_distance": args.ransac_distance, "cluster_eps": args.cluster_eps,
                  "min_points": args.min_points, "color_threshold": args.color_threshold, "scale": args.scale,
                  "up": tuple(args.up) if args.up else None, "level": "none" if args.no_level else None,
-                 "min_size": args.min_size, "max_tilt": args.max_tilt}
+                 "min_size": args.min_size, "max_tilt": args.max_tilt, "split_concave": args.split_concave}
     return default_params(domain, mode=args.mode, **overrides)
 
 
@@ -73,6 +73,9 @@ def _add_cloud_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--color-threshold", type=float, help="hue difference that separates touching objects (0 = off)")
     g.add_argument("--min-size", type=float, metavar="METRES",
                    help="smallest segment's largest extent (default: the domain's smallest object)")
+    g.add_argument("--split-concave", action=argparse.BooleanOptionalAction, default=None,
+                   help="objects mode: split clusters where convex parts meet at a concave crease, e.g. a laptop "
+                        "beside a box (default: the domain's kbrec:splitConcaveParts; home says yes)")
     p.add_argument("--plot", metavar="PNG", help="also draw the segmentation: the colour image beside the segments")
 
 

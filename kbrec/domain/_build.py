@@ -145,6 +145,8 @@ class _Builder:
                              ("planeDistance", 0.0), ("clusterDistance", 0.0)):
             if row[key] is not None and (not _is_number(row[key]) or float(row[key]) <= minimum):
                 self.problem(f"{where}: kbrec:{key} must be a positive number of metres, got {row[key]!r}")
+        if row["splitConcaveParts"] is not None and not isinstance(row["splitConcaveParts"], bool):
+            self.problem(f"{where}: kbrec:splitConcaveParts must be true or false (xsd:boolean), got {row['splitConcaveParts']!r}")
         if row["supportClass"] is None and row["sceneExtent"] is None:
             self.problem(f"{where}: a domain without kbrec:supportClass needs kbrec:sceneExtent (metres), the region "
                          "synthetic scenes scatter objects over")
@@ -555,6 +557,7 @@ def build_domain_model(kb: KnowledgeBase) -> DomainModel:
         contact_tolerance=float(row["contactTolerance"]) if row["contactTolerance"] is not None else DEFAULT_CONTACT_TOLERANCE,  # type: ignore[arg-type]
         segmentation_scale=tuple((name, float(row[key])) for key, name in _SEGMENTATION_SCALE  # type: ignore[arg-type]
                                  if row[key] is not None),
+        split_concave_parts=row["splitConcaveParts"] is True,
         root_class=root, support_class=support, default_feature_set=default,
         classes=tuple(sorted(classes, key=lambda c: c.iri)), typical_values=tuple(typical), relations=tuple(relations),
         correlations=tuple(correlations), affinities=tuple(affinities),

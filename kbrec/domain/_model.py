@@ -278,6 +278,8 @@ class DomainModel:
         What the domain says of the scale its clouds are segmented at (``kbrec:voxelSize``, ``kbrec:planeDistance``,
         ``kbrec:clusterDistance``), as segmentation parameters (``voxel_size``, ``ransac_distance``,
         ``cluster_eps``); what it does not say comes from the defaults of its segmentation mode.
+    split_concave_parts : bool
+        ``kbrec:splitConcaveParts``: the objects mode splits clusters at concave creases (``split_concave``).
     correlations : tuple of ValueCorrelation
         Pairs of a class's typical values that vary together (``kbrec:valueCorrelation``, written by kbrec refine);
         synthetic scenes draw them jointly.
@@ -314,6 +316,7 @@ class DomainModel:
     relation_properties: tuple[RelationProperty, ...] = field(default=())
     defined_classes: tuple[DefinedClass, ...] = field(default=())
     segmentation_scale: tuple[tuple[str, float], ...] = field(default=())
+    split_concave_parts: bool = False
     correlations: tuple[ValueCorrelation, ...] = field(default=())
     affinities: tuple[NeighbourAffinity, ...] = field(default=())
 

@@ -102,6 +102,7 @@ class KBREC(DefinedNamespace):
     voxelSize: URIRef
     planeDistance: URIRef
     clusterDistance: URIRef
+    splitConcaveParts: URIRef
     hasTypicalValue: URIRef
     hasArea: URIRef
     hasCentroidHeight: URIRef

@@ -76,6 +76,13 @@ class SegmentationParams:
     support_voxel_size : float, default=0.015
         ``tabletop`` mode: the coarser grid the floor and the table top are found on; only the table's
         surroundings are then re-sampled at ``voxel_size``.
+    split_concave : bool, default=False
+        ``objects`` mode: split each cluster into its convex parts where they meet at a significant concave crease
+        (two objects closer than ``cluster_eps``, see :mod:`kbrec.perception._convexity`); also splits single
+        objects made of concave parts (a chair's seat and back), so a domain states it (``kbrec:splitConcaveParts``).
+    concave_tolerance : float, default=10.0
+        Degrees: with ``split_concave``, patches whose normals differ by less are one surface, and a crease must be
+        concave by more (Stein et al. 2014's 10 degrees).
     """
 
     mode: Mode
@@ -99,6 +106,8 @@ class SegmentationParams:
     max_points: int = 3_000_000
     scale: float = 1.0
     support_voxel_size: float = 0.015
+    split_concave: bool = False
+    concave_tolerance: float = 10.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("patches", "objects", "tabletop"):
@@ -128,6 +137,11 @@ class SegmentationParams:
             raise ValueError(f"The 'color_threshold' segmentation parameter must be in [0, 0.5]. Got {self.color_threshold!r}.")
         if not (isinstance(self.outlier_neighbours, int) and self.outlier_neighbours >= 0):
             raise ValueError(f"The 'outlier_neighbours' segmentation parameter must be an integer >= 0. Got {self.outlier_neighbours!r}.")
+        if not isinstance(self.split_concave, (bool, np.bool_)):
+            raise ValueError(f"The 'split_concave' segmentation parameter must be True or False. Got {self.split_concave!r}.")
+        if not (isinstance(self.concave_tolerance, (int, float)) and 0 < self.concave_tolerance < 90):
+            raise ValueError(f"The 'concave_tolerance' segmentation parameter must be in (0, 90) degrees. "
+                             f"Got {self.concave_tolerance!r}.")
         up = np.asarray(self.up, float)
         if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) == 0:
             raise ValueError(f"The 'up' segmentation parameter must be a non-zero 3-vector. Got {self.up!r}.")
@@ -192,6 +206,8 @@ def _from_domain(domain: DomainModel, mode: Mode) -> dict[str, Any]:
         if extents or areas:
             sizes.append(max(extents) if extents else max(areas))
     out: dict[str, Any] = {"min_size": float(min(sizes)) if sizes else 0.0}
+    if mode == "objects":
+        out["split_concave"] = domain.split_concave_parts
     support = values.get(domain.support_class.iri, {}) if domain.support_class is not None else {}
     if mode == "tabletop" and "hasCentroidHeight" in support:
         out["level"], out["support_height"] = "support", support["hasCentroidHeight"][1]

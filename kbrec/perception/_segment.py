@@ -25,6 +25,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from kbrec._random import RandomState, check_random_state
 from kbrec.geometry import Primitives, Supports, rotation_z
 from kbrec.perception._cloud import Cloud, CloudError
+from kbrec.perception._convexity import convex_parts, patch_size
 from kbrec.perception._measure import MEASUREMENTS, hue_or_grey, similar_hue
 from kbrec.perception._noise import depth_sigma
 from kbrec.perception._organised import image_clusters, voxel_by_label
@@ -447,7 +448,8 @@ def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.G
     return parts
 
 
-def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Generator, band: Array) -> _Parts:
+def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Generator, band: Array,
+                     sensor: Array | None = None) -> _Parts:
     points = cloud.points
     parts = _Parts.empty()
     planes, rest = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng, band=band)
@@ -464,9 +466,24 @@ def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Ge
     for s in supports:
         on |= _on_support(points, pool, s, params, reach=0.6)
     for cluster in _clusters(cloud, pool[~on], params) + _clusters(cloud, pool[on], params):
-        centre, axes, ext = _upright_box(points[cluster], None)
-        parts.add(centre, axes, ext, cluster)
+        for piece in _convex_pieces(points, cluster, params, sensor) if params.split_concave else (cluster,):
+            centre, axes, ext = _upright_box(points[piece], None)
+            parts.add(centre, axes, ext, piece)
     return parts
+
+
+def _convex_pieces(points: Array, cluster: NDArray[np.intp], params: SegmentationParams,
+                   sensor: Array | None) -> list[NDArray[np.intp]]:
+    """A cluster split at its significant concave creases (:func:`convex_parts`), with patches sized for the
+    sensor's depth noise at the cluster's median distance."""
+    p = points[cluster]
+    distance = float(np.median(np.linalg.norm(p - sensor, axis=1))) if sensor is not None else 0.0
+    sigma = float(depth_sigma(distance, params.depth_noise)) if sensor is not None else params.depth_noise[0]
+    side = patch_size(sigma, params.voxel_size, params.concave_tolerance, params.cluster_eps)
+    labels = convex_parts(p, sensor, patch=side, voxel=params.voxel_size, tolerance=params.concave_tolerance, min_size=params.min_size,
+                          min_points=params.min_points)
+    order = np.argsort(labels, kind="stable")
+    return np.split(cluster[order], np.cumsum(np.bincount(labels))[:-1])
 
 
 def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
@@ -592,7 +609,7 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     if params.mode == "patches":
         parts = _segment_patches(points, params, rng, _plane_band(points, params, prepared.sensor))
     elif params.mode == "objects":
-        parts = _segment_objects(cloud, params, rng, _plane_band(points, params, prepared.sensor))
+        parts = _segment_objects(cloud, params, rng, _plane_band(points, params, prepared.sensor), prepared.sensor)
     else:
         cloud, parts, support, support_plane = _segment_tabletop(prepared, params, rng, previous_support)
         points = cloud.points

@@ -141,3 +141,24 @@ def test_the_segmentation_scale_is_the_ontologys(tmp_path: Path) -> None:
 
     report = validate(path, reasoner="none")
     assert not report.conforms and "kbrec:voxelSize must be one positive number of metres" in report.format()
+
+
+def test_a_domain_turns_on_splitting_at_concave_creases(tmp_path: Path) -> None:
+    """kbrec:splitConcaveParts true on the kbrec:Domain turns on the objects mode's split_concave; absent, it is off;
+    a value that is not a boolean is a clear error, from the domain model and from validation."""
+    from kbrec import validate
+    from kbrec.perception import default_params
+
+    path = write_kitchen(tmp_path)
+    assert not load_domain(path).split_concave_parts and not default_params(load_domain(path)).split_concave
+    g = Graph().parse(path)
+    g.add((KITCHEN.domain, KBREC.splitConcaveParts, Literal(True)))
+    g.serialize(path, format="xml")
+    assert load_domain(path).split_concave_parts and default_params(load_domain(path)).split_concave
+    assert not default_params(load_domain(path), mode="tabletop").split_concave  # only the objects mode splits
+    g.set((KITCHEN.domain, KBREC.splitConcaveParts, Literal("often")))
+    g.serialize(path, format="xml")
+    with pytest.raises(Exception, match="kbrec:splitConcaveParts must be true or false"):
+        load_domain(path)
+    report = validate(path, reasoner="none")
+    assert not report.conforms and "kbrec:splitConcaveParts must be one boolean" in report.format()
