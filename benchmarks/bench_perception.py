@@ -95,8 +95,12 @@ def quality(n_frames: int) -> None:
         for s in range(n_frames):
             frame = render_scene(batch, domain, scene_camera(batch, s, azimuth=0.37 * s), scene=s, random_state=s)
             cloud = frame.organised() if organised else frame.cloud  # organised: a point per pixel, NaN holes
+            transform = None  # the tabletop mode levels the frame itself; the rooms come as a posed sensor gives them
+            if name != "tabletop":
+                cloud = Cloud(frame.camera.to_camera(cloud.points), cloud.colors, cloud.truth, cloud.source)
+                transform = np.linalg.inv(frame.camera.extrinsics())
             start = time.perf_counter()
-            seg = segment(cloud, params, transform=None if name == "tabletop" else np.eye(4), keep_small=True)
+            seg = segment(cloud, params, transform=transform, keep_small=True)
             seconds.append(time.perf_counter() - start)
             q = match_truth(seg, frame.visible_points)
             f, t = q.recovered(200)

@@ -151,7 +151,7 @@ class _Union:
         self.parent[self.find(keep)] = self.find(into)
 
 
-def convex_parts(points: Array, sensor: Array | None, *, patch: float, voxel: float, tolerance: float,
+def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, tolerance: float,
                  min_size: float, min_points: int) -> NDArray[np.int64]:
     """Part label (0, 1, ...) of each of a cluster's ``points``: its convex parts, joined where a cut between them
     is not a significant concave crease (see the module's description).
@@ -160,8 +160,8 @@ def convex_parts(points: Array, sensor: Array | None, *, patch: float, voxel: fl
     ----------
     points : ndarray of shape (n, 3)
         One cluster's (down-sampled) points.
-    sensor : ndarray of shape (3,) or None
-        Where the sensor is, which the patch normals face; None: they face up (+z).
+    sensor : ndarray of shape (3,)
+        Where the sensor is: the patch normals face it (what tells a valley from a ridge).
     patch : float
         Patch side, metres (:func:`patch_size`).
     voxel : float
@@ -186,7 +186,7 @@ def convex_parts(points: Array, sensor: Array | None, *, patch: float, voxel: fl
     m = len(cells)
     if m < 2:
         return labels
-    towards = np.broadcast_to(sensor if sensor is not None else np.array([0.0, 0.0, 1e6]), (m, 3))
+    towards = np.broadcast_to(sensor, (m, 3))
     centroid, normal, count, spread = _patch_normals(points, patch_of, m, towards)
     # A patch has a normal when it is a piece of surface: more points than a plane needs, spread over more than a
     # voxel in two directions. Others (a corner's few points, a sliver along an edge) take part in no link and
@@ -243,10 +243,9 @@ def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.i
 
 
 def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: _Union,
-                         sensor: Array | None, reach: float, tolerance: float, min_points: int) -> None:
+                         sensor: Array, reach: float, tolerance: float, min_points: int) -> None:
     """Test each cut between two touching parts on the planes fitted to their points within ``reach`` of each other;
     merge the two where the planes are not concave by more than ``tolerance`` and three standard errors."""
-    towards = sensor if sensor is not None else np.array([0.0, 0.0, 1e6])
     n_parts = len(parts.parent)
     roots = np.array([parts.find(i) for i in range(n_parts)])
     a, b = roots[part_links[:, 0]], roots[part_links[:, 1]]
@@ -261,8 +260,8 @@ def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDAr
         if len(near_i) < min_points or len(near_j) < min_points:
             parts.join(i, j)
             continue
-        ci, ni, ei = _plane(near_i, towards)
-        cj, nj, ej = _plane(near_j, towards)
+        ci, ni, ei = _plane(near_i, sensor)
+        cj, nj, ej = _plane(near_j, sensor)
         angle = float(np.arccos(np.clip(ni @ nj, -1.0, 1.0)))
         concave = (ni - nj) @ (ci - cj) < 0
         if not (concave and angle > max(np.radians(tolerance), _SIGMAS * np.hypot(ei, ej))):

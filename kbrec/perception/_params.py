@@ -80,6 +80,8 @@ class SegmentationParams:
         ``objects`` mode: split each cluster into its convex parts where they meet at a significant concave crease
         (two objects closer than ``cluster_eps``, see :mod:`kbrec.perception._convexity`); also splits single
         objects made of concave parts (a chair's seat and back), so a domain states it (``kbrec:splitConcaveParts``).
+        Needs the sensor's position (a cloud in the sensor's frame, levelled or with its transform): a cloud declared
+        levelled already (``level="none"``) is not split.
     concave_tolerance : float, default=10.0
         Degrees: with ``split_concave``, patches whose normals differ by less are one surface, and a crease must be
         concave by more (Stein et al. 2014's 10 degrees).

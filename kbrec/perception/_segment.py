@@ -2,8 +2,10 @@
 
 - ``patches``: iterative RANSAC planes (open3d), each plane's inliers split into connected patches on a grid in
   the plane; each patch has a centre, normal, minimum-area rectangle, convex-hull polygon and area.
-- ``objects``: large planes (floor, walls) become thin boxes; horizontal surfaces above the floor are found, and
-  the points standing on them are clustered (Euclidean clustering, with a hue condition when the cloud has colours) apart from the rest, so a bottle on a table is its own box.
+- ``objects``: large planes (floor, walls) become thin boxes; horizontal surfaces above the floor are found (not
+  horizontal slices through vertical ones), and the points standing on them are clustered (Euclidean clustering,
+  with a hue condition when the cloud has colours) apart from the rest, so a bottle on a table is its own box; with
+  ``split_concave`` each cluster is split where its convex parts meet at a concave crease (:mod:`._convexity`).
 - ``tabletop``: the table top is the largest horizontal plane above the floor; what stands on it is clustered into
   upright boxes, and the top's polygon and centre become the scene's support.
 """
@@ -357,18 +359,35 @@ _REFIT_POINTS = 20_000  # a table top's plane is refitted on a regular sample of
 
 
 def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp], rng: np.random.Generator, *,
-              min_height: float, min_area: float, max_planes: int) -> tuple[list[_Support], NDArray[np.intp]]:
-    """Horizontal planes at least ``min_height`` above the floor and ``min_area`` large (table tops, counters)."""
+              min_height: float, min_area: float, max_planes: int,
+              voxel: float | None = None) -> tuple[list[_Support], NDArray[np.intp]]:
+    """Horizontal planes at least ``min_height`` above the floor and ``min_area`` large (table tops, counters).
+
+    With ``voxel`` (the points are on that voxel grid), a plane whose inliers stand in a column of voxels as deep as
+    the plane band holds is no surface but a horizontal slice through vertical ones (the sides of a cabinet, the
+    panels of a shelf, which RANSAC's band also fits and whose outline can enclose enough area): a horizontal
+    surface stands one voxel deep in each column it covers, a slice of vertical surfaces ``2 ransac_distance /
+    voxel`` deep; a plane is kept when its inliers' mean depth is nearer the first."""
     high = points[pool, 2] >= min_height - params.ransac_distance
     planes, rest = _extract_planes(points, params, pool[high], max_planes=max_planes, rng=rng, min_normal_z=_HORIZONTAL)
     supports, back = [], [rest, pool[~high]]
+    deepest = None if voxel is None else (1.0 + 2.0 * params.ransac_distance / voxel) / 2.0
     for pl in planes:
         support = _as_support(points, pl, min_height=min_height, min_area=min_area)
+        if support is not None and deepest is not None and _column_depth(points[pl.index], voxel) >= deepest:
+            support = None
         if support is None:
             back.append(pl.index)
         else:
             supports.append(support)
     return supports, np.concatenate(back) if back else np.zeros(0, np.intp)
+
+
+def _column_depth(points: Array, voxel: float) -> float:
+    """Mean number of points per occupied vertical column of side ``voxel``."""
+    column = np.floor(points[:, :2] / voxel).astype(np.int64)
+    column -= column.min(axis=0)
+    return len(points) / len(np.unique(column[:, 0] * (column[:, 1].max() + 1) + column[:, 1]))
 
 
 def _as_support(points: Array, plane: _Plane, *, min_height: float, min_area: float) -> _Support | None:
@@ -461,24 +480,25 @@ def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Ge
         else:
             keep_back.append(pl.index)
     pool = np.concatenate(keep_back)
-    supports, _ = _supports(points, params, pool, rng, min_height=0.15, min_area=0.04, max_planes=6)
+    split = params.split_concave and sensor is not None  # which side of a surface faces the sensor tells a crease's kind
+    supports, _ = _supports(points, params, pool, rng, min_height=0.15, min_area=0.04, max_planes=6,
+                            voxel=params.voxel_size)
     on = np.zeros(len(pool), bool)
     for s in supports:
         on |= _on_support(points, pool, s, params, reach=0.6)
     for cluster in _clusters(cloud, pool[~on], params) + _clusters(cloud, pool[on], params):
-        for piece in _convex_pieces(points, cluster, params, sensor) if params.split_concave else (cluster,):
+        for piece in _convex_pieces(points, cluster, params, sensor) if split else (cluster,):
             centre, axes, ext = _upright_box(points[piece], None)
             parts.add(centre, axes, ext, piece)
     return parts
 
 
 def _convex_pieces(points: Array, cluster: NDArray[np.intp], params: SegmentationParams,
-                   sensor: Array | None) -> list[NDArray[np.intp]]:
+                   sensor: Array) -> list[NDArray[np.intp]]:
     """A cluster split at its significant concave creases (:func:`convex_parts`), with patches sized for the
     sensor's depth noise at the cluster's median distance."""
     p = points[cluster]
-    distance = float(np.median(np.linalg.norm(p - sensor, axis=1))) if sensor is not None else 0.0
-    sigma = float(depth_sigma(distance, params.depth_noise)) if sensor is not None else params.depth_noise[0]
+    sigma = float(depth_sigma(np.median(np.linalg.norm(p - sensor, axis=1)), params.depth_noise))
     side = patch_size(sigma, params.voxel_size, params.concave_tolerance, params.cluster_eps)
     labels = convex_parts(p, sensor, patch=side, voxel=params.voxel_size, tolerance=params.concave_tolerance, min_size=params.min_size,
                           min_points=params.min_points)

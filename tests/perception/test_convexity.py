@@ -1,6 +1,7 @@
-"""Splitting clusters at concave creases (the objects mode's ``split_concave``, kbrec:splitConcaveParts): on frames
-ray-cast from boxes placed by hand, moved into the camera's frame as a sensor gives them, and on the real Kinect
-frame of a laptop beside a box when present."""
+"""The objects mode's clusters: split at concave creases (``split_concave``, kbrec:splitConcaveParts), and not cut
+by horizontal slices through vertical surfaces taken for supports; on frames ray-cast from boxes placed by hand,
+in the camera's frame with its pose as a sensor gives them, and on the real Kinect frame of a laptop beside a box
+when present."""
 
 from __future__ import annotations
 
@@ -69,15 +70,29 @@ def test_convex_objects_are_not_split(home) -> None:
     assert (q.segment_object == [0, 1, 2]).all()
 
 
+CORNER = [("Shelf", (0.0, 0.2, 0.3), (0.6, 0.05, 0.6)), ("Shelf", (-0.275, -0.075, 0.3), (0.05, 0.5, 0.6))]
+
+
 def test_a_single_object_of_concave_parts_is_split_by_design(home) -> None:
     """Two panels of a corner shelf, touching, their inner corner towards the camera: one object, but its parts
     meet at a concave crease, so they are split (why a domain states kbrec:splitConcaveParts rather than kbrec
     doing it everywhere); without the setting the two panels share a segment."""
-    corner = [("Shelf", (0.0, 0.2, 0.3), (0.6, 0.05, 0.6)), ("Shelf", (-0.275, -0.075, 0.3), (0.05, 0.5, 0.6))]
-    frame, whole, _ = _segment(home, corner, split_concave=False)
+    frame, whole, _ = _segment(home, CORNER, split_concave=False)
     assert min(_purity(whole, frame)) < 0.7
-    frame, seg, _ = _segment(home, corner)
+    frame, seg, q = _segment(home, CORNER)
     assert min(_purity(seg, frame)) > 0.9
+    assert sorted(q.segment_object.tolist()) == [0, 1, 2]
+
+
+def test_a_horizontal_slice_through_vertical_surfaces_is_no_support(home) -> None:
+    """RANSAC's plane band also fits a horizontal slice through the two panels, and the slice's outline (the L's
+    hull) is as large as a small table's top; but it stands in columns of voxels as deep as the band, where a
+    surface stands one voxel deep, so it is no support and does not cut the panels at its height."""
+    frame, seg, _ = _segment(home, CORNER, split_concave=False)
+    assert seg.n_segments == 2  # the floor and the two panels as one (they touch)
+    truth = seg.cloud.truth
+    panels = seg.segment_of == 1
+    assert (truth[panels] >= 1).mean() > 0.99 and panels[truth >= 1].mean() > 0.85  # less their feet, in the floor band
 
 
 def test_the_patch_size_follows_the_sensor_noise() -> None:
