@@ -125,8 +125,11 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     cut = f", {int(seg.truncated.sum())} of them cut by the image border" if seg.truncated.any() else ""
     if seg.undersized.any():
         cut += f", {int(seg.undersized.sum())} smaller than the domain's smallest object"
+    if seg.off_support.any():
+        cut += f", {int(seg.off_support.sum())} with no support in view"
+    voxel = params.support_voxel_size if seg.off_support.any() else params.voxel_size  # no table: its coarse grid
     print(f"{args.output}: {seg.n_segments} primitives ({params.mode}{cut}){support} from {len(cloud)} points "
-          f"({len(seg.cloud)} after {params.voxel_size} m down-sampling) in {seg.seconds:.3f} s")
+          f"({len(seg.cloud)} after {voxel} m down-sampling) in {seg.seconds:.3f} s")
     if args.plot:
         from kbrec.perception import plot_segmentation
 
@@ -178,6 +181,9 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
                 cut = "  (cut by the image border)" if obj.get("truncated") else ""
                 if "unknown" in obj and obj.get("undersized"):
                     print(f"  {obj['id']:<10} {'unknown':<16} smaller than any object of the domain{cut}")
+                    continue
+                if "unknown" in obj and obj.get("off_support"):
+                    print(f"  {obj['id']:<10} {'unknown':<16} not on the domain's support (none in view){cut}")
                     continue
                 if "unknown" in obj:
                     near = ", ".join(f"{c['class']} {c['atypicality']:.1f}x" for c in obj["unknown"]["closest"])

@@ -107,7 +107,8 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
     ``reject``, an object farther from every class than nearly all of that class's training objects (atypicality
     above 1, see ``CRFRecognizer.class_atypicality``) is ``unknown``: label -1, its closest classes kept in
     ``atypicality``, rather than a confident wrong class; so is an object flagged ``undersized`` (a segment smaller
-    than the domain's smallest object, as ``kbrec segment`` writes it)."""
+    than the domain's smallest object, as ``kbrec segment`` writes it) or ``off_support`` (found in a frame where the
+    domain's support is not in view)."""
     if isinstance(model, PointCloudRecognizer):
         raise KbrecError("a point recogniser needs point clouds (recognize_cloud); scenes without points need a CRF "
                          "or local model trained on the ontology's features")
@@ -148,6 +149,12 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
         labels = np.where(small, -1, labels)
         notes.append(f"{int(small.sum())} more objects are unknown: segmentation found them smaller than the domain's "
                      "smallest object, which no class of the domain can be")
+    off = batch.off_support & (labels >= 0) if reject and batch.off_support is not None else np.zeros(0, bool)
+    if off.any():
+        labels = np.where(off, -1, labels)
+        support = domain.support_class.name if domain.support_class is not None else "support"
+        notes.append(f"{int(off.sum())} more objects are unknown: segmentation found them where no {support} is in "
+                     f"view, and the domain's objects stand on one")
     return Recognition(replace(batch, labels=labels), proba, notes=tuple(notes), atypicality=atypicality)
 
 

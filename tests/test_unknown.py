@@ -74,31 +74,44 @@ def test_unknown_in_the_cli_output_the_scene_file_and_the_store(setting, tmp_pat
     assert not any("tabletop#" in str(r["t"]) for r in typed)  # not typed with a class it does not fit
 
 
-def test_an_object_segmentation_flagged_undersized_is_unknown_when_read_back(setting, tmp_path, capsys) -> None:
-    """``kbrec segment`` writes ``"undersized": true`` on parts smaller than the domain's smallest object;
-    ``kbrec recognize --scenes`` on that file calls them unknown, as ``recognize --cloud`` does."""
+FLAGS = {  # a segmentation's flag -> (what recognition notes, what the command line prints)
+    "undersized": ("segmentation found them smaller than the domain's smallest object", "smaller than any object of the domain"),
+    "off_support": ("segmentation found them where no Table is in view", "not on the domain's support (none in view)"),
+}
+
+
+@pytest.mark.parametrize("flag", sorted(FLAGS))
+def test_an_object_segmentation_flagged_is_unknown_when_read_back(flag, setting, tmp_path, capsys) -> None:
+    """``kbrec segment`` writes ``"undersized": true`` on parts smaller than the domain's smallest object, and
+    ``"off_support": true`` on what it found in a tabletop frame with no table top in view; ``kbrec recognize
+    --scenes`` on that file calls them unknown, as ``recognize --cloud`` does."""
     from kbrec.scenes import read_scenes
 
+    note, printed = FLAGS[flag]
     tabletop, model, model_path, path, _ = setting
     scenes = [json.loads(line) for line in path.read_text().splitlines()[1:]]
     plain = read_scenes(path, classes=tabletop.class_names, domain=tabletop)
     before = recognize_scenes(plain, tabletop, model)
     small = next(o for o, label in zip(scenes[0]["objects"], before.scene.labels) if label >= 0)  # recognised so far
-    small["undersized"] = True
+    small[flag] = True
     flagged = tmp_path / "flagged.jsonl"
     write_scene_dicts(flagged, scenes, make_header(tabletop.ontology_iri, tabletop.class_names))
     batch = read_scenes(flagged, classes=tabletop.class_names, domain=tabletop)
     i = list(batch.object_ids).index(small["id"])
-    assert batch.undersized is not None and batch.undersized.tolist() == [k == i for k in range(batch.n_nodes)]
-    assert batch.scene(0).undersized[i] and next(scene_dicts(batch))["objects"][i]["undersized"] is True
+    assert getattr(batch, flag) is not None and getattr(batch, flag).tolist() == [k == i for k in range(batch.n_nodes)]
+    other = "off_support" if flag == "undersized" else "undersized"
+    assert getattr(batch, other) is None
+    assert getattr(batch.scene(0), flag)[i] and next(scene_dicts(batch))["objects"][i][flag] is True
+    joined = type(batch).concatenate([plain, batch])
+    assert getattr(joined, flag).tolist() == [False] * plain.n_nodes + getattr(batch, flag).tolist()
     result = recognize_scenes(batch, tabletop, model)
     assert result.scene.labels[i] == -1
     np.testing.assert_array_equal(np.delete(result.scene.labels, i), np.delete(before.scene.labels, i))
-    assert any("segmentation found them smaller than the domain's smallest object" in n for n in result.notes)
+    assert any(note in n for n in result.notes)
     assert recognize_scenes(batch, tabletop, model, reject=False).scene.labels[i] >= 0
     out_file = tmp_path / "r.jsonl"
     assert main(["recognize", str(model_path), "--scenes", str(flagged), "-o", str(out_file)]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith(small["id"]))
-    assert "smaller than any object of the domain" in line
+    assert printed in line
     obj = next(o for o in json.loads(out_file.read_text().splitlines()[1])["objects"] if o["id"] == small["id"])
-    assert obj["undersized"] is True and "unknown" in obj and "label" not in obj
+    assert obj[flag] is True and "unknown" in obj and "label" not in obj

@@ -91,6 +91,14 @@ class Segmentation:
         flags = self.scene.undersized
         return np.zeros(self.scene.n_nodes, bool) if flags is None else flags
 
+    @property
+    def off_support(self) -> NDArray[np.bool_]:
+        """Segments of a tabletop frame in which no table top was found (kept only with ``keep_small=True``: what
+        stands on the floor, segmented as objects), shape (n_segments,): the domain's objects stand on its support,
+        so they are unknown. The scene's own flags (``SceneBatch.off_support``)."""
+        flags = self.scene.off_support
+        return np.zeros(self.scene.n_nodes, bool) if flags is None else flags
+
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
         """The scene in the file format, with each patch's polygon added to its geometry, ``"truncated": true`` on
         segments cut by the image border and ``"undersized": true`` on those smaller than the domain's smallest
@@ -519,6 +527,23 @@ def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
     return fine, [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]
 
 
+class _NoSupport(CloudError):
+    """The tabletop mode found no table top in the frame."""
+
+
+def _off_support(prepared: PreparedCloud, params: SegmentationParams,
+                 rng: np.random.Generator) -> tuple[SegmentationParams, _Parts]:
+    """A tabletop frame without a table top, segmented as the objects mode would on the coarse grid the table was
+    searched on (the floor and walls as thin boxes, what stands on the floor clustered on distance alone): the
+    parameters used and the parts."""
+    voxel = params.support_voxel_size
+    objects = replace(params, mode="objects", voxel_size=voxel, ransac_distance=max(params.ransac_distance, 0.6 * voxel),
+                      cluster_eps=max(params.cluster_eps, 2.5 * voxel), color_threshold=0.0, split_concave=False)
+    points = prepared.cloud.points
+    return objects, _segment_objects(prepared.cloud, objects, rng, _plane_band(points, objects, prepared.sensor),
+                                     prepared.sensor)
+
+
 def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: np.random.Generator,
                       previous: Array | None = None) -> tuple[Cloud, _Parts, Supports, Array]:
     """Find the table top on the coarse cloud (or keep the ``previous`` frame's, when it still fits), re-sample
@@ -532,7 +557,7 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: 
         supports, _ = _supports(coarse.points, table_params, np.arange(len(coarse)), rng, min_height=0.3, min_area=0.1,
                                 max_planes=4)
         if not supports:
-            raise CloudError(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m "
+            raise _NoSupport(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m "
                              "above the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
         table = max(supports, key=lambda s: _polygon_area(s.polygon))
     # The full-resolution points stay in input coordinates (planes are carried over to them), and only the table's
@@ -626,15 +651,23 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     cloud = prepared.cloud
     points = cloud.points
     support, support_plane = Supports.none(1), None
+    used, off_support, notes = params, False, prepared.notes
     if params.mode == "patches":
         parts = _segment_patches(points, params, rng, _plane_band(points, params, prepared.sensor))
     elif params.mode == "objects":
         parts = _segment_objects(cloud, params, rng, _plane_band(points, params, prepared.sensor), prepared.sensor)
     else:
-        cloud, parts, support, support_plane = _segment_tabletop(prepared, params, rng, previous_support)
+        try:
+            cloud, parts, support, support_plane = _segment_tabletop(prepared, params, rng, previous_support)
+        except _NoSupport as exc:
+            if not keep_small:  # training data and the world model: the frame has nothing of the domain
+                raise
+            used, parts = _off_support(prepared, params, rng)
+            off_support = True
+            notes += (f"{str(exc).split(': ', 1)[1].split(';')[0]}: what stands on the floor is segmented as objects "
+                      "and flagged as not on the domain's support (recognition calls it unknown)",)
         points = cloud.points
     parts, small, noise, dropped_small = _resolvable(parts, params, prepared.sensor, keep_small=keep_small)
-    notes = prepared.notes
     if noise:
         notes += (f"dropped {noise} fragments smaller than three times the sensor's depth noise at their distance",)
     if dropped_small:
@@ -654,13 +687,14 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     values = {}
     for name, quantity in measured.items():
         fn = MEASUREMENTS.get(quantity)
-        values[name] = np.array([fn(cloud, idx, params) for idx in parts.index]) if fn else np.full(n, np.nan)
+        values[name] = np.array([fn(cloud, idx, used) for idx in parts.index]) if fn else np.full(n, np.nan)
     scene = SceneBatch.one_scene(scene_id=scene_id, primitives=prims, object_ids=[f"seg-{i}" for i in range(n)],
                                  measured=values, supports=support, class_names=tuple(class_names),
                                  metadata={"source": cloud.source, "segmentation": params.mode},
-                                 undersized=small if small.any() else None)
+                                 undersized=small if small.any() else None,
+                                 off_support=np.ones(n, bool) if off_support and n else None)
     return Segmentation(scene, cloud, segment_of, prepared.transform, notes, time.perf_counter() - started,
-                        tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, params),
+                        tuple(parts.polygon), _truncated(cloud.points, segment_of, n, prepared.edge, used),
                         prepared.reference, support_plane)
 
 

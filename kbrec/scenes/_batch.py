@@ -42,6 +42,10 @@ class SceneBatch:
     undersized : ndarray of bool, shape (n_nodes,) or None
         Objects a segmentation found smaller than the domain's smallest object (``"undersized": true`` in a scene
         file): recognition calls them unknown, as no class of the domain can be that small. None: none flagged.
+    off_support : ndarray of bool, shape (n_nodes,) or None
+        Objects a segmentation found in a frame where the domain's support (a table top) is not in view
+        (``"off_support": true``): the domain's objects stand on its support, so recognition calls them unknown.
+        None: none flagged.
     """
 
     scene_ids: NDArray[np.str_]
@@ -57,6 +61,7 @@ class SceneBatch:
     class_names: tuple[str, ...]
     metadata: tuple[dict[str, object], ...] = field(default=())
     undersized: NDArray[np.bool_] | None = None
+    off_support: NDArray[np.bool_] | None = None
 
     def __post_init__(self) -> None:
         """Every per-node array has one row per node and every per-scene one a row per scene: a batch built with
@@ -67,7 +72,8 @@ class SceneBatch:
         n, k = int(ptr[-1]), len(ptr) - 1
         per_node = {"object_ids": self.object_ids, "labels": self.labels, "track_ids": self.track_ids,
                     **{f"measured[{name!r}]": v for name, v in self.measured.items()},
-                    **({"undersized": self.undersized} if self.undersized is not None else {})}
+                    **({"undersized": self.undersized} if self.undersized is not None else {}),
+                    **({"off_support": self.off_support} if self.off_support is not None else {})}
         for name, value in per_node.items():
             if len(value) != n:
                 raise ValueError(f"SceneBatch: {name} has {len(value)} entries for {n} objects")
@@ -89,7 +95,8 @@ class SceneBatch:
                   measured: dict[str, NDArray[np.float64]] | None = None, confidence: NDArray[np.float64] | None = None,
                   track_ids: NDArray[np.str_] | None = None, supports: Supports | None = None,
                   edges: NDArray[np.int64] | None = None, metadata: dict[str, object] | None = None,
-                  undersized: NDArray[np.bool_] | None = None) -> SceneBatch:
+                  undersized: NDArray[np.bool_] | None = None,
+                  off_support: NDArray[np.bool_] | None = None) -> SceneBatch:
         """A batch of one scene of ``len(primitives)`` objects: unlabelled, untracked, ids ``o0, o1, ...`` and no
         support unless given (what a frame of detections or a segmentation is)."""
         n = len(primitives)
@@ -100,7 +107,8 @@ class SceneBatch:
                    track_ids=np.full(n, "", dtype=str) if track_ids is None else np.asarray(track_ids, dtype=str),
                    supports=Supports.none(1) if supports is None else supports, edges=edges,
                    class_names=tuple(class_names), metadata=() if metadata is None else (metadata,),
-                   undersized=None if undersized is None else np.asarray(undersized, dtype=bool))
+                   undersized=None if undersized is None else np.asarray(undersized, dtype=bool),
+                   off_support=None if off_support is None else np.asarray(off_support, dtype=bool))
 
     @property
     def n_scenes(self) -> int:
@@ -142,7 +150,8 @@ class SceneBatch:
                     confidence=None if b.confidence is None else b.confidence[lo:hi], track_ids=b.track_ids[lo:hi],
                     supports=Supports(b.supports.centre[s:s + 1], b.supports.polygon[s:s + 1]), edges=edges,
                     class_names=b.class_names, metadata=b.metadata[s:s + 1] if b.metadata else (),
-                    undersized=None if b.undersized is None else b.undersized[lo:hi]))
+                    undersized=None if b.undersized is None else b.undersized[lo:hi],
+                    off_support=None if b.off_support is None else b.off_support[lo:hi]))
             batches = parts
         if not batches:
             raise ValueError("no scenes to concatenate")
@@ -170,10 +179,12 @@ class SceneBatch:
                 return poly
             return np.concatenate([poly, np.repeat(poly[:, -1:], max_v - poly.shape[1], axis=1)], axis=1)
 
-        undersized = None
-        if any(b.undersized is not None for b in batches):
-            undersized = np.concatenate([np.zeros(b.n_nodes, bool) if b.undersized is None else b.undersized
-                                         for b in batches])
+        def flags(name: str) -> NDArray[np.bool_] | None:
+            if all(getattr(b, name) is None for b in batches):
+                return None
+            return np.concatenate([np.zeros(b.n_nodes, bool) if getattr(b, name) is None else getattr(b, name)
+                                   for b in batches])
+
         edges = None
         if all(b.edges is not None for b in batches):
             edges = np.concatenate([b.edges + off for b, off in zip(batches, offsets[:-1])]).astype(np.int64).reshape(-1, 2)
@@ -185,4 +196,4 @@ class SceneBatch:
             supports=Supports(np.concatenate([b.supports.centre for b in batches]),
                               np.concatenate([pad(b.supports.polygon) for b in batches])),
             edges=edges, class_names=classes, metadata=tuple(m for b in batches for m in (b.metadata or ({},) * b.n_scenes)),
-            undersized=undersized)
+            undersized=flags("undersized"), off_support=flags("off_support"))

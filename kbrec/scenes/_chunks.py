@@ -44,6 +44,7 @@ class _ChunkBuilder:
         self.confidence: list[list[float] | None] = []
         self.tracks: list[str] = []
         self.undersized: list[bool] = []
+        self.off_support: list[bool] = []
         self.edges: list[list[int]] = []
         self.any_edges_missing = False
         self.support_centre: list[list[float]] = []
@@ -91,7 +92,8 @@ class _ChunkBuilder:
                     continue
                 measured[name] = float(value)
             conf = _confidence(obj.get("confidence"), self.classes, f"{at}.confidence", problems)
-            rows.append((obj["id"], label, geometry, measured, conf, str(obj.get("track", "")), obj.get("undersized") is True))
+            rows.append((obj["id"], label, geometry, measured, conf, str(obj.get("track", "")), obj.get("undersized") is True,
+                         obj.get("off_support") is True))
         edges = []
         if "edges" in scene:
             for e, (a, b) in enumerate(scene["edges"]):
@@ -113,7 +115,7 @@ class _ChunkBuilder:
         offset = len(self.object_ids)
         self.scene_ids.append(scene["id"])
         self.sizes.append(len(rows))
-        for oid, label, (is_patch, c, ax, ext, area), measured, conf, track, small in rows:
+        for oid, label, (is_patch, c, ax, ext, area), measured, conf, track, small, off in rows:
             self.object_ids.append(oid)
             self.labels.append(label)
             self.kinds.append(is_patch)
@@ -125,6 +127,7 @@ class _ChunkBuilder:
             self.confidence.append(conf)
             self.tracks.append(track)
             self.undersized.append(small)
+            self.off_support.append(off)
         if "edges" in scene:
             self.edges += [[offset + a, offset + b] for a, b in edges]
         else:
@@ -161,7 +164,8 @@ class _ChunkBuilder:
             supports=Supports(np.array(self.support_centre, dtype=float).reshape(-1, 3), polygon),
             edges=None if self.any_edges_missing else np.array(self.edges, dtype=np.int64).reshape(-1, 2),
             class_names=tuple(self.classes), metadata=tuple(self.metadata),
-            undersized=np.array(self.undersized, dtype=bool) if any(self.undersized) else None)
+            undersized=np.array(self.undersized, dtype=bool) if any(self.undersized) else None,
+            off_support=np.array(self.off_support, dtype=bool) if any(self.off_support) else None)
         self.reset()
         return batch
 

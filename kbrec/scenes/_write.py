@@ -73,6 +73,8 @@ def scene_dicts(batch: SceneBatch) -> Iterator[dict[str, Any]]:
                 obj["track"] = str(batch.track_ids[i])
             if batch.undersized is not None and batch.undersized[i]:
                 obj["undersized"] = True
+            if batch.off_support is not None and batch.off_support[i]:
+                obj["off_support"] = True
             objects.append(obj)
         scene: dict[str, Any] = {"id": str(batch.scene_ids[s]), "objects": objects}
         if batch.edges is not None:

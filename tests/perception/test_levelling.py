@@ -35,6 +35,36 @@ def _looking_down(tabletop, seed: int = 3, *, floor: bool = False):
     return frame, Cloud(cam.to_camera(frame.cloud.points), frame.cloud.colors, frame.cloud.truth, "down.ply"), float(c[2])
 
 
+def test_a_tabletop_frame_without_a_table_keeps_what_stands_on_the_floor_flagged_off_support(tabletop) -> None:
+    """No table top in view: for training data and the world model nothing of the domain is there (the error says
+    why); for recognition (``keep_small``) what stands on the floor is segmented as objects and flagged, so that it
+    is reported unknown instead of the frame being refused."""
+    from kbrec.geometry import Primitives, Supports
+    from kbrec.perception import CloudError
+    from kbrec.scenes import SceneBatch
+
+    names = tabletop.class_names
+    items = [("Vase", (0.0, 0.0, 0.15), (0.15, 0.15, 0.3)), ("Bowl", (0.45, 0.1, 0.06), (0.25, 0.25, 0.12))]
+    batch = SceneBatch.one_scene(scene_id="floor", class_names=names, supports=Supports.none(1),
+                                 primitives=Primitives.boxes(np.array([c for _, c, _ in items]),
+                                                             np.array([e for _, _, e in items])),
+                                 labels=np.array([names.index(k) for k, _, _ in items]))
+    cam = Camera(position=(0.2, -1.0, 0.9), target=(0.2, 0.0, 0.1))
+    frame = render_scene(batch, tabletop, cam, random_state=0, floor=True)
+    cloud = Cloud(cam.to_camera(frame.cloud.points), frame.cloud.colors, frame.cloud.truth, "floor.ply")
+    params = default_params(tabletop, up=(0.0, -1.0, 0.0))
+    with pytest.raises(CloudError, match="no table top found"):
+        segment(cloud, params)
+    seg = segment(cloud, params, keep_small=True)
+    assert seg.off_support.all() and not seg.scene.supports.present[0]
+    assert any("flagged as not on the domain's support" in n for n in seg.notes)
+    p = seg.scene.primitives
+    standing = p.extents[:, 0] < 1.0  # besides the floor (the coarse pass keeps no ground truth to match)
+    assert standing.sum() == 2  # the vase and the bowl, each its own segment
+    np.testing.assert_allclose(np.sort(p.centroid[standing, 2] + p.extents[standing, 2] / 2), [0.12, 0.3], atol=0.02)
+    assert [o.get("off_support") for o in next(seg.scene_dicts())["objects"]] == [True] * seg.n_segments
+
+
 def test_a_table_seen_from_above_without_a_floor_is_levelled_on_the_table(tabletop) -> None:
     frame, cloud, table_height = _looking_down(tabletop)
     assert frame.cloud.points[:, 2].min() > 0.5  # no floor in the image
@@ -178,6 +208,44 @@ def test_real_floor_frames_give_the_floor_and_their_objects(name, objects, home)
     assert floor.sum() == 1
     in_view = ~floor & ~seg.truncated
     assert abs(int(in_view.sum()) - objects) <= 1
+
+
+@pytest.fixture(scope="module")
+def shipped_crfs():
+    """A CRF per shipped domain, trained on 300 of its synthetic scenes."""
+    from kbrec import load_domain
+    from kbrec.features import FeatureExtractor
+    from kbrec.recognizers import CRFRecognizer
+    from kbrec.synth import generate_scenes
+
+    out = {}
+    for name in ("office", "home", "tabletop"):
+        domain = load_domain(name)
+        train = FeatureExtractor(domain).transform(generate_scenes(domain, 300, random_state=0))
+        out[name] = (domain, CRFRecognizer(random_state=0).fit(train))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, objects", [("milk_cartoon_all_small_clorox.pcd", 3), ("laptop_box_floor.pcd", 2)])
+@pytest.mark.parametrize("domain_name", ["office", "home", "tabletop"])
+def test_real_floor_frames_objects_are_unknown_to_every_shipped_domain(name, objects, domain_name, shipped_crfs) -> None:
+    """The household objects on the carpet, and the laptop and the box: the floor and the objects (within one), and
+    every object unknown: smaller than any office object, unlike every home class, and, with no table top in view,
+    not on the tabletop domain's support."""
+    from kbrec._pipeline import recognize_cloud
+
+    domain, crf = shipped_crfs[domain_name]
+    result = recognize_cloud(read_cloud(_frame(name)), domain, crf, params=default_params(domain, up=(0.0, -1.0, 0.0)))
+    seg = result.segmentation
+    p = seg.scene.primitives
+    floor = (p.extents[:, 2] < 0.15) & (p.extents[:, 0] > 1.0) & (np.abs(p.centroid[:, 2]) < 0.05)
+    assert floor.any()  # (the office's planar patches cut the carpet of the laptop's frame in two)
+    in_view = ~floor & ~seg.truncated
+    assert abs(int(in_view.sum()) - objects) <= 1
+    assert (result.scene.labels[in_view] == -1).all()
+    if domain_name == "tabletop":
+        assert seg.off_support.all() and (result.scene.labels == -1).all()
 
 
 @pytest.mark.slow
