@@ -192,8 +192,8 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
     # voxel in two directions. Others (a corner's few points, a sliver along an edge) take part in no link and
     # join the part of the nearest point of a patch that has one.
     surface = (count >= 4) & (np.sqrt(12.0 * np.maximum(spread[:, 1], 0.0)) >= voxel)
-    links = _grid_links(cells)
-    links = links[surface[links].all(axis=1)]
+    touching = _grid_links(cells)
+    links = touching[surface[touching].all(axis=1)]
     if not len(links):
         return labels
     kept = links[_convex_links(centroid, normal, links, tolerance)]
@@ -208,9 +208,10 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
         part[~on_surface] = part[on_surface][nearest]
     if len(np.unique(part)) == 1:
         return labels
+    part_of_patch[patch_of] = part  # the patches without a normal: the part their points joined
     parts = _Union(n_parts)
-    _merge_small(points, part, part_of_patch[links], parts, n_parts, smallest, min_points)
-    _merge_insignificant(points, part, part_of_patch[links], parts, sensor, 2 * patch, tolerance, min_points)
+    _merge_small(points, part, part_of_patch[touching], parts, n_parts, smallest, min_points)
+    _merge_insignificant(points, part, part_of_patch[touching], parts, sensor, 2 * patch, tolerance, min_points)
     roots = np.array([parts.find(i) for i in range(n_parts)])
     _, labels = np.unique(roots[part], return_inverse=True)
     return labels.ravel().astype(np.int64)
@@ -245,7 +246,8 @@ def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.i
 def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: _Union,
                          sensor: Array, reach: float, tolerance: float, min_points: int) -> None:
     """Test each cut between two touching parts on the planes fitted to their points within ``reach`` of each other;
-    merge the two where the planes are not concave by more than ``tolerance`` and three standard errors."""
+    merge the two where the planes are not concave by more than ``tolerance`` and three standard errors. Each cut
+    between the parts the small-part merge left is tested once, on those parts' own points."""
     n_parts = len(parts.parent)
     roots = np.array([parts.find(i) for i in range(n_parts)])
     a, b = roots[part_links[:, 0]], roots[part_links[:, 1]]

@@ -732,7 +732,9 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     keep_small : bool, default=False
         Keep parts that the sensor resolves but that are smaller than the domain's smallest object
         (``params.min_size``), flagged in ``Segmentation.undersized``, instead of dropping them: what recognition
-        reports as unknown. Fragments below the sensor's noise are dropped either way.
+        reports as unknown. Fragments below the sensor's noise are dropped either way. In the tabletop mode, a frame
+        with no table top in view then gives what stands on the floor, flagged in ``Segmentation.off_support``,
+        instead of raising.
     previous_support : ndarray of shape (4,), optional
         Tabletop mode, a frame of a sequence (a robot's camera with its pose from tf, or frames each levelled on
         the floor, which keep a table at its height): the previous frame's ``Segmentation.support_plane``. When the plane still fits this frame's points (refitted
@@ -744,7 +746,7 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     Raises
     ------
     CloudError
-        See :func:`prepare`; also when the tabletop mode finds no table.
+        See :func:`prepare`; also when the tabletop mode finds no table (without ``keep_small``).
     ValueError
         ``previous_support`` is not four finite numbers.
     """
