@@ -79,8 +79,9 @@ def timing(repeats: int) -> None:
         batch = SceneGenerator(domain, random_state=1).sample(3)
         frame = render_scene(batch, domain, scene=0, random_state=0)
         p = default_params(domain)
-        sensor = Cloud(frame.cloud.points, frame.cloud.colors)  # without the ground truth a sensor would not give
-        t = median_seconds(lambda: segment(sensor, p, transform=np.eye(4)), repeats)
+        seen, pose = frame.sensor_view()
+        sensor = Cloud(seen.points, seen.colors)  # without the ground truth a sensor would not give
+        t = median_seconds(lambda: segment(sensor, p, transform=pose), repeats)
         print(f"   {name} frame of {len(frame.cloud)} points ({p.mode} mode): {t:.3f} s")
 
 
@@ -97,8 +98,7 @@ def quality(n_frames: int) -> None:
             cloud = frame.organised() if organised else frame.cloud  # organised: a point per pixel, NaN holes
             transform = None  # the tabletop mode levels the frame itself; the rooms come as a posed sensor gives them
             if name != "tabletop":
-                cloud = Cloud(frame.camera.to_camera(cloud.points), cloud.colors, cloud.truth, cloud.source)
-                transform = np.linalg.inv(frame.camera.extrinsics())
+                cloud, transform = frame.sensor_view()
             start = time.perf_counter()
             seg = segment(cloud, params, transform=transform, keep_small=True)
             seconds.append(time.perf_counter() - start)

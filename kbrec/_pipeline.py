@@ -181,7 +181,8 @@ def recognize_cloud(cloud: Cloud, domain: DomainModel, model: Recognizer, *, loc
     reject : bool, default=True
         Objects that fit no class are ``unknown`` (see :func:`recognize_scenes`); so are the segments smaller than
         the domain's smallest object that the sensor still resolves (``Segmentation.undersized``, carried in the
-        scene as ``SceneBatch.undersized``), which without ``reject`` get their best class like the others.
+        scene as ``SceneBatch.undersized``) and those of a tabletop frame with no table top in view
+        (``Segmentation.off_support``), which without ``reject`` get their best class like the others.
     """
     params = default_params(domain) if params is None else params
     seg = segment(cloud, params, transform=transform, measured=domain.measured_quantities, scene_id=scene_id,

@@ -262,7 +262,8 @@ def _rooms(domain: DomainModel, folder: Path, *, reasoner: str, stops: int, quic
         # objects lie anywhere, walls included: from a fixed side the camera often sees one wall's back
         with warnings.catch_warnings(record=True) as caught:  # said in the room's line instead
             warnings.simplefilter("always", ConvergenceWarning)
-            recognition = recognize_cloud(frame.cloud, domain, model, transform=np.eye(4))  # in the world frame
+            seen, pose = frame.sensor_view()  # the camera's frame and its pose, as the robot's sensor gives them
+            recognition = recognize_cloud(seen, domain, model, transform=pose)
         unconverged = any(issubclass(w.category, ConvergenceWarning) for w in caught)
         quality = match_truth(recognition.segmentation, frame.visible_points)
         labels = label_segments(recognition.segmentation, quality, batch, k).labels

@@ -9,7 +9,8 @@ the Locally Convex Connected Patches method of Stein, Schoeler, Papon and Wörg�
 local convexity", CVPR 2014), on a voxel grid of patches instead of their supervoxels:
 
 1. The cluster's points are grouped into cubic patches of side ``L``, each with a centroid and a normal (the
-   principal axis of least spread, turned towards the sensor). ``L`` is the smallest patch whose normal the sensor's
+   principal axis of least spread, turned towards the sensor); a patch that is no piece of surface (too few
+   points, a sliver) has no normal and joins the part of its nearest points. ``L`` is the smallest patch whose normal the sensor's
    depth noise cannot tilt past the tolerance: two neighbouring patches' normals differ by noise alone by less than
    the tolerance at three standard deviations (see :func:`patch_size`), and never smaller than the cluster
    distance, so that every patch touches its neighbours.
@@ -19,8 +20,9 @@ local convexity", CVPR 2014), on a voxel grid of patches instead of their superv
    edge: the direction between the centroids nearly along the edge n_i x n_j, with the paper's sigmoid bound of
    60 degrees at 25 degrees and slope 0.25).
 3. The joined patches' connected components are the parts. A part smaller than the domain's smallest object (or
-   than two patches, or ``min_points``) is no object: it is merged into the neighbouring part it shares the most
-   patch links with (the paper merges small segments the same way).
+   than two patches, or ``min_points``), or narrower than a patch (a strip of patches along a crease, a chair's
+   leg), is no object: it is merged into the neighbouring part it shares the most patch links with (the paper
+   merges small segments the same way).
 4. Each remaining cut is tested once more on more points than two patches hold: a plane is fitted to each side's
    points within two patches of the other side, and the cut is kept only where these planes are concave to each
    other by more than the tolerance and by more than three standard errors of the angle between them. A crease
@@ -47,13 +49,20 @@ _SIGMAS = 3.0  # standard deviations: the noise a patch normal may carry, and a 
 
 
 def patch_size(noise_sigma: float, voxel_size: float, tolerance: float, cluster_eps: float) -> float:
-    """Side (metres) of the patches whose normals the depth noise ``noise_sigma`` cannot tilt past ``tolerance``.
+    """Side (metres) of the patches whose normals the depth noise ``noise_sigma`` (metres) cannot tilt past
+    ``tolerance`` (degrees).
 
     A patch of side L on a grid of ``voxel_size`` holds about (L / v)² points spread over L / sqrt(12) along each
     of its axes, so its normal's standard error is about sigma sqrt(12) v / L²; the angle between two neighbouring
     patches' normals carries sqrt(2) times that. At three standard errors within the tolerance (radians):
     L² = 3 sqrt(2) sqrt(12) sigma v / tolerance. Never smaller than the cluster distance (neighbouring patches
-    touch) or two voxels (a patch holds points to fit a plane to)."""
+    touch) or two voxels (a patch holds points to fit a plane to).
+
+    Returns
+    -------
+    float
+        The patch side in metres: about 5.6 cm at 1 m from a Kinect on a 2 cm grid, 21 cm at 4 m.
+    """
     side = np.sqrt(_SIGMAS * np.sqrt(24.0) * noise_sigma * voxel_size / np.radians(tolerance))
     return float(max(side, cluster_eps, 2 * voxel_size))
 
@@ -116,13 +125,13 @@ def _convex_links(centroid: Array, normal: Array, links: NDArray[np.intp], toler
     return convex & ~singular
 
 
-def _extent(points: Array) -> float:
-    """Largest extent of points along their principal axes."""
+def _extents(points: Array) -> Array:
+    """Extents of points along their principal axes, largest first."""
     if len(points) < 2:
-        return 0.0
+        return np.zeros(3)
     centred = points - points.mean(axis=0)
     _, _, vt = np.linalg.svd(centred, full_matrices=False)
-    return float(np.ptp(centred @ vt.T, axis=0).max())
+    return np.sort(np.ptp(centred @ vt.T, axis=0))[::-1]
 
 
 def _plane(points: Array, towards: Array) -> tuple[Array, Array, float]:
@@ -169,9 +178,15 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
     tolerance : float
         Degrees: links whose normals differ by less are flat, and a cut's planes must be concave by more.
     min_size : float
-        A part's least largest extent (metres, the domain's smallest object); smaller parts are merged.
+        A part's least largest extent (metres, the domain's smallest object; at least two patches): smaller parts
+        are merged.
     min_points : int
         A part's least number of points.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Each point's part, numbered from 0; all 0 when the cluster is one part (or too small to hold two).
     """
     n = len(points)
     labels = np.zeros(n, np.int64)
@@ -189,8 +204,8 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
     towards = np.broadcast_to(sensor, (m, 3))
     centroid, normal, count, spread = _patch_normals(points, patch_of, m, towards)
     # A patch has a normal when it is a piece of surface: more points than a plane needs, spread over more than a
-    # voxel in two directions. Others (a corner's few points, a sliver along an edge) take part in no link and
-    # join the part of the nearest point of a patch that has one.
+    # voxel in two directions. Others (a corner's few points, a sliver along an edge) take part in no link and join
+    # the part of their nearest point of a patch that has one.
     surface = (count >= 4) & (np.sqrt(12.0 * np.maximum(spread[:, 1], 0.0)) >= voxel)
     touching = _grid_links(cells)
     links = touching[surface[touching].all(axis=1)]
@@ -210,7 +225,7 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
         return labels
     part_of_patch[patch_of] = part  # the patches without a normal: the part their points joined
     parts = _Union(n_parts)
-    _merge_small(points, part, part_of_patch[touching], parts, n_parts, smallest, min_points)
+    _merge_small(points, part, part_of_patch[touching], parts, n_parts, smallest, patch, min_points)
     _merge_insignificant(points, part, part_of_patch[touching], parts, sensor, 2 * patch, tolerance, min_points)
     roots = np.array([parts.find(i) for i in range(n_parts)])
     _, labels = np.unique(roots[part], return_inverse=True)
@@ -218,9 +233,10 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
 
 
 def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: _Union, n_parts: int,
-                 min_size: float, min_points: int) -> None:
-    """Merge parts smaller than ``min_size`` or ``min_points``, smallest first, into the neighbouring part they
-    share the most patch links with."""
+                 min_size: float, min_width: float, min_points: int) -> None:
+    """Merge parts smaller than ``min_size`` (largest extent), narrower than ``min_width`` (second extent: a strip
+    along a crease, a leg) or of fewer than ``min_points``, smallest first, into the neighbouring part they share
+    the most patch links with."""
     between = part_links[part_links[:, 0] != part_links[:, 1]]
     alone: set[int] = set()  # small parts that touch no other part: left as they are
     for _ in range(n_parts):
@@ -229,8 +245,12 @@ def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.i
         ids, sizes = np.unique(member, return_counts=True)
         if len(ids) == 1:
             return
-        small = [(size, r) for r, size in zip(ids, sizes)
-                 if r not in alone and (size < min_points or _extent(points[member == r]) < min_size)]
+        small = []
+        for r, size in zip(ids, sizes):
+            if r not in alone:
+                extent = _extents(points[member == r])
+                if size < min_points or extent[0] < min_size or extent[1] < min_width:
+                    small.append((size, r))
         if not small:
             return
         _, r = min(small)
@@ -246,8 +266,10 @@ def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.i
 def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: _Union,
                          sensor: Array, reach: float, tolerance: float, min_points: int) -> None:
     """Test each cut between two touching parts on the planes fitted to their points within ``reach`` of each other;
-    merge the two where the planes are not concave by more than ``tolerance`` and three standard errors. Each cut
-    between the parts the small-part merge left is tested once, on those parts' own points."""
+    merge the two where the planes are not concave by more than ``tolerance`` and three standard errors, or where
+    either side has fewer than ``min_points`` points near the other. Each cut between the parts the small-part merge
+    left is tested once, on those parts' own points; merges are transitive, so a significant cut between A and B
+    is lost when A-C and C-B are both merged."""
     n_parts = len(parts.parent)
     roots = np.array([parts.find(i) for i in range(n_parts)])
     a, b = roots[part_links[:, 0]], roots[part_links[:, 1]]
@@ -259,7 +281,7 @@ def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDAr
         side_i, side_j = points[member == i], points[member == j]
         near_i = side_i[np.isfinite(cKDTree(side_j).query(side_i, distance_upper_bound=reach)[0])]
         near_j = side_j[np.isfinite(cKDTree(side_i).query(side_j, distance_upper_bound=reach)[0])]
-        if len(near_i) < min_points or len(near_j) < min_points:
+        if len(near_i) < max(min_points, 3) or len(near_j) < max(min_points, 3):  # a plane needs three
             parts.join(i, j)
             continue
         ci, ni, ei = _plane(near_i, sensor)

@@ -243,8 +243,9 @@ def rendered_objects(domain: DomainModel, n_scenes: int, *, views: int = 2, para
         for v in range(views):
             camera = scene_camera(batch, s, azimuth=start + 2 * np.pi * v / views)
             frame = render_scene(batch, domain, camera, scene=s, random_state=rng)
+            seen, pose = frame.sensor_view()
             try:
-                seg = segment(frame.cloud, params, transform=np.eye(4), random_state=rng)
+                seg = segment(seen, params, transform=pose, random_state=rng)
             except CloudError:
                 failed += 1
                 continue

@@ -78,7 +78,7 @@ class SegmentationParams:
         surroundings are then re-sampled at ``voxel_size``.
     split_concave : bool, default=False
         ``objects`` mode: split each cluster into its convex parts where they meet at a significant concave crease
-        (two objects closer than ``cluster_eps``, see :mod:`kbrec.perception._convexity`); also splits single
+        (two objects closer than ``cluster_eps``; the method: README, "Touching objects"); also splits single
         objects made of concave parts (a chair's seat and back), so a domain states it (``kbrec:splitConcaveParts``).
         Needs the sensor's position (a cloud in the sensor's frame, levelled or with its transform): a cloud declared
         levelled already (``level="none"``) is not split.
@@ -141,7 +141,8 @@ class SegmentationParams:
             raise ValueError(f"The 'outlier_neighbours' segmentation parameter must be an integer >= 0. Got {self.outlier_neighbours!r}.")
         if not isinstance(self.split_concave, (bool, np.bool_)):
             raise ValueError(f"The 'split_concave' segmentation parameter must be True or False. Got {self.split_concave!r}.")
-        if not (isinstance(self.concave_tolerance, (int, float)) and 0 < self.concave_tolerance < 90):
+        if not (isinstance(self.concave_tolerance, (int, float)) and not isinstance(self.concave_tolerance, bool)
+                and 0 < self.concave_tolerance < 90):
             raise ValueError(f"The 'concave_tolerance' segmentation parameter must be in (0, 90) degrees. "
                              f"Got {self.concave_tolerance!r}.")
         up = np.asarray(self.up, float)

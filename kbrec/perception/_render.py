@@ -148,6 +148,15 @@ class RenderedFrame:
     visible_points: NDArray[np.int64]
     pixel: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
 
+    def sensor_view(self) -> tuple[Cloud, Array]:
+        """The frame as a posed sensor gives it: the points in the camera's frame (x right, y down, z forward; with
+        the ground truth) and the camera-to-world transform to pass to :func:`segment`, which then knows where the
+        sensor was (its depth noise and, for ``split_concave``, which side of a surface faces it). World points
+        with an identity transform would put the sensor at the world's origin."""
+        cloud = self.cloud
+        return (Cloud(self.camera.to_camera(cloud.points), cloud.colors, cloud.truth, cloud.source),
+                np.linalg.inv(self.camera.extrinsics()))
+
     def organised(self) -> Cloud:
         """The frame as a depth camera delivers it: one point per pixel, row by row, NaN (colour 0, truth -1) where
         the ray hit nothing; in the world frame like ``cloud``."""

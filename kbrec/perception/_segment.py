@@ -101,8 +101,8 @@ class Segmentation:
 
     def scene_dicts(self) -> Iterator[dict[str, Any]]:
         """The scene in the file format, with each patch's polygon added to its geometry, ``"truncated": true`` on
-        segments cut by the image border and ``"undersized": true`` on those smaller than the domain's smallest
-        object."""
+        segments cut by the image border, ``"undersized": true`` on those smaller than the domain's smallest
+        object and ``"off_support": true`` on those of a tabletop frame with no table top in view."""
         for scene in scene_dicts(self.scene):
             for i, obj in enumerate(scene["objects"]):
                 self.annotate(i, obj)
@@ -373,9 +373,12 @@ def _supports(points: Array, params: SegmentationParams, pool: NDArray[np.intp],
 
     With ``voxel`` (the points are on that voxel grid), a plane whose inliers stand in a column of voxels as deep as
     the plane band holds is no surface but a horizontal slice through vertical ones (the sides of a cabinet, the
-    panels of a shelf, which RANSAC's band also fits and whose outline can enclose enough area): a horizontal
-    surface stands one voxel deep in each column it covers, a slice of vertical surfaces ``2 ransac_distance /
-    voxel`` deep; a plane is kept when its inliers' mean depth is nearer the first."""
+    panels of a shelf, which RANSAC's band also fits and whose outline can enclose enough area): ideally a
+    horizontal surface stands one voxel deep in each column it covers and a slice of vertical surfaces
+    ``2 ransac_distance / voxel`` deep; a plane is kept when its inliers' mean depth is nearer the first. In
+    practice a surface stands 1.5-2.5 voxels deep (the grid is laid in the sensor's frame, tilted to the world's,
+    and a top's rim adds a few), and a slice through a few vertical surfaces can be as shallow, so this takes out
+    most slices, not all (README, "Touching objects")."""
     high = points[pool, 2] >= min_height - params.ransac_distance
     planes, rest = _extract_planes(points, params, pool[high], max_planes=max_planes, rng=rng, min_normal_z=_HORIZONTAL)
     supports, back = [], [rest, pool[~high]]
@@ -476,7 +479,10 @@ def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.G
 
 
 def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Generator, band: Array,
-                     sensor: Array | None = None) -> _Parts:
+                     sensor: Array | None = None, *, on_voxel_grid: bool = True) -> _Parts:
+    """Structure planes as thin boxes, then the rest clustered, apart from what stands on the supports found, and
+    split at concave creases with ``params.split_concave``. ``on_voxel_grid``: the points lie on the grid of
+    ``params.voxel_size`` (what tells a support from a slice through vertical surfaces, see :func:`_supports`)."""
     points = cloud.points
     parts = _Parts.empty()
     planes, rest = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng, band=band)
@@ -490,7 +496,7 @@ def _segment_objects(cloud: Cloud, params: SegmentationParams, rng: np.random.Ge
     pool = np.concatenate(keep_back)
     split = params.split_concave and sensor is not None  # which side of a surface faces the sensor tells a crease's kind
     supports, _ = _supports(points, params, pool, rng, min_height=0.15, min_area=0.04, max_planes=6,
-                            voxel=params.voxel_size)
+                            voxel=params.voxel_size if on_voxel_grid else None)
     on = np.zeros(len(pool), bool)
     for s in supports:
         on |= _on_support(points, pool, s, params, reach=0.6)
@@ -508,8 +514,8 @@ def _convex_pieces(points: Array, cluster: NDArray[np.intp], params: Segmentatio
     p = points[cluster]
     sigma = float(depth_sigma(np.median(np.linalg.norm(p - sensor, axis=1)), params.depth_noise))
     side = patch_size(sigma, params.voxel_size, params.concave_tolerance, params.cluster_eps)
-    labels = convex_parts(p, sensor, patch=side, voxel=params.voxel_size, tolerance=params.concave_tolerance, min_size=params.min_size,
-                          min_points=params.min_points)
+    labels = convex_parts(p, sensor, patch=side, voxel=params.voxel_size, tolerance=params.concave_tolerance,
+                          min_size=params.min_size, min_points=params.min_points)
     order = np.argsort(labels, kind="stable")
     return np.split(cluster[order], np.cumsum(np.bincount(labels))[:-1])
 
@@ -531,17 +537,21 @@ class _NoSupport(CloudError):
     """The tabletop mode found no table top in the frame."""
 
 
+_NO_TABLE = "no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m above the floor)"
+
+
 def _off_support(prepared: PreparedCloud, params: SegmentationParams,
                  rng: np.random.Generator) -> tuple[SegmentationParams, _Parts]:
-    """A tabletop frame without a table top, segmented as the objects mode would on the coarse grid the table was
+    """A tabletop frame without a table top, segmented as the objects mode would on the coarse cloud the table was
     searched on (the floor and walls as thin boxes, what stands on the floor clustered on distance alone): the
-    parameters used and the parts."""
+    parameters used and the parts. The coarse cloud is a pixel sample of an organised cloud, and its band is
+    narrower than two of its cells, so the slice test of :func:`_supports` does not apply."""
     voxel = params.support_voxel_size
     objects = replace(params, mode="objects", voxel_size=voxel, ransac_distance=max(params.ransac_distance, 0.6 * voxel),
                       cluster_eps=max(params.cluster_eps, 2.5 * voxel), color_threshold=0.0, split_concave=False)
     points = prepared.cloud.points
     return objects, _segment_objects(prepared.cloud, objects, rng, _plane_band(points, objects, prepared.sensor),
-                                     prepared.sensor)
+                                     prepared.sensor, on_voxel_grid=False)
 
 
 def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: np.random.Generator,
@@ -557,8 +567,8 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: 
         supports, _ = _supports(coarse.points, table_params, np.arange(len(coarse)), rng, min_height=0.3, min_area=0.1,
                                 max_planes=4)
         if not supports:
-            raise _NoSupport(f"{coarse.source}: no table top found (a horizontal plane of at least 0.1 m² at least 0.3 m "
-                             "above the floor); is the table in view, and the cloud levelled (z up, floor at z = 0)?")
+            raise _NoSupport(f"{coarse.source}: {_NO_TABLE}; is the table in view, and the cloud levelled (z up, floor "
+                             "at z = 0)?")
         table = max(supports, key=lambda s: _polygon_area(s.polygon))
     # The full-resolution points stay in input coordinates (planes are carried over to them), and only the table's
     # surroundings are levelled; rows are gathered by np.take (fancy indexing is 3x slower on a frame).
@@ -659,13 +669,13 @@ def segment_prepared(prepared: PreparedCloud, params: SegmentationParams, *, mea
     else:
         try:
             cloud, parts, support, support_plane = _segment_tabletop(prepared, params, rng, previous_support)
-        except _NoSupport as exc:
+        except _NoSupport:
             if not keep_small:  # training data and the world model: the frame has nothing of the domain
                 raise
             used, parts = _off_support(prepared, params, rng)
             off_support = True
-            notes += (f"{str(exc).split(': ', 1)[1].split(';')[0]}: what stands on the floor is segmented as objects "
-                      "and flagged as not on the domain's support (recognition calls it unknown)",)
+            notes += (f"{_NO_TABLE}: what stands on the floor is segmented as objects and flagged as not on the "
+                      "domain's support (recognition calls it unknown)",)
         points = cloud.points
     parts, small, noise, dropped_small = _resolvable(parts, params, prepared.sensor, keep_small=keep_small)
     if noise:

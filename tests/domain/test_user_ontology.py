@@ -146,7 +146,7 @@ def test_the_segmentation_scale_is_the_ontologys(tmp_path: Path) -> None:
 def test_a_domain_turns_on_splitting_at_concave_creases(tmp_path: Path) -> None:
     """kbrec:splitConcaveParts true on the kbrec:Domain turns on the objects mode's split_concave; absent, it is off;
     a value that is not a boolean is a clear error, from the domain model and from validation."""
-    from kbrec import validate
+    from kbrec import OntologyLoadError, validate
     from kbrec.perception import default_params
 
     path = write_kitchen(tmp_path)
@@ -158,7 +158,7 @@ def test_a_domain_turns_on_splitting_at_concave_creases(tmp_path: Path) -> None:
     assert not default_params(load_domain(path), mode="tabletop").split_concave  # only the objects mode splits
     g.set((KITCHEN.domain, KBREC.splitConcaveParts, Literal("often")))
     g.serialize(path, format="xml")
-    with pytest.raises(Exception, match="kbrec:splitConcaveParts must be true or false"):
+    with pytest.raises(OntologyLoadError, match="kbrec:splitConcaveParts must be true or false"):
         load_domain(path)
     report = validate(path, reasoner="none")
     assert not report.conforms and "kbrec:splitConcaveParts must be one boolean" in report.format()

@@ -138,3 +138,66 @@ def test_real_laptop_beside_a_box_are_two_objects_unknown_to_the_home_crf(home) 
     crf = CRFRecognizer(random_state=0).fit(FeatureExtractor(home).transform(generate_scenes(home, 300, random_state=0)))
     result = recognize_cloud(cloud, home, crf, params=params)
     assert (result.scene.labels[in_view] == -1).all()
+
+
+# ---------------------------------------------------------------- convex_parts on point sets built here
+VOXEL = 0.02
+ABOVE = np.array([0.0, 0.2, 1.0])  # the sensor, 1 m above the surfaces
+
+
+def _valley(angle: float, *, shift: float = 0.0, noise: float = 0.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Two planes on a 2 cm grid meeting along the y axis in a valley of ``angle`` degrees (each rising away from it
+    by half), seen from above: points and which plane each is on. ``shift`` moves the crease against the grid."""
+    half = np.radians(angle / 2)
+    u, w = np.meshgrid(np.arange(0.0, 0.3, VOXEL), np.arange(0.0, 0.4, VOXEL), indexing="ij")
+    u, w = u.ravel(), w.ravel()
+    left = np.stack([-u * np.cos(half), w, u * np.sin(half)], axis=1)
+    right = np.stack([u * np.cos(half), w, u * np.sin(half)], axis=1)[u > 0]
+    points = np.concatenate([left, right])
+    points[:, 0] += shift
+    points[:, 2] += np.random.default_rng(seed).normal(0.0, noise, len(points)) if noise else 0.0
+    return points, np.r_[np.zeros(len(left)), np.ones(len(right))]
+
+
+def _parts(points: np.ndarray, patch: float = 0.05) -> np.ndarray:
+    from kbrec.perception._convexity import convex_parts
+
+    return convex_parts(points, ABOVE, patch=patch, voxel=VOXEL, tolerance=10.0, min_size=0.1, min_points=20)
+
+
+@pytest.mark.parametrize("angle", [30, 40, 60, 90])
+@pytest.mark.parametrize("shift", [0.0, 0.013, 0.027, 0.04])
+def test_a_valley_is_cut_along_its_crease_wherever_the_grid_falls(angle, shift) -> None:
+    """Two parts, each holding its own plane: the patches straddling the crease, whose normals lie between the two
+    planes', make a strip along it, which is narrower than a patch and merged into one side."""
+    points, side = _valley(angle, shift=shift)
+    labels = _parts(points)
+    assert labels.max() == 1
+    away = np.abs(points[:, 0] - shift) > 0.05  # more than a patch from the crease
+    assert len(np.unique(labels[away] * 2 + side[away])) == 2  # each part all of one plane there
+
+
+def test_a_valley_shallower_than_the_tolerance_is_one_surface() -> None:
+    for shift in (0.0, 0.013, 0.027):
+        assert _parts(_valley(5, shift=shift)[0]).max() == 0
+
+
+def test_a_noisy_surface_cut_by_its_noise_is_mended_by_the_planes_on_both_sides_of_each_cut() -> None:
+    """Patches too small for the depth noise (1 cm on a flat surface, 4 cm patches) give many concave links; the
+    cuts between the parts they leave are not significant once planes are fitted on both sides of each: one part."""
+    points, _ = _valley(0, noise=0.01)
+    assert _parts(points, patch=0.04).max() == 0
+
+
+def test_surfaces_meeting_only_along_the_line_between_them_are_a_singular_connection() -> None:
+    """The paper's sanity criterion: a connection that looks convex but whose centroids lie nearly along the edge in
+    which the two planes would meet (surfaces touching in a point, not along an edge) is not one surface."""
+    from kbrec.perception._convexity import _convex_links
+
+    normals = np.array([[0.0, 0.34, 0.94], [0.0, -0.34, 0.94]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    links = np.array([[0, 1]])
+    along_edge = np.array([[0.0, 0.0, 0.0], [-0.05, -0.0025, 0.0]])  # (n_i - n_j) . d > 0, d nearly along x
+    across = np.array([[0.0, 0.0, 0.0], [0.0, -0.05, -0.01]])  # a ridge: convex, d across the edge
+    assert not _convex_links(along_edge, normals, links, 10.0)[0]
+    assert _convex_links(across, normals, links, 10.0)[0]
