@@ -259,6 +259,17 @@ def _plane_parts(points: Array, idx: NDArray[np.intp], n: Array, d: float,
     return [_Plane(n, d, idx[comp == c]) for c in big[np.argsort(-sizes[big])]], np.isin(comp, big)
 
 
+def _own_plane(points: Array, plane: _Plane) -> _Plane:
+    """A connected piece of a RANSAC plane with the plane refitted to its own points (facing as before).
+
+    RANSAC's band (5 cm and more far from the sensor) holds surfaces tilted by several degrees against each other,
+    and the consensus plane through a table top and a chair seat beside it is tilted to both: on rendered offices
+    table tops and seats came out 5-11 degrees from horizontal, where the ontology says 0 +- 1.5, so recognition
+    called them unknown. A patch's orientation is its own surface's."""
+    own, offset = fit_plane(points[plane.index])
+    return _Plane(own, offset, plane.index) if own @ plane.normal >= 0 else _Plane(-own, -offset, plane.index)
+
+
 def _patch(points: Array, plane: _Plane) -> tuple[Array, Array, Array, float, Array]:
     """(centre, axes (3, 3), in-plane extents, polygon area, polygon (k, 3)) of a planar patch."""
     n = plane.normal
@@ -473,7 +484,7 @@ def _segment_patches(points: Array, params: SegmentationParams, rng: np.random.G
     planes, _ = _extract_planes(points, params, np.arange(len(points)), max_planes=params.max_planes, rng=rng, band=band)
     parts = _Parts.empty()
     for pl in planes:
-        centre, axes, size, area, polygon = _patch(points, pl)
+        centre, axes, size, area, polygon = _patch(points, _own_plane(points, pl))
         parts.add(centre, axes, np.array([size[0], size[1], 0.0]), pl.index, patch=True, area=area, polygon=polygon)
     return parts
 

@@ -209,3 +209,24 @@ def test_a_previous_support_that_is_no_plane_is_a_clear_error(waiter_sequence, t
     for bad in ([0.0, 0.0, 1.0], [0.0, 0.0, np.nan, -0.7]):
         with pytest.raises(ValueError, match="previous_support must be a plane's four finite numbers"):
             segment(cloud, default_params(tabletop), transform=pose, previous_support=bad)
+
+
+def test_planar_patches_keep_their_own_orientation(office) -> None:
+    """RANSAC's plane band holds surfaces tilted against each other, and its consensus plane through a table top and
+    a seat beside it is tilted to both; each patch is refitted to its own points, so the horizontal surfaces of
+    rendered offices (table tops, seats, the floor) come out horizontal within a degree or two (5-11 degrees before,
+    enough for recognition to call them unknown: the ontology says 0 +- 1.5)."""
+    from kbrec.perception import label_segments
+
+    batch = SceneGenerator(office, random_state=101).sample(6)
+    horizontal = [office.class_names.index(c) for c in ("TableTop", "ChairSeat", "Floor")]
+    tilts = []
+    for k in range(batch.n_scenes):
+        frame = render_scene(batch, office, scene_camera(batch, k, azimuth=0.7 * k), scene=k, random_state=k)
+        seen, pose = frame.sensor_view()
+        seg = segment(seen, default_params(office), transform=pose)
+        labels = label_segments(seg, match_truth(seg, frame.visible_points), batch, k).labels
+        normal_z = np.abs(seg.scene.primitives.axes[:, 2, 2])
+        tilts += np.degrees(np.arccos(np.clip(normal_z[np.isin(labels, horizontal)], 0, 1))).tolist()
+    assert len(tilts) >= 5
+    assert np.median(tilts) < 1.5 and max(tilts) < 5.0, sorted(tilts)
