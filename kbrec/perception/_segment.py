@@ -744,7 +744,10 @@ def segment(cloud: Cloud, params: SegmentationParams, *, transform: Array | None
     params : SegmentationParams
         See :func:`default_params` for the per-domain defaults.
     transform : ndarray of shape (4, 4), optional
-        Sensor-to-world transform; when given the floor is not searched for.
+        Sensor-to-world transform; when given the floor is not searched for. The cloud is then in the sensor's
+        frame, and the sensor at the transform's origin: its depth noise and, with ``split_concave``, which side of a
+        surface faces it are taken from there (world points with an identity transform put the sensor at the
+        world's origin; give a rendered frame as :meth:`RenderedFrame.sensor_view` does).
     measured : dict of str to str, optional
         Measured features to compute per segment: feature name -> quantity (the property's local name,
         ``hasPlanarity`` or ``hasColorVariation``, see :data:`MEASUREMENTS`); unknown quantities give NaN.
