@@ -186,8 +186,9 @@ class SimulationReport:
 def _frame_detections(frame: Any, models: WaiterModels, batch: SceneBatch, scene: int,
                       rng: np.random.Generator) -> tuple[Detections, NDArray[np.int64]]:
     """Segment a rendered frame and describe it; returns the detections (with truth ids) and true labels (-1 none)."""
+    seen, pose = frame.sensor_view()  # the camera's frame and pose, as the robot's sensor gives them
     try:
-        seg = segment(frame.cloud, models.params, transform=np.eye(4), random_state=rng)
+        seg = segment(seen, models.params, transform=pose, random_state=rng)
     except CloudError:  # e.g. too little of the table top in view: the frame detects nothing
         k = len(batch.class_names)
         return Detections(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, k)), truth=[]), np.zeros(0, np.int64)
