@@ -60,3 +60,15 @@ def test_shape_models_fit_their_box() -> None:
         v, f = shape_mesh(shape, np.array([1.0, 2.0, 3.0]), axes, np.array([0.2, 0.1, 0.05]))
         assert f.max() < len(v)
         np.testing.assert_allclose(v.max(axis=0) - v.min(axis=0), [0.2, 0.1, 0.05], atol=1e-9)
+
+
+def test_the_sensor_view_is_the_frame_in_the_cameras_frame_with_its_pose(table_frames) -> None:
+    """What a posed camera hands on: its own frame's points (forward is +z, every point in front) and the pose that
+    takes them back to the world, with the sensor at the pose's origin."""
+    frame = table_frames[0]
+    seen, pose = frame.sensor_view()
+    assert (seen.points[:, 2] > 0).all()
+    back = seen.points @ pose[:3, :3].T + pose[:3, 3]
+    np.testing.assert_allclose(back, frame.cloud.points, atol=1e-9)
+    np.testing.assert_allclose(pose[:3, 3], frame.camera.position)
+    np.testing.assert_array_equal(seen.truth, frame.cloud.truth)
