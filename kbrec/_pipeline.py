@@ -144,17 +144,13 @@ def recognize_scenes(batch: SceneBatch, domain: DomainModel, model: Recognizer, 
         if unknown.any():
             notes.append(f"{int(unknown.sum())} of {len(labels)} objects fit no class (unknown): each is farther from "
                          "every class's typical values than nearly all of that class's training objects")
-    small = batch.undersized & (labels >= 0) if reject and batch.undersized is not None else np.zeros(0, bool)
-    if small.any():
-        labels = np.where(small, -1, labels)
-        notes.append(f"{int(small.sum())} more objects are unknown: segmentation found them smaller than the domain's "
-                     "smallest object, which no class of the domain can be")
-    off = batch.off_support & (labels >= 0) if reject and batch.off_support is not None else np.zeros(0, bool)
-    if off.any():
-        labels = np.where(off, -1, labels)
-        support = domain.support_class.name if domain.support_class is not None else "support"
-        notes.append(f"{int(off.sum())} more objects are unknown: segmentation found them where no {support} is in "
-                     f"view, and the domain's objects stand on one")
+    support = domain.support_class.name if domain.support_class is not None else "support"
+    for flags, why in ((batch.undersized, "smaller than the domain's smallest object, which no class of the domain can be"),
+                       (batch.off_support, f"where no {support} is in view, and the domain's objects stand on one")):
+        flagged = flags & (labels >= 0) if reject and flags is not None else np.zeros(0, bool)
+        if flagged.any():  # what segmentation found no class of the domain can be
+            labels = np.where(flagged, -1, labels)
+            notes.append(f"{int(flagged.sum())} more objects are unknown: segmentation found them {why}")
     return Recognition(replace(batch, labels=labels), proba, notes=tuple(notes), atypicality=atypicality)
 
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.cluster.hierarchy import DisjointSet
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -144,22 +145,6 @@ def _plane(points: Array, towards: Array) -> tuple[Array, Array, float]:
     return centroid, normal, error
 
 
-class _Union:
-    """Union-find over part labels."""
-
-    def __init__(self, n: int) -> None:
-        self.parent = np.arange(n)
-
-    def find(self, i: int) -> int:
-        while self.parent[i] != i:
-            self.parent[i] = self.parent[self.parent[i]]
-            i = self.parent[i]
-        return int(i)
-
-    def join(self, keep: int, into: int) -> None:
-        self.parent[self.find(keep)] = self.find(into)
-
-
 def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, tolerance: float,
                  min_size: float, min_points: int) -> NDArray[np.int64]:
     """Part label (0, 1, ...) of each of a cluster's ``points``: its convex parts, joined where a cut between them
@@ -224,69 +209,77 @@ def convex_parts(points: Array, sensor: Array, *, patch: float, voxel: float, to
     if len(np.unique(part)) == 1:
         return labels
     part_of_patch[patch_of] = part  # the patches without a normal: the part their points joined
-    parts = _Union(n_parts)
+    parts = DisjointSet(range(n_parts))
     _merge_small(points, part, part_of_patch[touching], parts, n_parts, smallest, patch, min_points)
-    _merge_insignificant(points, part, part_of_patch[touching], parts, sensor, 2 * patch, tolerance, min_points)
-    roots = np.array([parts.find(i) for i in range(n_parts)])
-    _, labels = np.unique(roots[part], return_inverse=True)
+    _merge_insignificant(points, part, part_of_patch[touching], parts, n_parts, sensor, 2 * patch, tolerance,
+                         min_points)
+    _, labels = np.unique(_roots(parts, n_parts)[part], return_inverse=True)
     return labels.ravel().astype(np.int64)
 
 
-def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: _Union, n_parts: int,
-                 min_size: float, min_width: float, min_points: int) -> None:
+def _roots(parts: DisjointSet, n_parts: int) -> NDArray[np.intp]:
+    """Each part's representative after the merges so far."""
+    return np.array([parts[i] for i in range(n_parts)])
+
+
+def _merge_small(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: DisjointSet,
+                 n_parts: int, min_size: float, min_width: float, min_points: int) -> None:
     """Merge parts smaller than ``min_size`` (largest extent), narrower than ``min_width`` (second extent: a strip
     along a crease, a leg) or of fewer than ``min_points``, smallest first, into the neighbouring part they share
     the most patch links with."""
     between = part_links[part_links[:, 0] != part_links[:, 1]]
     alone: set[int] = set()  # small parts that touch no other part: left as they are
+    is_small: dict[int, bool] = {}  # by representative; a merge forgets the merged part's
     for _ in range(n_parts):
-        roots = np.array([parts.find(i) for i in range(n_parts)])
+        roots = _roots(parts, n_parts)
         member = roots[part]
         ids, sizes = np.unique(member, return_counts=True)
         if len(ids) == 1:
             return
         small = []
-        for r, size in zip(ids, sizes):
-            if r not in alone:
+        for r, size in zip(ids.tolist(), sizes.tolist()):
+            if r not in is_small:
                 extent = _extents(points[member == r])
-                if size < min_points or extent[0] < min_size or extent[1] < min_width:
-                    small.append((size, r))
+                is_small[r] = size < min_points or extent[0] < min_size or extent[1] < min_width
+            if is_small[r] and r not in alone:
+                small.append((size, r))
         if not small:
             return
         _, r = min(small)
         a, b = roots[between[:, 0]], roots[between[:, 1]]
         touching = np.concatenate([b[(a == r) & (b != r)], a[(b == r) & (a != r)]])
         if not len(touching):
-            alone.add(int(r))
+            alone.add(r)
             continue
         values, counts = np.unique(touching, return_counts=True)
-        parts.join(r, int(values[np.argmax(counts)]))
+        into = int(values[np.argmax(counts)])
+        parts.merge(r, into)
+        is_small.pop(r, None), is_small.pop(into, None)  # the merged part is one of the two
 
 
-def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: _Union,
-                         sensor: Array, reach: float, tolerance: float, min_points: int) -> None:
+def _merge_insignificant(points: Array, part: NDArray[np.intp], part_links: NDArray[np.intp], parts: DisjointSet,
+                         n_parts: int, sensor: Array, reach: float, tolerance: float, min_points: int) -> None:
     """Test each cut between two touching parts on the planes fitted to their points within ``reach`` of each other;
     merge the two where the planes are not concave by more than ``tolerance`` and three standard errors, or where
     either side has fewer than ``min_points`` points near the other. Each cut between the parts the small-part merge
     left is tested once, on those parts' own points; merges are transitive, so a significant cut between A and B
     is lost when A-C and C-B are both merged."""
-    n_parts = len(parts.parent)
-    roots = np.array([parts.find(i) for i in range(n_parts)])
+    roots = _roots(parts, n_parts)
     a, b = roots[part_links[:, 0]], roots[part_links[:, 1]]
     pairs = np.unique(np.sort(np.stack([a, b], axis=1)[a != b], axis=1), axis=0)
     member = roots[part]
     for i, j in pairs:
-        if parts.find(i) == parts.find(j):
+        if parts.connected(i, j):
             continue
         side_i, side_j = points[member == i], points[member == j]
         near_i = side_i[np.isfinite(cKDTree(side_j).query(side_i, distance_upper_bound=reach)[0])]
         near_j = side_j[np.isfinite(cKDTree(side_i).query(side_j, distance_upper_bound=reach)[0])]
         if len(near_i) < max(min_points, 3) or len(near_j) < max(min_points, 3):  # a plane needs three
-            parts.join(i, j)
+            parts.merge(i, j)
             continue
         ci, ni, ei = _plane(near_i, sensor)
         cj, nj, ej = _plane(near_j, sensor)
         angle = float(np.arccos(np.clip(ni @ nj, -1.0, 1.0)))
         concave = (ni - nj) @ (ci - cj) < 0
         if not (concave and angle > max(np.radians(tolerance), _SIGMAS * np.hypot(ei, ej))):
-            parts.join(i, j)
+            parts.merge(i, j)

@@ -544,6 +544,12 @@ def _image_clusters(prepared: PreparedCloud, index: NDArray[np.intp],
     return fine, [c for c in np.split(order, np.cumsum(sizes)[:-1]) if len(c) >= params.min_points]
 
 
+def _coarse(params: SegmentationParams) -> SegmentationParams:
+    """The plane band and cluster distance for the tabletop mode's coarse grid (``support_voxel_size``)."""
+    return replace(params, ransac_distance=max(params.ransac_distance, 0.6 * params.support_voxel_size),
+                   cluster_eps=max(params.cluster_eps, 2.5 * params.support_voxel_size))
+
+
 class _NoSupport(CloudError):
     """The tabletop mode found no table top in the frame."""
 
@@ -557,9 +563,8 @@ def _off_support(prepared: PreparedCloud, params: SegmentationParams,
     searched on (the floor and walls as thin boxes, what stands on the floor clustered on distance alone): the
     parameters used and the parts. The coarse cloud is a pixel sample of an organised cloud, and its band is
     narrower than two of its cells, so the slice test of :func:`_supports` does not apply."""
-    voxel = params.support_voxel_size
-    objects = replace(params, mode="objects", voxel_size=voxel, ransac_distance=max(params.ransac_distance, 0.6 * voxel),
-                      cluster_eps=max(params.cluster_eps, 2.5 * voxel), color_threshold=0.0, split_concave=False)
+    objects = replace(_coarse(params), mode="objects", voxel_size=params.support_voxel_size, color_threshold=0.0,
+                      split_concave=False)
     points = prepared.cloud.points
     return objects, _segment_objects(prepared.cloud, objects, rng, _plane_band(points, objects, prepared.sensor),
                                      prepared.sensor, on_voxel_grid=False)
@@ -570,8 +575,7 @@ def _segment_tabletop(prepared: PreparedCloud, params: SegmentationParams, rng: 
     """Find the table top on the coarse cloud (or keep the ``previous`` frame's, when it still fits), re-sample
     its surroundings finely, cluster what stands on it; the last item returned is the top's refined plane."""
     coarse = prepared.cloud
-    table_params = replace(params, ransac_distance=max(params.ransac_distance, 0.6 * params.support_voxel_size),
-                           cluster_eps=max(params.cluster_eps, 2.5 * params.support_voxel_size))
+    table_params = _coarse(params)
     table = None if previous is None else _tracked_support(coarse.points, table_params, previous, min_height=0.3,
                                                            min_area=0.1)
     if table is None:
